@@ -1,0 +1,33 @@
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+
+.PHONY: install demo test test-all bench lint clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet -e '.[service,test]'
+	touch $(STAMP)
+
+demo: install
+	$(BIN)/isph run dam_break --out results/demo_dam_break
+	$(BIN)/python -m engine.compare_front results/demo_dam_break
+
+test: install
+	$(BIN)/pytest -q
+
+test-all: install
+	$(BIN)/pytest -q -m ''
+
+bench: install
+	$(BIN)/python benchmarks/step_cost.py
+
+lint: install
+	$(BIN)/ruff check engine service tests benchmarks
+
+clean:
+	rm -rf $(VENV) results .pytest_cache

@@ -1,0 +1,141 @@
+"""The `isph` command: list presets, show or run a scene."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .presets import PRESETS, build_preset, preset_parameters
+from .scene import SceneError, load_scene
+
+
+def _parse_sets(pairs: list[str]) -> dict[str, str]:
+    values = {}
+    for pair in pairs:
+        if "=" not in pair:
+            raise SceneError(f"--set {pair!r}: expected key=value")
+        key, value = pair.split("=", 1)
+        values[key.strip()] = value
+    return values
+
+
+def _scene_from_args(args):
+    if args.scene is not None:
+        if args.preset is not None:
+            raise SceneError("give either a preset name or --scene FILE, not both")
+        path = Path(args.scene)
+        try:
+            data = json.loads(path.read_text())
+        except FileNotFoundError:
+            raise SceneError(f"--scene: no such file {path}") from None
+        except json.JSONDecodeError as exc:
+            raise SceneError(f"--scene: {path} is not valid JSON ({exc})") from None
+        if args.set:
+            raise SceneError("--set applies to presets; edit the scene file instead")
+        return load_scene(data)
+    if args.preset is None:
+        raise SceneError("give a preset name (see `isph presets`) or --scene FILE")
+    return build_preset(args.preset, **_parse_sets(args.set))
+
+
+def cmd_presets(args) -> int:
+    try:
+        _print_presets()
+    except BrokenPipeError:  # `isph presets | head`
+        sys.stderr.close()
+    return 0
+
+
+def _print_presets() -> None:
+    for name, builder in PRESETS.items():
+        doc = (builder.__doc__ or "").strip().splitlines()[0]
+        print(f"{name}: {doc}")
+        for spec in preset_parameters(name):
+            units = f" [{spec.units}]" if spec.units else ""
+            print(f"    {spec.name} = {spec.default!r}{units}  {spec.description}")
+        print()
+
+
+def cmd_scene(args) -> int:
+    scene = _scene_from_args(args)
+    print(scene.model_dump_json(indent=2))
+    return 0
+
+
+class _TqdmProgress:
+    """Progress bar over simulated time, with steps per second and ETA."""
+
+    def __init__(self, t_end: float) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(
+            total=t_end,
+            bar_format="{l_bar}{bar}| {n:.4g}/{total:.4g} s simulated [{elapsed}<{remaining}{postfix}]",
+            mininterval=0.5,
+        )
+
+    def __call__(self, info: dict) -> None:
+        wall = max(info["wall_seconds"], 1e-9)
+        self.bar.set_postfix_str(f"step {info['step']}, {info['step'] / wall:.1f} steps/s", refresh=False)
+        self.bar.update(min(info["t"], self.bar.total) - self.bar.n)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def cmd_run(args) -> int:
+    from .run import run
+
+    scene = _scene_from_args(args)
+    out = Path(args.out)
+    progress = None if args.quiet else _TqdmProgress(scene.t_end)
+    try:
+        summary = run(scene, out=out, progress=progress)
+    finally:
+        if progress is not None:
+            progress.close()
+    report = summary.as_dict()
+    print(json.dumps(report, indent=2))
+    if summary.status != "complete":
+        print(f"error: {summary.error}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="isph", description="Stabilized ISPH bridge-washout simulator")
+    sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("presets", help="list presets and their parameters").set_defaults(func=cmd_presets)
+    for name, func, help_text in (
+        ("run", cmd_run, "run a preset or a scene file"),
+        ("scene", cmd_scene, "print the resolved scene as JSON (for --scene)"),
+    ):
+        p = sub.add_parser(name, help=help_text)
+        p.add_argument("preset", nargs="?", help="preset name (see `isph presets`)")
+        p.add_argument("--scene", help="scene JSON file instead of a preset")
+        p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="preset parameter (repeatable)")
+        if name == "run":
+            p.add_argument("--out", required=True, help="output directory for results.zarr")
+            p.add_argument("--quiet", action="store_true", help="no progress bar")
+        p.set_defaults(func=func)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except SceneError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,22 @@
+"""What one step's stages share: the state, dt, the step's pairs and intermediate fields."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .operators import PairKernel
+from .state import ParticleState
+
+
+@dataclass
+class StepContext:
+    state: ParticleState
+    dt: float
+    moving: np.ndarray  # particles advanced by the fluid step (fluid now; bodies later)
+    pk: PairKernel | None = None
+    lap_coefficients: np.ndarray | None = None
+    u_star: np.ndarray | None = None
+    position_before: np.ndarray | None = None
+    report: dict = field(default_factory=dict)

@@ -1,0 +1,86 @@
+"""History rows: gauges, probes and run diagnostics, computed from the state."""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from .kernels import Kernel
+from .scene import Scene
+from .state import ParticleState
+
+DIAGNOSTIC_UNITS = {
+    "dt": "s",
+    "ppe_iterations": "1",
+    "ppe_residual": "1",
+    "density_error": "1",
+    "kinetic_energy": "J (J/m in 2D)",
+    "n_fluid": "1",
+    "wall_seconds": "s",
+    "front_x": "m",
+    "wall_corrections": "1",
+    "max_speed": "m/s",
+}
+
+
+class Recorder:
+    """Computes one history row from the state (gauges, probes, diagnostics)."""
+
+    def __init__(self, scene: Scene, state: ParticleState) -> None:
+        self.scene = scene
+        self.dx = scene.numerics.dx
+        self.kernel = Kernel(scene.numerics.kernel, scene.dim, scene.numerics.h_factor * self.dx)
+        fluid_z = state.x[state.fluid, -1]
+        self.floor = float(fluid_z.min()) - 0.5 * self.dx
+        self.gauge_xy = np.array([g.x for g in scene.gauges], dtype=float).reshape(-1, scene.dim - 1)
+        self.probe_x = np.array([p.x for p in scene.probes], dtype=float).reshape(-1, scene.dim)
+
+    def levels(self, state: ParticleState) -> np.ndarray:
+        """Surface elevation (m) at each gauge: highest fluid particle within h of the
+        gauge's vertical line, plus dx/2; NaN where the gauge is dry."""
+        fluid = state.x[state.fluid]
+        out = np.full(self.gauge_xy.shape[0], np.nan)
+        h = self.kernel.h
+        for k, xy in enumerate(self.gauge_xy):
+            near = np.all(np.abs(fluid[:, :-1] - xy) <= h, axis=1)
+            if near.any():
+                out[k] = fluid[near, -1].max() + 0.5 * self.dx
+        return out
+
+    def pressures(self, state: ParticleState) -> np.ndarray:
+        """Shepard-interpolated fluid pressure (Pa) at each probe; 0 in air."""
+        if self.probe_x.shape[0] == 0:
+            return np.zeros(0)
+        fluid = state.fluid
+        tree = cKDTree(state.x[fluid])
+        p_fluid = state.p[fluid]
+        out = np.zeros(self.probe_x.shape[0])
+        for k, point in enumerate(self.probe_x):
+            idx = tree.query_ball_point(point, self.kernel.support)
+            if idx:
+                r = np.linalg.norm(state.x[fluid][idx] - point, axis=1)
+                w = self.kernel.w(r)
+                if w.sum() > 0:
+                    out[k] = float(np.dot(w, p_fluid[idx]) / w.sum())
+        return out
+
+    def diagnostics(self, state: ParticleState, report: dict, dt: float, wall: float) -> dict:
+        fluid = state.fluid
+        u = state.u[fluid]
+        speed2 = np.sum(u**2, axis=1)
+        interior = fluid & ~state.free_surface
+        density_error = float(np.max(np.abs(state.sigma[interior] - 1.0))) if interior.any() else 0.0
+        near_floor = state.x[fluid, -1] <= self.floor + 2.0 * self.dx
+        front = float(state.x[fluid][near_floor, 0].max()) if near_floor.any() else np.nan
+        return {
+            "dt": dt,
+            "ppe_iterations": float(report.get("ppe_iterations", 0)),
+            "ppe_residual": float(report.get("ppe_residual", 0.0)),
+            "density_error": density_error,
+            "kinetic_energy": float(0.5 * np.sum(state.mass[fluid] * speed2)),
+            "n_fluid": float(fluid.sum()),
+            "wall_seconds": wall,
+            "front_x": front,
+            "wall_corrections": float(report.get("wall_corrections", 0)),
+            "max_speed": float(np.sqrt(speed2.max())) if speed2.size else 0.0,
+        }

@@ -1,0 +1,26 @@
+"""A uniform body acceleration on the fluid (m/s^2), e.g. a driving pressure gradient."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..scene import BodyForce
+
+
+class BodyForceEffect:
+    stage = "predict"
+    name = "body_force"
+
+    def __init__(self, config: BodyForce, dim: int, h: float, cfl: float) -> None:
+        self.acceleration = np.asarray(config.acceleration, dtype=float)
+        self.h = h
+
+    def __call__(self, ctx) -> None:
+        fluid = ctx.state.fluid
+        ctx.u_star[fluid] += ctx.dt * self.acceleration
+
+    def dt_limit(self, state) -> float:
+        a = float(np.linalg.norm(self.acceleration))
+        return 0.25 * math.sqrt(self.h / a) if a > 0 else math.inf

@@ -1,0 +1,181 @@
+"""Lattice filling of shapes, wall layers, and the point-in-solid tests the wall guard uses.
+
+Particles sit on one global lattice, lo + (k + 1/2) dx along every axis, so that
+fluid and solids fill their regions without gaps or overlaps. A solid keeps only
+the layers within the kernel support of open (non-solid) space.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from matplotlib.path import Path
+from scipy.spatial import cKDTree
+
+from .scene import Box, Circle, Polygon, Scene, SceneError
+
+FLUID, WALL, BODY = 0, 1, 2
+
+
+def _plane(points: np.ndarray, dim: int) -> np.ndarray:
+    """The x-z coordinates of points (2D scenes are already x-z)."""
+    return points if dim == 2 else points[:, [0, 2]]
+
+
+def _in_span(points: np.ndarray, shape: Polygon | Circle, dim: int) -> np.ndarray:
+    if dim == 2:
+        return np.ones(points.shape[0], dtype=bool)
+    y0, y1 = shape.span
+    return (points[:, 1] >= y0) & (points[:, 1] <= y1)
+
+
+def contains(shape: Box | Polygon | Circle, points: np.ndarray, dim: int) -> np.ndarray:
+    """Boolean mask of points inside the shape (boundary counts as inside)."""
+    if isinstance(shape, Box):
+        lo, hi = np.asarray(shape.lo), np.asarray(shape.hi)
+        return np.all((points >= lo) & (points <= hi), axis=1)
+    plane = _plane(points, dim)
+    if isinstance(shape, Polygon):
+        inside = Path(np.asarray(shape.vertices)).contains_points(plane, radius=1e-12)
+        inside |= Path(np.asarray(shape.vertices)[::-1]).contains_points(plane, radius=1e-12)
+    else:
+        inside = np.sum((plane - np.asarray(shape.centre)) ** 2, axis=1) <= shape.radius**2
+    return inside & _in_span(points, shape, dim)
+
+
+def push_outside(
+    shape: Box | Polygon | Circle, points: np.ndarray, dim: int, gap: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """For points inside a shape: the nearest point a distance `gap` outside it, and the
+    outward unit normal there. Arrays of shape (k, dim)."""
+    if isinstance(shape, Box):
+        lo, hi = np.asarray(shape.lo), np.asarray(shape.hi)
+        depth = np.concatenate([points - lo, hi - points], axis=1)  # (k, 2 dim)
+        face = np.argmin(depth, axis=1)
+        axis = face % dim
+        upper = face >= dim
+        moved = points.copy()
+        rows = np.arange(points.shape[0])
+        moved[rows, axis] = np.where(upper, hi[axis] + gap, lo[axis] - gap)
+        normal = np.zeros_like(points)
+        normal[rows, axis] = np.where(upper, 1.0, -1.0)
+        return moved, normal
+    plane = _plane(points, dim)
+    if isinstance(shape, Circle):
+        offset = plane - np.asarray(shape.centre)
+        dist = np.linalg.norm(offset, axis=1)
+        unit2 = np.where(dist[:, None] > 0, offset / np.maximum(dist, 1e-300)[:, None], [1.0, 0.0])
+        target2 = np.asarray(shape.centre) + unit2 * (shape.radius + gap)
+        depth2 = shape.radius - dist
+    else:
+        verts = np.asarray(shape.vertices, dtype=float)
+        a, b = verts, np.roll(verts, -1, axis=0)
+        edge = b - a
+        area = 0.5 * np.sum(a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1])
+        outward = np.stack([edge[:, 1], -edge[:, 0]], axis=1) * (1.0 if area > 0 else -1.0)
+        outward /= np.linalg.norm(outward, axis=1)[:, None]
+        rel = plane[:, None, :] - a[None, :, :]  # (k, e, 2)
+        t = np.clip(np.einsum("ked,ed->ke", rel, edge) / np.sum(edge**2, axis=1), 0.0, 1.0)
+        foot = a[None] + t[..., None] * edge[None]
+        dist = np.linalg.norm(plane[:, None, :] - foot, axis=2)
+        nearest = np.argmin(dist, axis=1)
+        rows = np.arange(points.shape[0])
+        unit2 = outward[nearest]
+        target2 = foot[rows, nearest] + unit2 * gap
+        depth2 = dist[rows, nearest]
+    if dim == 2:
+        return target2, unit2
+    moved = points.copy()
+    moved[:, 0], moved[:, 2] = target2[:, 0], target2[:, 1]
+    normal = np.zeros_like(points)
+    normal[:, 0], normal[:, 2] = unit2[:, 0], unit2[:, 1]
+    y0, y1 = shape.span
+    cap_lo, cap_hi = points[:, 1] - y0, y1 - points[:, 1]
+    use_lo = (cap_lo < depth2) & (cap_lo <= cap_hi)
+    use_hi = (cap_hi < depth2) & ~use_lo
+    for use, y, sign in ((use_lo, y0 - gap, -1.0), (use_hi, y1 + gap, 1.0)):
+        moved[use] = points[use]
+        moved[use, 1] = y
+        normal[use] = 0.0
+        normal[use, 1] = sign
+    return moved, normal
+
+
+def lattice(lo: np.ndarray, hi: np.ndarray, dx: float) -> np.ndarray:
+    """Cell-centred lattice points lo + (k + 1/2) dx inside [lo, hi] (m)."""
+    axes = []
+    for a, b in zip(lo, hi):
+        count = int(np.floor((b - a) / dx + 1e-9))
+        axes.append(a + (np.arange(count) + 0.5) * dx)
+    grids = np.meshgrid(*axes, indexing="ij")
+    return np.stack([g.ravel() for g in grids], axis=1)
+
+
+@dataclass(frozen=True)
+class ParticleSet:
+    """Initial particles: positions (m), velocities (m/s), kind and owning group index."""
+
+    x: np.ndarray
+    u: np.ndarray
+    kind: np.ndarray  # int8: FLUID, WALL, BODY
+    group: np.ndarray  # index into the scene's blocks (fluid) or walls (wall particles)
+
+
+def build_particles(scene: Scene) -> ParticleSet:
+    """Fill the scene's blocks and walls on the global lattice.
+
+    Raises SceneError when a fluid block overlaps a wall or holds no particle.
+    """
+    dim = scene.dim
+    dx = scene.numerics.dx
+    lo, hi = np.asarray(scene.domain.lo), np.asarray(scene.domain.hi)
+    points = lattice(lo, hi, dx)
+    support = 2.0 * scene.numerics.h_factor * dx
+
+    wall_of = np.full(points.shape[0], -1)
+    for k, wall in enumerate(scene.walls):
+        wall_of[(wall_of < 0) & contains(wall.shape, points, dim)] = k
+    block_of = np.full(points.shape[0], -1)
+    for k, block in enumerate(scene.blocks):
+        inside = contains(block.shape, points, dim)
+        clash = inside & (wall_of >= 0)
+        if clash.any():
+            wall = scene.walls[wall_of[np.flatnonzero(clash)[0]]]
+            raise SceneError(
+                f"blocks[{k}] ({block.name}): overlaps wall {wall.name!r} at "
+                f"{np.round(points[np.flatnonzero(clash)[0]], 6).tolist()}; fluid and solids "
+                "must not share space"
+            )
+        block_of[(block_of < 0) & inside] = k
+        if not inside.any():
+            raise SceneError(
+                f"blocks[{k}] ({block.name}): holds no particle at dx = {dx} m; "
+                "make it larger or dx smaller"
+            )
+
+    solid = wall_of >= 0
+    keep_wall = np.zeros(points.shape[0], dtype=bool)
+    if solid.any() and (~solid).any():
+        open_tree = cKDTree(points[~solid])
+        dist, _ = open_tree.query(points[solid], distance_upper_bound=support + 0.51 * dx)
+        keep_wall[np.flatnonzero(solid)[np.isfinite(dist)]] = True
+
+    fluid = block_of >= 0
+    x = np.concatenate([points[fluid], points[keep_wall]])
+    kind = np.concatenate(
+        [np.full(fluid.sum(), FLUID, dtype=np.int8), np.full(keep_wall.sum(), WALL, dtype=np.int8)]
+    )
+    group = np.concatenate([block_of[fluid], wall_of[keep_wall]])
+    u = np.zeros_like(x)
+    for k, block in enumerate(scene.blocks):
+        if block.velocity is not None:
+            u[(kind == FLUID) & (group == k)] = block.velocity
+    if scene.initial_flow is not None:
+        flow = scene.initial_flow
+        sel = kind == FLUID
+        px, pz = x[sel, 0], x[sel, -1]
+        k2 = 2.0 * np.pi / flow.L
+        u[sel, 0] = -flow.U * np.cos(k2 * px) * np.sin(k2 * pz)
+        u[sel, -1] = flow.U * np.sin(k2 * px) * np.cos(k2 * pz)
+    return ParticleSet(x=x, u=u, kind=kind, group=group)

@@ -1,0 +1,160 @@
+"""SPH sums on pair arrays (pairs stored once, i < j).
+
+With grad_i W_ij = dW/dr (x_i - x_j)/r and particle volumes V:
+
+- kernel sum (Shepard):   sigma_i = V_i W(0) + sum_j V_j W_ij   (density rho_i = rho0 sigma_i)
+- divergence:             div u_i = sum_j V_j (u_j - u_i) . grad_i W_ij
+- gradient:               grad f_i = sum_j V_j (f_j - f_i) grad_i W_ij
+- Laplacian (Morris et al. 1997, J. Comput. Phys. 136, eq. 30; Shao & Lo 2003):
+      lap f_i = sum_j c_ij (f_j - f_i),  c_ij = -2 V_ij (r_ij . grad_i W_ij) / (r_ij^2 + eta^2),
+      V_ij = (V_i + V_j)/2 so that c is symmetric, eta^2 = 0.01 h^2.
+- pairwise pressure force (symmetric form, conserves momentum exactly):
+      F_ij = -V_i V_j (p_i + p_j) grad_i W_ij on i, and -F_ij on j.
+
+All functions are pure; none loops over particles.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .kernels import Kernel
+from .neighbours import PairList
+
+
+@dataclass(frozen=True)
+class PairKernel:
+    """Kernel values on a pair list, computed once per step and shared by all operators."""
+
+    pairs: PairList
+    w: np.ndarray  # (m,) W_ij, 1/m^d
+    grad_w: np.ndarray  # (m, d) grad_i W_ij, 1/m^(d+1)
+    lap_weight: np.ndarray  # (m,) -2 (r . grad W)/(r^2 + eta^2), 1/m^(d+2), >= 0
+    w0: float
+
+    @property
+    def i(self) -> np.ndarray:
+        return self.pairs.i
+
+    @property
+    def j(self) -> np.ndarray:
+        return self.pairs.j
+
+    @property
+    def n(self) -> int:
+        return self.pairs.n
+
+
+def pair_kernel(pairs: PairList, kernel: Kernel) -> PairKernel:
+    w, dwdr = kernel.w_and_dwdr(pairs.r)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        unit = np.where(pairs.r[:, None] > 0.0, pairs.r_vec / pairs.r[:, None], 0.0)
+    grad_w = dwdr[:, None] * unit
+    eta2 = 0.01 * kernel.h**2
+    lap_weight = -2.0 * pairs.r * dwdr / (pairs.r**2 + eta2)
+    return PairKernel(pairs=pairs, w=w, grad_w=grad_w, lap_weight=lap_weight, w0=kernel.w0())
+
+
+def _scatter(pk: PairKernel, on_i: np.ndarray, on_j: np.ndarray) -> np.ndarray:
+    """Sum per-pair contributions onto both ends: result[i] += on_i, result[j] += on_j."""
+    n = pk.n
+    if on_i.ndim == 1:
+        return np.bincount(pk.i, on_i, minlength=n) + np.bincount(pk.j, on_j, minlength=n)
+    out = np.empty((n, on_i.shape[1]))
+    for axis in range(on_i.shape[1]):
+        out[:, axis] = np.bincount(pk.i, on_i[:, axis], minlength=n) + np.bincount(
+            pk.j, on_j[:, axis], minlength=n
+        )
+    return out
+
+
+def kernel_sum(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
+    """sigma_i = sum_j V_j W_ij including the particle itself (dimensionless, 1 in the bulk)."""
+    return volume * pk.w0 + _scatter(pk, volume[pk.j] * pk.w, volume[pk.i] * pk.w)
+
+
+def neighbour_count(pk: PairKernel) -> np.ndarray:
+    ones = np.ones(pk.i.size)
+    return _scatter(pk, ones, ones).astype(np.int64)
+
+
+def divergence(pk: PairKernel, u: np.ndarray, volume: np.ndarray) -> np.ndarray:
+    """div u_i = sum_j V_j (u_j - u_i) . grad_i W_ij (1/s for u in m/s)."""
+    du_dot = np.einsum("md,md->m", u[pk.j] - u[pk.i], pk.grad_w)
+    # For the j end grad_j W_ji = -grad_i W_ij and u_i - u_j = -(u_j - u_i): same product.
+    return _scatter(pk, volume[pk.j] * du_dot, volume[pk.i] * du_dot)
+
+
+def gradient(pk: PairKernel, f: np.ndarray, volume: np.ndarray) -> np.ndarray:
+    """grad f_i = sum_j V_j (f_j - f_i) grad_i W_ij (difference form, exact for linear f)."""
+    df = f[pk.j] - f[pk.i]
+    on_i = (volume[pk.j] * df)[:, None] * pk.grad_w
+    on_j = (volume[pk.i] * df)[:, None] * pk.grad_w  # (f_i - f_j) grad_j W_ji
+    return _scatter(pk, on_i, on_j)
+
+
+def kernel_sum_gradient(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
+    """grad sigma_i = sum_j V_j grad_i W_ij: points towards denser packing (1/m)."""
+    return _scatter(pk, volume[pk.j][:, None] * pk.grad_w, -volume[pk.i][:, None] * pk.grad_w)
+
+
+def gradient_correction(pk: PairKernel, volume: np.ndarray, min_eigenvalue: float = 0.2) -> np.ndarray:
+    """Kernel gradient correction (Bonet & Lok 1999, CMAME 180, eq. 41), (n, d, d):
+
+        L_i = [sum_j V_j (x_j - x_i) (x) grad_i W_ij]^-1
+
+    so that L_i sum_j V_j (f_j - f_i) grad_i W_ij is exact for linear f even where the
+    support is cut by a free surface. Where the moment matrix is near singular (its
+    smallest eigenvalue below `min_eigenvalue`, e.g. spray with few neighbours) the
+    identity is used instead.
+    """
+    d = pk.grad_w.shape[1]
+    outer = pk.pairs.r_vec[:, :, None] * pk.grad_w[:, None, :]  # (x_i - x_j) (x) grad_i W_ij
+    moment = np.empty((pk.n, d, d))
+    for a in range(d):
+        for b in range(d):
+            o = outer[:, a, b]
+            moment[:, a, b] = -(
+                np.bincount(pk.i, volume[pk.j] * o, minlength=pk.n)
+                + np.bincount(pk.j, volume[pk.i] * o, minlength=pk.n)
+            )
+    sym = 0.5 * (moment + np.swapaxes(moment, 1, 2))
+    good = np.linalg.eigvalsh(sym)[:, 0] > min_eigenvalue
+    correction = np.broadcast_to(np.eye(d), (pk.n, d, d)).copy()
+    if good.any():
+        correction[good] = np.linalg.inv(moment[good])
+    return correction
+
+
+def laplacian_coefficients(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
+    """Symmetric c_ij >= 0 of lap f_i = sum_j c_ij (f_j - f_i) (1/m^2)."""
+    return 0.5 * (volume[pk.i] + volume[pk.j]) * pk.lap_weight
+
+
+def laplacian(pk: PairKernel, coefficients: np.ndarray, f: np.ndarray) -> np.ndarray:
+    """lap f_i = sum_j c_ij (f_j - f_i) for scalar (n,) or vector (n, d) fields."""
+    df = f[pk.j] - f[pk.i]
+    contrib = coefficients[:, None] * df if df.ndim == 2 else coefficients * df
+    return _scatter(pk, contrib, -contrib)
+
+
+def pressure_pair_forces(
+    pk: PairKernel, p_i: np.ndarray, p_j: np.ndarray, volume: np.ndarray
+) -> np.ndarray:
+    """Per-pair force on i, F_ij = -V_i V_j (p_i + p_j) grad_i W_ij (N, or N/m in 2D), with
+    the pressures seen at each end of the pair given per pair."""
+    coef = -volume[pk.i] * volume[pk.j] * (p_i + p_j)
+    return coef[:, None] * pk.grad_w
+
+
+def scatter_pair_forces(pk: PairKernel, pair_force: np.ndarray) -> np.ndarray:
+    """Total force per particle from antisymmetric pair forces (+F on i, -F on j)."""
+    return _scatter(pk, pair_force, -pair_force)
+
+
+def pair_gradient(pk: PairKernel, f_i: np.ndarray, f_j: np.ndarray, volume: np.ndarray) -> np.ndarray:
+    """Difference-form gradient with per-pair end values: sum_j V_j (f_j - f_i) grad_i W_ij."""
+    df = f_j - f_i
+    return _scatter(pk, (volume[pk.j] * df)[:, None] * pk.grad_w, (volume[pk.i] * df)[:, None] * pk.grad_w)

@@ -1,0 +1,298 @@
+"""Named scene builders: plain functions of keyword arguments returning a Scene.
+
+Every preset takes `dx` and, through `build_preset`, the common parameters of
+DESIGN.md section 4 (t_end, dt, cfl, alpha, ppe_rtol, history_interval,
+snapshot_interval, checkpoint_interval), which override the built scene.
+"""
+
+from __future__ import annotations
+
+import inspect
+import math
+import typing
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Annotated, Callable
+
+from .scene import (
+    Box,
+    Domain,
+    FluidBlock,
+    Gauge,
+    Numerics,
+    Output,
+    Probe,
+    Scene,
+    SceneError,
+    Wall,
+    load_scene,
+)
+
+
+@dataclass(frozen=True)
+class Param:
+    """Description and units of a preset parameter."""
+
+    description: str
+    units: str = ""
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    name: str
+    type: type
+    default: object
+    description: str
+    units: str
+
+
+COMMON_PARAMETERS: dict[str, ParamSpec] = {
+    "t_end": ParamSpec("t_end", float, None, "simulated end time", "s"),
+    "dt": ParamSpec("dt", float, None, "fixed time step (default: CFL-adaptive)", "s"),
+    "cfl": ParamSpec("cfl", float, 0.25, "CFL number C in dt = C h/|u|max", "1"),
+    "alpha": ParamSpec("alpha", float, 0.01, "density-invariance relaxation of the PPE", "1"),
+    "ppe_rtol": ParamSpec("ppe_rtol", float, 1e-6, "relative tolerance of the pressure solve", "1"),
+    "history_interval": ParamSpec(
+        "history_interval", float, None, "time between history rows (default: every step)", "s"
+    ),
+    "snapshot_interval": ParamSpec("snapshot_interval", float, None, "time between snapshots", "s"),
+    "checkpoint_interval": ParamSpec(
+        "checkpoint_interval", float, None, "time between checkpoints", "s"
+    ),
+}
+
+_NUMERICS_KEYS = ("dt", "cfl", "alpha", "ppe_rtol")
+_OUTPUT_KEYS = ("history_interval", "snapshot_interval", "checkpoint_interval")
+
+
+def wall_layers(h_factor: float = 1.3) -> int:
+    """Wall layers covering the kernel support 2h."""
+    return int(math.ceil(2.0 * h_factor - 1e-9))
+
+
+def tank_walls(lo: list[float], hi: list[float], thickness: float) -> list[Wall]:
+    """Floor and side walls (open top) around the interior box [lo, hi]; the last axis is up.
+
+    In 3D the tank is closed in y too."""
+    dim = len(lo)
+    t = thickness
+    walls = [Wall(name="floor", shape=Box(lo=[a - t for a in lo[:-1]] + [lo[-1] - t],
+                                         hi=[b + t for b in hi[:-1]] + [lo[-1]]))]
+    for axis in range(dim - 1):
+        for side, name in ((0, "left"), (1, "right")) if axis == 0 else ((0, "front"), (1, "back")):
+            wlo = [a - t for a in lo[:-1]] + [lo[-1]]
+            whi = [b + t for b in hi[:-1]] + [hi[-1]]
+            if side == 0:
+                whi[axis] = lo[axis]
+            else:
+                wlo[axis] = hi[axis]
+            walls.append(Wall(name=name, shape=Box(lo=wlo, hi=whi)))
+    return walls
+
+
+def _water_effects(nu: float = 1.0e-6, g: float = 9.81) -> list[dict]:
+    return [{"kind": "gravity", "g": g}, {"kind": "viscosity", "nu": nu}]
+
+
+# --- presets -------------------------------------------------------------------
+
+
+def hydrostatic_tank(
+    dx: Annotated[float, Param("particle spacing", "m")] = 0.02,
+    width: Annotated[float, Param("tank width", "m")] = 0.4,
+    depth: Annotated[float, Param("still water depth H", "m")] = 0.6,
+    dim: Annotated[int, Param("2 (x-z section) or 3")] = 2,
+) -> Scene:
+    """Still water in a tank: pressure should be rho0 g (H - z), particles at rest."""
+    t = wall_layers() * dx
+    span = [0.0, width] if dim == 3 else []
+    lo = [0.0] + span[:1] + [0.0]
+    hi = [width] + span[1:] + [depth]
+    top = 1.5 * depth
+    probes = [
+        Probe(name=f"z={z:.3f}", x=[0.5 * width] + ([0.5 * width] if dim == 3 else []) + [z])
+        for z in (0.1 * depth, 0.3 * depth, 0.5 * depth, 0.7 * depth)
+    ]
+    return Scene(
+        name="hydrostatic_tank",
+        dim=dim,
+        domain=Domain(lo=[a - t for a in lo], hi=[b + t for b in hi[:-1]] + [top]),
+        t_end=2.0,
+        blocks=[FluidBlock(name="water", shape=Box(lo=lo, hi=hi))],
+        walls=tank_walls(lo, hi[:-1] + [top], t),
+        effects=_water_effects(),
+        numerics=Numerics(dx=dx),
+        gauges=[Gauge(name="centre", x=[0.5 * width] + ([0.5 * width] if dim == 3 else []))],
+        probes=probes,
+    )
+
+
+def dam_break(
+    dx: Annotated[float, Param("particle spacing", "m")] = 0.146 / 20,
+    column_width: Annotated[float, Param("water column width L (height is 2L)", "m")] = 0.146,
+    tank_length: Annotated[float, Param("tank length in units of L", "1")] = 4.0,
+    dim: Annotated[int, Param("2 (x-z section) or 3")] = 2,
+    span: Annotated[float, Param("tank width across the flow in 3D", "m")] = 0.146 / 2,
+    shifting: Annotated[bool, Param("particle shifting against clustering")] = True,
+) -> Scene:
+    """Koshizuka & Oka (1996): a column L wide and 2L high collapses along a tank 4L long."""
+    L = column_width
+    t = wall_layers() * dx
+    y = [0.0, span] if dim == 3 else []
+    lo = [0.0] + y[:1] + [0.0]
+    column_hi = [L] + y[1:] + [2.0 * L]
+    tank_hi = [tank_length * L] + y[1:] + [4.0 * L]
+    effects = _water_effects()
+    if shifting:
+        effects.append({"kind": "shifting"})
+    side = [0.5 * span] if dim == 3 else []
+    return Scene(
+        name="dam_break",
+        dim=dim,
+        domain=Domain(lo=[a - t for a in lo], hi=[b + t for b in tank_hi[:-1]] + [tank_hi[-1]]),
+        t_end=3.1 / math.sqrt(2.0 * 9.81 / L),
+        blocks=[FluidBlock(name="column", shape=Box(lo=lo, hi=column_hi))],
+        walls=tank_walls(lo, tank_hi, t),
+        effects=effects,
+        numerics=Numerics(dx=dx),
+        gauges=[Gauge(name=f"x={k}L", x=[k * L] + side) for k in (0.5, 2, 3)],
+        probes=[Probe(name="right_wall_base", x=[tank_length * L - dx] + side + [0.1 * L])],
+    )
+
+
+def taylor_green(
+    dx: Annotated[float, Param("particle spacing", "m")] = 1.0 / 32,
+    reynolds: Annotated[float, Param("Reynolds number U L/nu", "1")] = 100.0,
+    velocity: Annotated[float, Param("velocity scale U", "m/s")] = 1.0,
+    length: Annotated[float, Param("periodic box side L", "m")] = 1.0,
+) -> Scene:
+    """Periodic Taylor-Green vortex; kinetic energy decays as exp(-16 pi^2 nu t / L^2)."""
+    nu = velocity * length / reynolds
+    return Scene(
+        name="taylor_green",
+        dim=2,
+        domain=Domain(lo=[0.0, 0.0], hi=[length, length], periodic=[True, True]),
+        t_end=0.5 * length / velocity,
+        blocks=[FluidBlock(name="water", shape=Box(lo=[0.0, 0.0], hi=[length, length]))],
+        effects=[{"kind": "viscosity", "nu": nu}, {"kind": "shifting"}],
+        numerics=Numerics(dx=dx),
+        initial_flow={"kind": "taylor_green", "U": velocity, "L": length},
+    )
+
+
+def poiseuille(
+    dx: Annotated[float, Param("particle spacing", "m")] = 1.0e-3 / 20,
+    gap: Annotated[float, Param("distance L between the plates", "m")] = 1.0e-3,
+    nu: Annotated[float, Param("kinematic viscosity", "m^2/s")] = 1.0e-6,
+    force: Annotated[float, Param("driving body acceleration F along x", "m/s^2")] = 1.0e-4,
+) -> Scene:
+    """Plane Poiseuille flow started from rest (Morris et al. 1997): u_max = F L^2/(8 nu)."""
+    t = wall_layers() * dx
+    width = 10 * dx
+    return Scene(
+        name="poiseuille",
+        dim=2,
+        domain=Domain(lo=[0.0, -t], hi=[width, gap + t], periodic=[True, False]),
+        t_end=0.5 * gap**2 / nu,
+        blocks=[FluidBlock(name="water", shape=Box(lo=[0.0, 0.0], hi=[width, gap]))],
+        walls=[
+            Wall(name="lower_plate", shape=Box(lo=[0.0, -t], hi=[width, 0.0])),
+            Wall(name="upper_plate", shape=Box(lo=[0.0, gap], hi=[width, gap + t])),
+        ],
+        effects=[{"kind": "viscosity", "nu": nu}, {"kind": "body_force", "acceleration": [force, 0.0]}],
+        numerics=Numerics(dx=dx),
+        output=Output(),
+    )
+
+
+PRESETS: typing.Mapping[str, Callable[..., Scene]] = MappingProxyType(
+    {
+        "hydrostatic_tank": hydrostatic_tank,
+        "dam_break": dam_break,
+        "taylor_green": taylor_green,
+        "poiseuille": poiseuille,
+    }
+)
+
+
+# --- parameters ------------------------------------------------------------------
+
+
+def preset_parameters(name: str) -> list[ParamSpec]:
+    """The preset's own parameters (dx first), then the common ones."""
+    builder = _builder(name)
+    hints = typing.get_type_hints(builder, include_extras=True)
+    specs = []
+    for pname, param in inspect.signature(builder).parameters.items():
+        hint = hints[pname]
+        base = typing.get_args(hint)[0] if typing.get_origin(hint) is Annotated else hint
+        meta = next((m for m in getattr(hint, "__metadata__", ()) if isinstance(m, Param)), Param(""))
+        specs.append(ParamSpec(pname, base, param.default, meta.description, meta.units))
+    return specs + list(COMMON_PARAMETERS.values())
+
+
+def _builder(name: str) -> Callable[..., Scene]:
+    if name not in PRESETS:
+        raise SceneError(f"preset: unknown preset {name!r}; choose from {', '.join(PRESETS)}")
+    return PRESETS[name]
+
+
+def _coerce(name: str, kind: type, value: object) -> object:
+    if not isinstance(value, str):
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            return float(value)
+        return value
+    text = value.strip()
+    if text.lower() in ("none", "null", ""):
+        return None
+    try:
+        if kind is bool:
+            if text.lower() in ("1", "true", "yes", "on"):
+                return True
+            if text.lower() in ("0", "false", "no", "off"):
+                return False
+            raise ValueError(text)
+        if kind is int:
+            return int(text)
+        if kind is float:
+            return float(text)
+    except ValueError:
+        raise SceneError(f"parameters.{name}: {value!r} is not a valid {kind.__name__}") from None
+    return text
+
+
+def build_preset(name: str, **params: object) -> Scene:
+    """Build a preset's scene from keyword parameters (strings are converted)."""
+    builder = _builder(name)
+    specs = {s.name: s for s in preset_parameters(name)}
+    unknown = [k for k in params if k not in specs]
+    if unknown:
+        raise SceneError(
+            f"parameters.{unknown[0]}: unknown parameter for preset {name!r}; it accepts "
+            f"{', '.join(specs)}"
+        )
+    values = {k: _coerce(k, specs[k].type, v) for k, v in params.items()}
+    for key, value in values.items():
+        if isinstance(value, float) and not math.isfinite(value):
+            raise SceneError(f"parameters.{key}: must be a finite number, not {value}")
+    if "dx" in values and values["dx"] is not None and not values["dx"] > 0:
+        raise SceneError(f"parameters.dx: particle spacing must be > 0 m, not {values['dx']}")
+    own = {k: v for k, v in values.items() if k not in COMMON_PARAMETERS}
+    try:
+        scene = builder(**own)
+    except SceneError:
+        raise
+    except Exception as exc:
+        from .scene import format_validation_error
+
+        raise SceneError(f"preset {name}: {format_validation_error(exc)}") from None
+    data = scene.model_dump()
+    for key in _NUMERICS_KEYS:
+        if key in values:
+            data["numerics"][key] = values[key]
+    for key in _OUTPUT_KEYS:
+        if key in values:
+            data["output"][key] = values[key]
+    if "t_end" in values:
+        data["t_end"] = values["t_end"]
+    return load_scene(data)

@@ -1,0 +1,214 @@
+"""Pressure Poisson equation of stabilized ISPH (Asai et al. 2012; eq. 3 of the seed study):
+
+    lap(p_i) = (rho0/dt) div(u*_i) + alpha (rho0 - rho_i)/dt**2
+
+The last term is written over dt**2 so that it has the units of the first
+(Pa/m^2); alpha = 1 is the density-invariant source of Shao & Lo (2003),
+alpha = 0 plain divergence-free ISPH.
+
+Unknowns are the pressures of the particles that move with the fluid step
+(fluid, and body particles that take part in it). Fixed wall particles are not
+unknowns: each pair (i, w) sees the wall's pressure extrapolated from i,
+p_w = p_i + rho0 g.(x_w - x_i) (the hydrostatic extrapolation of Adami, Hu &
+Adams 2012, J. Comput. Phys. 231, eq. 27, taken pairwise so that the matrix stays
+symmetric), and the wall's velocity u_w + dt g in div(u*), so that a fluid at
+rest on a wall feels exactly its weight and any velocity into a wall raises the
+pressure that stops it. The wall pairs' Laplacian terms are then known and go to
+the right-hand side.
+
+The Laplacian is the Morris/Shao-Lo pair form with symmetric coefficients, so
+-L is symmetric positive semi-definite. Free-surface particles get Dirichlet rows
+p = 0 (identity rows, zero columns); a connected set of unknowns with no Dirichlet
+neighbour (a closed periodic box) gets one particle pinned to p = 0 so that the
+matrix is non-singular. The system is solved by CG preconditioned with algebraic
+multigrid (pyamg); the hierarchy is reused across steps while it stays effective.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pyamg
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+from scipy.sparse.linalg import cg
+
+from .operators import PairKernel
+
+
+@dataclass(frozen=True)
+class PPESystem:
+    """The SPD system A p = b over the unknown particles `index` (global ids)."""
+
+    matrix: sp.csr_matrix
+    rhs: np.ndarray
+    index: np.ndarray  # global particle id of each row
+    dirichlet: np.ndarray  # bool per row, p = 0 there
+    pinned: int  # rows pinned to remove a null space
+
+
+@dataclass(frozen=True)
+class SolveReport:
+    iterations: int
+    residual: float  # ||b - A p|| / ||b||
+    converged: bool
+    rebuilt_hierarchy: bool
+
+
+def assemble_ppe(
+    pk: PairKernel,
+    coefficients: np.ndarray,
+    div_u_star: np.ndarray,
+    density_ratio: np.ndarray,
+    unknown: np.ndarray,
+    free_surface: np.ndarray,
+    boundary_laplacian: np.ndarray,
+    rho0: float,
+    dt: float,
+    alpha: float,
+    air_weight: np.ndarray | None = None,
+) -> PPESystem:
+    """Assemble -L p = -[(rho0/dt) div u* + alpha rho0 (1 - rho/rho0)/dt^2 - B] over the
+    unknowns, where B_i = sum_w c_iw (p_w - p_i) is the known wall part (see module doc)."""
+    index = np.flatnonzero(unknown)
+    m = index.size
+    local = np.full(pk.n, -1)
+    local[index] = np.arange(m)
+    both = unknown[pk.i] & unknown[pk.j]
+    li, lj, c = local[pk.i[both]], local[pk.j[both]], coefficients[both]
+
+    dirichlet = free_surface[index].copy()
+    free_pair = ~(dirichlet[li] | dirichlet[lj])
+    diag = np.bincount(li, c, minlength=m) + np.bincount(lj, c, minlength=m)
+    air = np.zeros(m) if air_weight is None else air_weight[index]
+    diag = diag + air
+
+    # Every connected set of unknowns needs a Dirichlet neighbour, else pin one of it.
+    graph = sp.coo_matrix((np.ones(free_pair.sum()), (li[free_pair], lj[free_pair])), shape=(m, m))
+    n_comp, label = connected_components(graph.tocsr(), directed=False)
+    cross = ~free_pair & (dirichlet[li] ^ dirichlet[lj])
+    toucher = np.concatenate([li[cross & ~dirichlet[li]], lj[cross & ~dirichlet[lj]]])
+    anchored = np.zeros(n_comp, dtype=bool)
+    anchored[label[toucher]] = True
+    anchored[label[dirichlet]] = True  # a Dirichlet row's own component needs no pin
+    anchored[label[air > 0.0]] = True  # so does one that touches air (p = 0 there)
+    floating = np.flatnonzero(~anchored)
+    pinned = 0
+    if floating.size:
+        first = np.full(n_comp, -1)
+        rows = np.arange(m)[::-1]
+        first[label[rows]] = rows
+        dirichlet[first[floating]] = True
+        pinned = int(floating.size)
+        free_pair = ~(dirichlet[li] | dirichlet[lj])
+
+    source = (rho0 / dt) * div_u_star[index] + alpha * rho0 * (1.0 - density_ratio[index]) / dt**2
+    b = -(source - boundary_laplacian[index])
+    if floating.size:
+        # A component with no Dirichlet neighbour is a pure Neumann problem: its
+        # right-hand side must have zero sum to be solvable, so remove its mean
+        # (the pinned row then only fixes the free constant).
+        in_floating = np.zeros(n_comp, dtype=bool)
+        in_floating[floating] = True
+        sums = np.bincount(label, b, minlength=n_comp)
+        counts = np.bincount(label, minlength=n_comp)
+        b = np.where(in_floating[label], b - (sums / np.maximum(counts, 1))[label], b)
+    b = np.where(dirichlet, 0.0, b)
+
+    positive = diag[~dirichlet]
+    scale = float(positive.mean()) if positive.size and positive.mean() > 0 else 1.0
+    diag = np.where(dirichlet | (diag <= 0.0), scale, diag)
+    ci, cj, cv = li[free_pair], lj[free_pair], -c[free_pair]
+    rows = np.concatenate([ci, cj, np.arange(m)])
+    cols = np.concatenate([cj, ci, np.arange(m)])
+    vals = np.concatenate([cv, cv, diag])
+    matrix = sp.csr_matrix((vals, (rows, cols)), shape=(m, m))
+    return PPESystem(matrix=matrix, rhs=b, index=index, dirichlet=dirichlet, pinned=pinned)
+
+
+class PressureSolver:
+    """AMG-preconditioned CG, keeping its multigrid hierarchy across steps.
+
+    The hierarchy is rebuilt when the system size changes, after
+    `rebuild_interval` solves, or when CG with the old one needs more than
+    `rebuild_growth` times the iterations it needed right after the last rebuild
+    (or misses the tolerance).
+    """
+
+    def __init__(
+        self,
+        method: str = "smoothed_aggregation",
+        rtol: float = 1e-6,
+        maxiter: int = 500,
+        rebuild_interval: int = 20,
+        rebuild_growth: float = 1.5,
+    ) -> None:
+        if method not in ("smoothed_aggregation", "ruge_stuben"):
+            raise ValueError(f"numerics.amg: unknown method {method!r}")
+        self.method = method
+        self.rtol = rtol
+        self.maxiter = maxiter
+        self.rebuild_interval = rebuild_interval
+        self.rebuild_growth = rebuild_growth
+        self._preconditioner = None
+        self._size = -1
+        self._age = 0
+        self._fresh_iterations = 0
+
+    def _build(self, matrix: sp.csr_matrix) -> None:
+        if self.method == "smoothed_aggregation":
+            ml = pyamg.smoothed_aggregation_solver(matrix, symmetry="symmetric", max_coarse=200)
+        else:
+            ml = pyamg.ruge_stuben_solver(matrix, max_coarse=200)
+        self._preconditioner = ml.aspreconditioner(cycle="V")
+        self._size = matrix.shape[0]
+        self._age = 0
+
+    def _cg(self, system: PPESystem, x0: np.ndarray) -> tuple[np.ndarray, int]:
+        count = [0]
+
+        def tick(_):
+            count[0] += 1
+
+        p, _info = cg(
+            system.matrix,
+            system.rhs,
+            x0=x0,
+            rtol=self.rtol,
+            atol=0.0,
+            maxiter=self.maxiter,
+            M=self._preconditioner,
+            callback=tick,
+        )
+        return p, count[0]
+
+    def solve(self, system: PPESystem, x0: np.ndarray | None = None) -> tuple[np.ndarray, SolveReport]:
+        """Pressures of the system's rows; x0 (same rows) warm-starts CG."""
+        b = system.rhs
+        b_norm = float(np.linalg.norm(b))
+        if b_norm == 0.0:
+            return np.zeros_like(b), SolveReport(0, 0.0, True, False)
+        x0 = np.zeros_like(b) if x0 is None else np.where(system.dirichlet, 0.0, x0)
+        rebuilt = False
+        if (
+            self._preconditioner is None
+            or self._size != system.matrix.shape[0]
+            or self._age >= self.rebuild_interval
+        ):
+            self._build(system.matrix)
+            rebuilt = True
+        p, iterations = self._cg(system, x0)
+        residual = float(np.linalg.norm(b - system.matrix @ p)) / b_norm
+        limit = self.rebuild_growth * max(self._fresh_iterations, 1) + 5
+        if not rebuilt and (residual > self.rtol or iterations > limit):
+            self._build(system.matrix)
+            rebuilt = True
+            p, more = self._cg(system, p)
+            iterations += more
+            residual = float(np.linalg.norm(b - system.matrix @ p)) / b_norm
+        if rebuilt:
+            self._fresh_iterations = iterations
+        self._age += 1
+        converged = bool(np.isfinite(residual) and residual <= self.rtol * 1.0001)
+        return p, SolveReport(iterations, residual, converged, rebuilt)

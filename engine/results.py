@@ -1,0 +1,139 @@
+"""The results store `results.zarr` (Zarr v3; layout in DESIGN.md section 4).
+
+Histories are appended in buffered blocks while the run goes, so a reader sees
+a consistent prefix at any time: `time` is always flushed last, and readers cut
+every history to the length of `time`.
+"""
+
+from __future__ import annotations
+
+import json
+import time as _time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import zarr
+
+from . import __version__
+
+COMPONENT_LABELS = ["x", "y", "z"]
+
+
+@dataclass(frozen=True)
+class Series:
+    """One history array: its path in the store, per-row shape, dimension names, units."""
+
+    path: str
+    row_shape: tuple[int, ...]
+    dims: tuple[str, ...]  # without the leading "time"
+    units: str
+
+
+class ResultsWriter:
+    """Creates the store, buffers history rows and appends them in blocks."""
+
+    def __init__(
+        self,
+        path: str | Path,
+        scene_json: str,
+        dimension: int,
+        series: list[Series],
+        coordinates: dict[str, tuple[np.ndarray, dict]],
+        flush_rows: int = 200,
+        flush_seconds: float = 5.0,
+    ) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.root = zarr.open_group(store=str(self.path), mode="w", zarr_format=3)
+        self.root.attrs.update(
+            {
+                "scene": scene_json,
+                "engine_version": __version__,
+                "dimension": dimension,
+                "status": "running",
+            }
+        )
+        comp = self.root.create_array(
+            "component", shape=(3,), dtype="int64", dimension_names=["component"]
+        )
+        comp[:] = np.arange(3)
+        comp.attrs.update({"units": "1", "labels": COMPONENT_LABELS})
+        for name, (values, attrs) in coordinates.items():
+            arr = self.root.create_array(
+                name, shape=values.shape, dtype=values.dtype, dimension_names=[name.split("/")[-1]]
+            )
+            if values.size:
+                arr[:] = values
+            arr.attrs.update(attrs)
+        self.series = [Series("time", (), (), "s")] + list(series)
+        self.arrays = {}
+        for s in self.series:
+            chunks = (1024,) + s.row_shape
+            arr = self.root.create_array(
+                s.path,
+                shape=(0,) + s.row_shape,
+                chunks=tuple(max(c, 1) for c in chunks),
+                dtype="float64",
+                dimension_names=("time",) + s.dims,
+                fill_value=np.nan,
+            )
+            arr.attrs["units"] = s.units
+            self.arrays[s.path] = arr
+        self.buffer: dict[str, list] = {s.path: [] for s in self.series}
+        self.flush_rows = flush_rows
+        self.flush_seconds = flush_seconds
+        self._last_flush = _time.monotonic()
+        self.rows_written = 0
+
+    def append(self, row: dict[str, object]) -> None:
+        """Add one row (a value for every series path, `time` included)."""
+        for s in self.series:
+            self.buffer[s.path].append(np.asarray(row[s.path], dtype=float).reshape(s.row_shape))
+        if (
+            len(self.buffer["time"]) >= self.flush_rows
+            or _time.monotonic() - self._last_flush > self.flush_seconds
+        ):
+            self.flush()
+
+    def flush(self) -> None:
+        count = len(self.buffer["time"])
+        if count == 0:
+            return
+        # `time` goes last so that readers never see a time row without its data.
+        for s in self.series[1:] + self.series[:1]:
+            block = np.stack(self.buffer[s.path]).reshape((count,) + s.row_shape)
+            self.arrays[s.path].append(block, axis=0)
+            self.buffer[s.path] = []
+        self.rows_written += count
+        self._last_flush = _time.monotonic()
+
+    def set_attrs(self, **attrs) -> None:
+        self.root.attrs.update(attrs)
+
+    def close(self, status: str, error: str | None = None, **attrs) -> None:
+        self.flush()
+        final = {"status": status, **attrs}
+        if error is not None:
+            final["error"] = error
+        self.root.attrs.update(final)
+
+
+def open_store(path: str | Path):
+    """Open a results store read-only (a zarr Group)."""
+    store = Path(path)
+    if store.name != "results.zarr" and (store / "results.zarr").exists():
+        store = store / "results.zarr"
+    if not (store / "zarr.json").exists():
+        raise FileNotFoundError(f"no results store at {store}")
+    return zarr.open_group(store=str(store), mode="r")
+
+
+def read_series(root, path: str) -> np.ndarray:
+    """A history array cut to the rows whose time has been written."""
+    n = root["time"].shape[0]
+    return np.asarray(root[path][:n])
+
+
+def stored_scene(root) -> dict:
+    return json.loads(root.attrs["scene"])

@@ -1,0 +1,228 @@
+"""The one time loop: run(scene, out=DIR, progress=...) -> RunSummary."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from .diagnostics import DIAGNOSTIC_UNITS, Recorder
+from .effects import build_effects
+from .errors import SimulationError
+from .geometry import FLUID, WALL, build_particles, lattice
+from .kernels import Kernel
+from .results import ResultsWriter, Series
+from .scene import Scene, SceneError, load_scene
+from .state import ParticleState, initial_state
+from .step import Stepper
+
+
+@dataclass
+class RunSummary:
+    status: str  # "complete" or "failed"
+    error: str | None
+    steps: int
+    t: float
+    wall_seconds: float
+    stage_seconds: dict[str, float]
+    n_particles: int
+    n_fluid: int
+    n_wall: int
+    out: Path | None
+    history: dict[str, np.ndarray] = field(default_factory=dict)
+    state: ParticleState | None = None
+
+    @property
+    def particle_steps_per_second(self) -> float:
+        return self.n_particles * self.steps / self.wall_seconds if self.wall_seconds > 0 else 0.0
+
+    def as_dict(self) -> dict:
+        return {
+            "status": self.status,
+            "error": self.error,
+            "steps": self.steps,
+            "t": self.t,
+            "wall_seconds": round(self.wall_seconds, 3),
+            "stage_seconds": {k: round(v, 3) for k, v in self.stage_seconds.items()},
+            "n_particles": self.n_particles,
+            "n_fluid": self.n_fluid,
+            "n_wall": self.n_wall,
+            "particle_steps_per_second": round(self.particle_steps_per_second, 1),
+            "out": str(self.out) if self.out else None,
+        }
+
+
+class _MemoryWriter:
+    """Collects history rows in memory when a run has no output directory."""
+
+    def __init__(self, series: list[Series]) -> None:
+        self.rows: dict[str, list] = {"time": []} | {s.path: [] for s in series}
+
+    def append(self, row: dict) -> None:
+        for path in self.rows:
+            self.rows[path].append(np.asarray(row[path], dtype=float))
+
+    def set_attrs(self, **attrs) -> None:
+        pass
+
+    def close(self, status: str, error: str | None = None, **attrs) -> None:
+        pass
+
+    def history(self) -> dict[str, np.ndarray]:
+        return {k: np.array(v) for k, v in self.rows.items()}
+
+
+def lattice_kernel_sum(scene: Scene) -> float:
+    """Kernel sum sigma of a particle with full support on the initial lattice: the
+    reference against which density ratios and free-surface flags are measured."""
+    num = scene.numerics
+    kernel = Kernel(num.kernel, scene.dim, num.h_factor * num.dx)
+    reach = int(np.ceil(kernel.support / num.dx)) + 1
+    lo = -np.full(scene.dim, (reach + 0.5) * num.dx)
+    pts = lattice(lo, -lo, num.dx)
+    r = np.linalg.norm(pts, axis=1)
+    return float(num.dx**scene.dim * kernel.w(r).sum())
+
+
+def _history_series(scene: Scene) -> list[Series]:
+    series = [Series(f"diagnostics/{k}", (), (), u) for k, u in DIAGNOSTIC_UNITS.items()]
+    series.append(Series("gauges/level", (len(scene.gauges),), ("gauge",), "m"))
+    series.append(Series("probes/pressure", (len(scene.probes),), ("probe",), "Pa"))
+    return series
+
+
+def _coordinates(scene: Scene) -> dict:
+    return {
+        "gauges/gauge": (
+            np.arange(len(scene.gauges)),
+            {
+                "units": "1",
+                "names": [g.name for g in scene.gauges],
+                "positions": [g.x for g in scene.gauges],
+            },
+        ),
+        "probes/probe": (
+            np.arange(len(scene.probes)),
+            {
+                "units": "1",
+                "names": [p.name for p in scene.probes],
+                "positions": [p.x for p in scene.probes],
+            },
+        ),
+    }
+
+
+def _refuse_unavailable(scene: Scene) -> None:
+    for name in ("snapshot_interval", "checkpoint_interval"):
+        if getattr(scene.output, name) is not None:
+            raise SceneError(
+                f"output.{name}: particle snapshots and checkpoints are not available in this "
+                "engine version; leave it unset"
+            )
+
+
+ProgressCallback = Callable[[dict], None]
+
+
+def run(
+    scene: Scene | dict,
+    out: str | Path | None = None,
+    progress: ProgressCallback | None = None,
+    max_steps: int | None = None,
+) -> RunSummary:
+    """Run a scene to its t_end (or `max_steps`).
+
+    With `out`, histories go to `out/results.zarr` as the run goes; without it they
+    are returned in `RunSummary.history`. Invalid scenes raise SceneError before any
+    work; a run that cannot go on ends with status "failed" and its error, keeping
+    every history row written so far.
+    """
+    scene = scene if isinstance(scene, Scene) else load_scene(scene)
+    _refuse_unavailable(scene)
+    particles = build_particles(scene)
+    state = initial_state(particles, scene.numerics.dx, scene.fluid.rho0)
+    state.sigma_ref = lattice_kernel_sum(scene)
+    stepper = Stepper(scene, build_effects(scene))
+    recorder = Recorder(scene, state)
+    series = _history_series(scene)
+    out_dir = Path(out) if out is not None else None
+    if out_dir is not None:
+        writer = ResultsWriter(
+            out_dir / "results.zarr",
+            scene.model_dump_json(),
+            scene.dim,
+            series,
+            _coordinates(scene),
+        )
+    else:
+        writer = _MemoryWriter(series)
+
+    interval = scene.output.history_interval
+    start = time.perf_counter()
+    status, error = "complete", None
+    last_dt = 0.0
+    last_report: dict = {}
+
+    def record() -> None:
+        row = {"time": state.t, "gauges/level": recorder.levels(state)}
+        row["probes/pressure"] = recorder.pressures(state)
+        diag = recorder.diagnostics(state, last_report, last_dt, time.perf_counter() - start)
+        row.update({f"diagnostics/{k}": v for k, v in diag.items()})
+        writer.append(row)
+
+    record()
+    next_record = interval if interval is not None else 0.0
+    try:
+        while state.t < scene.t_end * (1.0 - 1e-12):
+            if max_steps is not None and state.step >= max_steps:
+                break
+            dt = stepper.choose_dt(state, scene.t_end)
+            ctx = stepper.step(state, dt)
+            last_dt, last_report = dt, ctx.report
+            done = state.t >= scene.t_end * (1.0 - 1e-12)
+            if interval is None or state.t >= next_record - 1e-12 or done:
+                record()
+                if interval is not None:
+                    while next_record <= state.t + 1e-12:
+                        next_record += interval
+            if progress is not None:
+                progress(
+                    {
+                        "t": state.t,
+                        "t_end": scene.t_end,
+                        "step": state.step,
+                        "wall_seconds": time.perf_counter() - start,
+                    }
+                )
+    except SimulationError as exc:
+        status, error = "failed", str(exc)
+    except KeyboardInterrupt:
+        writer.close("failed", f"interrupted by the user at t = {state.t:.6g} s")
+        raise
+    wall = time.perf_counter() - start
+    stage_seconds = dict(stepper.stage_seconds)
+    writer.close(
+        status,
+        error,
+        stage_seconds=stage_seconds,
+        wall_seconds=wall,
+        steps=state.step,
+        n_particles=state.n,
+    )
+    return RunSummary(
+        status=status,
+        error=error,
+        steps=state.step,
+        t=state.t,
+        wall_seconds=wall,
+        stage_seconds=stage_seconds,
+        n_particles=state.n,
+        n_fluid=int((state.kind == FLUID).sum()),
+        n_wall=int((state.kind == WALL).sum()),
+        out=out_dir,
+        history=writer.history() if isinstance(writer, _MemoryWriter) else {},
+        state=state,
+    )

@@ -1,0 +1,327 @@
+"""Scene models: everything a run needs, validated before any work.
+
+Coordinates: x streamwise, y across (3D only), z up. A 2D scene is an x-z
+section, so its vectors have two entries (x, z); a 3D scene's have three.
+SI units throughout.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from .kernels import KERNEL_NAMES
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+# --- shapes ------------------------------------------------------------------
+
+
+class Box(_Model):
+    """Axis-aligned box [lo, hi] (m)."""
+
+    kind: Literal["box"] = "box"
+    lo: list[float]
+    hi: list[float]
+
+    @model_validator(mode="after")
+    def _ordered(self) -> "Box":
+        if len(self.lo) != len(self.hi):
+            raise ValueError("lo and hi must have the same length")
+        for axis, (a, b) in enumerate(zip(self.lo, self.hi)):
+            if not b > a:
+                raise ValueError(f"hi[{axis}] = {b} must exceed lo[{axis}] = {a}")
+        return self
+
+
+class Polygon(_Model):
+    """Simple polygon in the x-z plane (m); in 3D extruded over y in `span`."""
+
+    kind: Literal["polygon"] = "polygon"
+    vertices: list[list[float]] = Field(min_length=3)
+    span: tuple[float, float] | None = None
+
+    @field_validator("vertices")
+    @classmethod
+    def _pairs(cls, v: list[list[float]]) -> list[list[float]]:
+        if any(len(p) != 2 for p in v):
+            raise ValueError("every vertex is an (x, z) pair")
+        return v
+
+
+class Circle(_Model):
+    """Disc of `radius` about `centre` (x, z) (m); in 3D a cylinder along y over `span`."""
+
+    kind: Literal["circle"] = "circle"
+    centre: list[float] = Field(min_length=2, max_length=2)
+    radius: float = Field(gt=0)
+    span: tuple[float, float] | None = None
+
+
+Shape = Annotated[Union[Box, Polygon, Circle], Field(discriminator="kind")]
+
+
+# --- matter ------------------------------------------------------------------
+
+
+class FluidBlock(_Model):
+    """A region filled with water at rest or with a uniform velocity (m/s)."""
+
+    name: str = "water"
+    shape: Shape
+    velocity: list[float] | None = None
+
+
+class Wall(_Model):
+    """A fixed solid region; particles fill the layers facing open space."""
+
+    name: str = "wall"
+    shape: Shape
+
+
+class Fluid(_Model):
+    rho0: float = Field(1000.0, gt=0, description="reference density, kg/m^3")
+
+
+class TaylorGreenFlow(_Model):
+    """Initial field u = -U cos(2 pi x/L) sin(2 pi z/L), w = U sin(2 pi x/L) cos(2 pi z/L)."""
+
+    kind: Literal["taylor_green"] = "taylor_green"
+    U: float = Field(1.0, gt=0, description="m/s")
+    L: float = Field(1.0, gt=0, description="m")
+
+
+# --- effects -----------------------------------------------------------------
+
+
+class Gravity(_Model):
+    """Uniform gravity g (m/s^2) acting along -z."""
+
+    kind: Literal["gravity"] = "gravity"
+    g: float = Field(9.81, ge=0)
+
+
+class Viscosity(_Model):
+    """Laminar viscous diffusion nu lap(u), Morris et al. (1997)."""
+
+    kind: Literal["viscosity"] = "viscosity"
+    nu: float = Field(1.0e-6, gt=0, description="kinematic viscosity, m^2/s")
+
+
+class BodyForce(_Model):
+    """A uniform body acceleration on the fluid (m/s^2), e.g. a pressure gradient."""
+
+    kind: Literal["body_force"] = "body_force"
+    acceleration: list[float]
+
+
+class Shifting(_Model):
+    """Particle shifting (Skillen et al. 2013): dr = -coefficient h |u|max dt grad(sigma)."""
+
+    kind: Literal["shifting"] = "shifting"
+    coefficient: float = Field(2.0, ge=0, le=10)
+    max_fraction_of_dx: float = Field(0.1, gt=0, le=0.5)
+
+
+Effect = Annotated[Union[Gravity, Viscosity, BodyForce, Shifting], Field(discriminator="kind")]
+
+
+# --- numerics and output -----------------------------------------------------
+
+
+class Numerics(_Model):
+    dx: float = Field(gt=0, description="particle spacing, m")
+    h_factor: float = Field(1.3, ge=1.0, le=2.5, description="h/dx")
+    kernel: str = "wendland_c2"
+    dt: float | None = Field(None, gt=0, description="fixed time step, s (None: CFL-adaptive)")
+    cfl: float = Field(0.25, gt=0, le=1.0, description="C in dt = C h/|u|max")
+    dt_max: float | None = Field(None, gt=0, description="upper bound of the adaptive step, s")
+    alpha: float = Field(0.01, ge=0, le=1, description="density-invariance relaxation")
+    ppe_rtol: float = Field(1e-6, gt=0, lt=1)
+    ppe_maxiter: int = Field(500, ge=1)
+    amg: Literal["smoothed_aggregation", "ruge_stuben"] = "smoothed_aggregation"
+    amg_rebuild_interval: int = Field(20, ge=1, description="solves between hierarchy rebuilds")
+    free_surface_threshold: float = Field(
+        0.9, gt=0, lt=1, description="kernel sum below which a particle is on the free surface"
+    )
+    pressure_gradient: Literal["corrected", "difference", "symmetric"] = "corrected"
+    clamp_negative_pressure: bool = False
+
+    @field_validator("kernel")
+    @classmethod
+    def _known_kernel(cls, v: str) -> str:
+        if v not in KERNEL_NAMES:
+            raise ValueError(f"unknown kernel {v!r}; choose from {', '.join(KERNEL_NAMES)}")
+        return v
+
+
+class Output(_Model):
+    history_interval: float | None = Field(
+        None, gt=0, description="simulated seconds between history rows (None: every step)"
+    )
+    snapshot_interval: float | None = Field(None, gt=0, description="s; particle snapshots")
+    checkpoint_interval: float | None = Field(None, gt=0, description="s; restart files")
+
+
+class Gauge(_Model):
+    """Water-level gauge at horizontal position x (2D: [x]; 3D: [x, y]) (m)."""
+
+    name: str
+    x: list[float]
+
+
+class Probe(_Model):
+    """Pressure probe at a point (m)."""
+
+    name: str
+    x: list[float]
+
+
+class Domain(_Model):
+    lo: list[float]
+    hi: list[float]
+    periodic: list[bool] | None = None
+
+    @model_validator(mode="after")
+    def _ordered(self) -> "Domain":
+        if len(self.lo) != len(self.hi):
+            raise ValueError("lo and hi must have the same length")
+        for axis, (a, b) in enumerate(zip(self.lo, self.hi)):
+            if not b > a:
+                raise ValueError(f"hi[{axis}] = {b} must exceed lo[{axis}] = {a}")
+        if self.periodic is not None and len(self.periodic) != len(self.lo):
+            raise ValueError("periodic needs one flag per axis")
+        return self
+
+
+# --- the scene ---------------------------------------------------------------
+
+
+def shape_bounds(shape: Box | Polygon | Circle, dim: int) -> tuple[list[float], list[float]]:
+    """Axis-aligned bounds of a shape in the scene's coordinates."""
+    if isinstance(shape, Box):
+        return list(shape.lo), list(shape.hi)
+    if isinstance(shape, Polygon):
+        xs = [v[0] for v in shape.vertices]
+        zs = [v[1] for v in shape.vertices]
+        lo2, hi2 = [min(xs), min(zs)], [max(xs), max(zs)]
+    else:
+        cx, cz = shape.centre
+        lo2 = [cx - shape.radius, cz - shape.radius]
+        hi2 = [cx + shape.radius, cz + shape.radius]
+    if dim == 2:
+        return lo2, hi2
+    y0, y1 = shape.span if shape.span is not None else (-math.inf, math.inf)
+    return [lo2[0], y0, lo2[1]], [hi2[0], y1, hi2[1]]
+
+
+class Scene(_Model):
+    """A complete, validated simulation set-up."""
+
+    name: str = "scene"
+    dim: Literal[2, 3] = 2
+    domain: Domain
+    t_end: float = Field(gt=0, description="simulated end time, s")
+    fluid: Fluid = Fluid()
+    blocks: list[FluidBlock] = Field(default_factory=list)
+    walls: list[Wall] = Field(default_factory=list)
+    effects: list[Effect] = Field(default_factory=list)
+    numerics: Numerics
+    output: Output = Output()
+    gauges: list[Gauge] = Field(default_factory=list)
+    probes: list[Probe] = Field(default_factory=list)
+    initial_flow: TaylorGreenFlow | None = None
+
+    @property
+    def periodic(self) -> list[bool]:
+        return list(self.domain.periodic or [False] * self.dim)
+
+    @model_validator(mode="after")
+    def _consistent(self) -> "Scene":
+        d = self.dim
+        if len(self.domain.lo) != d:
+            raise ValueError(f"domain: needs {d} coordinates for a {d}D scene")
+        dx = self.numerics.dx
+        for axis, periodic in enumerate(self.periodic):
+            if periodic:
+                cells = (self.domain.hi[axis] - self.domain.lo[axis]) / dx
+                if abs(cells - round(cells)) > 1e-6:
+                    raise ValueError(
+                        f"numerics.dx: periodic axis {axis} has length "
+                        f"{self.domain.hi[axis] - self.domain.lo[axis]} m, not a whole number "
+                        f"of spacings dx = {dx} m"
+                    )
+        groups = [("blocks", self.blocks), ("walls", self.walls)]
+        for group, items in groups:
+            for k, item in enumerate(items):
+                self._check_shape(f"{group}[{k}] ({item.name})", item.shape)
+        if not self.blocks:
+            raise ValueError("blocks: a scene needs at least one fluid block")
+        for k, block in enumerate(self.blocks):
+            if block.velocity is not None and len(block.velocity) != d:
+                raise ValueError(f"blocks[{k}].velocity: needs {d} components")
+        for k, effect in enumerate(self.effects):
+            if isinstance(effect, BodyForce) and len(effect.acceleration) != d:
+                raise ValueError(f"effects[{k}].acceleration: needs {d} components")
+        kinds = [e.kind for e in self.effects]
+        for kind in set(kinds):
+            if kinds.count(kind) > 1:
+                raise ValueError(f"effects: {kind!r} is listed more than once")
+        for k, gauge in enumerate(self.gauges):
+            if len(gauge.x) != d - 1:
+                raise ValueError(f"gauges[{k}].x: needs {d - 1} horizontal coordinate(s)")
+        for k, probe in enumerate(self.probes):
+            if len(probe.x) != d:
+                raise ValueError(f"probes[{k}].x: needs {d} coordinates")
+            self._check_inside(f"probes[{k}] ({probe.name})", probe.x, probe.x)
+        return self
+
+    def _check_shape(self, where: str, shape: Box | Polygon | Circle) -> None:
+        d = self.dim
+        if isinstance(shape, Box) and len(shape.lo) != d:
+            raise ValueError(f"{where}: a box needs {d} coordinates in a {d}D scene")
+        if d == 3 and not isinstance(shape, Box) and shape.span is None:
+            raise ValueError(f"{where}: a {shape.kind} in 3D needs a y span")
+        lo, hi = shape_bounds(shape, d)
+        self._check_inside(where, lo, hi)
+
+    def _check_inside(self, where: str, lo: list[float], hi: list[float]) -> None:
+        tol = 1e-9 * max(1.0, max(abs(v) for v in self.domain.hi + self.domain.lo))
+        for axis in range(self.dim):
+            if lo[axis] < self.domain.lo[axis] - tol or hi[axis] > self.domain.hi[axis] + tol:
+                raise ValueError(
+                    f"{where}: extends outside the domain along axis {axis} "
+                    f"([{lo[axis]}, {hi[axis]}] not within "
+                    f"[{self.domain.lo[axis]}, {self.domain.hi[axis]}])"
+                )
+
+
+class SceneError(ValueError):
+    """A scene that cannot be run, with a message naming the field and the reason."""
+
+
+def format_validation_error(exc: Exception) -> str:
+    """One line per problem: 'field.path: reason'."""
+    errors = getattr(exc, "errors", None)
+    if errors is None:
+        return str(exc)
+    lines = []
+    for err in errors():
+        loc = ".".join(str(part) for part in err.get("loc", ()))
+        msg = err.get("msg", "")
+        msg = msg.removeprefix("Value error, ")
+        lines.append(f"{loc}: {msg}" if loc else msg)
+    return "; ".join(lines)
+
+
+def load_scene(data: dict) -> Scene:
+    """Validate a scene from plain data, raising SceneError with readable messages."""
+    try:
+        return Scene.model_validate(data)
+    except Exception as exc:  # pydantic.ValidationError
+        raise SceneError(format_validation_error(exc)) from None

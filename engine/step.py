@@ -1,0 +1,275 @@
+"""One projection step, assembled once from the fixed skeleton and the scene's effects.
+
+    neighbours -> density -> predict [+ predict effects] -> pressure -> correct
+    -> move [+ after_move effects] -> wall_guard -> checks
+
+1. u* = u + dt (nu lap u + b)                               (predict and its effects)
+2. lap p = (rho0/dt) div u* + alpha (rho0 - rho)/dt^2       (pressure, see pressure.py)
+3. u = u* - dt grad(p)/rho ;  x += dt u                     (correct, move)
+
+Each stage and each effect is timed under its own name in `stage_seconds`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Callable
+
+import numpy as np
+
+from .context import StepContext
+from .effects import EffectImpl
+from .errors import SimulationError
+from .geometry import contains, push_outside
+from .kernels import Kernel
+from .neighbours import Periodicity, find_pairs
+from .operators import (
+    divergence,
+    gradient_correction,
+    pair_gradient,
+    kernel_sum,
+    laplacian_coefficients,
+    pair_kernel,
+    pressure_pair_forces,
+    scatter_pair_forces,
+)
+from .pressure import PressureSolver, assemble_ppe
+from .scene import Scene
+from .state import ParticleState
+
+Stage = tuple[str, Callable[[StepContext], None]]
+
+
+class Stepper:
+    """Advances a ParticleState by one step; holds what persists between steps
+    (kernel, periodicity, the AMG hierarchy) and the per-stage timings."""
+
+    DT_COLLAPSE = 1e-3  # an adaptive step this far below the first one means blow-up
+
+    def __init__(self, scene: Scene, effects: list[EffectImpl]) -> None:
+        num = scene.numerics
+        self.scene = scene
+        self.dim = scene.dim
+        self.dx = num.dx
+        self.kernel = Kernel(num.kernel, scene.dim, num.h_factor * num.dx)
+        self.rho0 = scene.fluid.rho0
+        self.alpha = num.alpha
+        self.periodicity = Periodicity(
+            lo=np.asarray(scene.domain.lo, dtype=float),
+            hi=np.asarray(scene.domain.hi, dtype=float),
+            periodic=np.asarray(scene.periodic, dtype=bool),
+        )
+        self.solver = PressureSolver(
+            method=num.amg,
+            rtol=num.ppe_rtol,
+            maxiter=num.ppe_maxiter,
+            rebuild_interval=num.amg_rebuild_interval,
+        )
+        self.effects = effects
+        # The part of the body acceleration that walls mirror into their ghost
+        # pressure and predicted velocity (gravity): see pressure.py.
+        self.wall_acceleration = np.zeros(scene.dim)
+        for effect in effects:
+            self.wall_acceleration += getattr(effect, "wall_acceleration", np.zeros(scene.dim))
+        self.walls = [w.shape for w in scene.walls]
+        self.stage_seconds: dict[str, float] = {}
+        self._first_dt: float | None = None
+        self.stages: list[Stage] = (
+            [("neighbours", self._neighbours), ("density", self._density), ("predict", self._predict)]
+            + [(e.name, e) for e in effects if e.stage == "predict"]
+            + [("pressure", self._pressure), ("correct", self._correct), ("move", self._move)]
+            + [(e.name, e) for e in effects if e.stage == "after_move"]
+            + [("wall_guard", self._wall_guard), ("checks", self._checks)]
+        )
+        self._pressure_acceleration = {
+            "corrected": self._corrected_pressure_acceleration,
+            "difference": self._difference_pressure_acceleration,
+            "symmetric": self._symmetric_pressure_acceleration,
+        }[num.pressure_gradient]
+        self.clamp_negative = num.clamp_negative_pressure
+        self.surface_threshold = num.free_surface_threshold
+
+    # --- time step -------------------------------------------------------------
+
+    def choose_dt(self, state: ParticleState, t_end: float) -> float:
+        """Fixed dt, or min(CFL h/|u|max, effect limits, dt_max); never past t_end."""
+        num = self.scene.numerics
+        if num.dt is not None:
+            dt = num.dt
+        else:
+            moving = state.fluid
+            u_max = float(np.sqrt(np.max(np.sum(state.u[moving] ** 2, axis=1)))) if moving.any() else 0.0
+            limits = [num.cfl * self.kernel.h / u_max if u_max > 0 else math.inf]
+            limits += [e.dt_limit(state) for e in self.effects]
+            if num.dt_max is not None:
+                limits.append(num.dt_max)
+            dt = min(limits)
+            if not math.isfinite(dt):
+                dt = num.cfl * self.kernel.h / 1.0  # nothing moves and nothing drives: 1 m/s scale
+            if self._first_dt is None:
+                self._first_dt = dt
+            elif dt < self.DT_COLLAPSE * self._first_dt:
+                raise SimulationError(
+                    f"time step collapsed to {dt:.3g} s at step {state.step}, t = {state.t:.6g} s "
+                    f"(first step {self._first_dt:.3g} s; fastest fluid particle {u_max:.3g} m/s): "
+                    "the flow has become unstable; try a smaller dx, a lower cfl or a lower alpha"
+                )
+        remaining = t_end - state.t
+        if dt >= remaining * (1.0 - 1e-9):
+            dt = remaining
+        elif dt > 0.5 * remaining:
+            dt = 0.5 * remaining  # avoid a sliver of a last step
+        return dt
+
+    # --- the step ----------------------------------------------------------------
+
+    def step(self, state: ParticleState, dt: float) -> StepContext:
+        ctx = StepContext(state=state, dt=dt, moving=state.fluid.copy())
+        seconds = self.stage_seconds
+        for name, stage in self.stages:
+            start = time.perf_counter()
+            stage(ctx)
+            seconds[name] = seconds.get(name, 0.0) + time.perf_counter() - start
+        state.t += dt
+        state.step += 1
+        return ctx
+
+    def _neighbours(self, ctx: StepContext) -> None:
+        state = ctx.state
+        pairs = find_pairs(state.x, self.kernel.support, self.periodicity)
+        ctx.pk = pair_kernel(pairs, self.kernel)
+        ctx.lap_coefficients = laplacian_coefficients(ctx.pk, state.volume)
+
+    def _density(self, ctx: StepContext) -> None:
+        state = ctx.state
+        state.sigma = kernel_sum(ctx.pk, state.volume) / state.sigma_ref
+        state.free_surface = state.fluid & (state.sigma < self.surface_threshold)
+
+    def _predict(self, ctx: StepContext) -> None:
+        state = ctx.state
+        ctx.u_star = state.u.copy()
+        ctx.u_star[state.wall] += ctx.dt * self.wall_acceleration
+
+    def _pair_pressures(self, ctx: StepContext) -> tuple[np.ndarray, np.ndarray]:
+        """Pressures seen at both ends of every pair: a wall end takes the ghost value
+        p_w = p_other + rho0 g.(x_w - x_other) (pressure.py)."""
+        state, pk = ctx.state, ctx.pk
+        wall = state.wall
+        hydro = self.rho0 * (pk.pairs.r_vec @ self.wall_acceleration)  # rho0 g.(x_i - x_j)
+        p_i = np.where(wall[pk.i], state.p[pk.j] + hydro, state.p[pk.i])
+        p_j = np.where(wall[pk.j], state.p[pk.i] - hydro, state.p[pk.j])
+        return p_i, p_j
+
+    def _pressure(self, ctx: StepContext) -> None:
+        state = ctx.state
+        pk = ctx.pk
+        div_u_star = divergence(pk, ctx.u_star, state.volume)
+        wall = state.wall
+        unknown = ~wall
+        # Known wall part of the Laplacian, B_i = sum_w c_iw rho0 g.(x_w - x_i).
+        hydro = ctx.lap_coefficients * self.rho0 * (pk.pairs.r_vec @ self.wall_acceleration)
+        on_i = np.where(wall[pk.j] & unknown[pk.i], -hydro, 0.0)
+        on_j = np.where(wall[pk.i] & unknown[pk.j], hydro, 0.0)
+        boundary = np.bincount(pk.i, on_i, minlength=pk.n) + np.bincount(pk.j, on_j, minlength=pk.n)
+        system = assemble_ppe(
+            pk,
+            ctx.lap_coefficients,
+            div_u_star,
+            state.sigma,
+            unknown,
+            state.free_surface,
+            boundary,
+            self.rho0,
+            ctx.dt,
+            self.alpha,
+        )
+        p_rows, report = self.solver.solve(system, x0=state.p[system.index])
+        if self.clamp_negative:
+            p_rows = np.maximum(p_rows, 0.0)
+        state.p = np.zeros(state.n)
+        state.p[system.index] = p_rows
+        ctx.report.update(
+            ppe_iterations=report.iterations,
+            ppe_residual=report.residual,
+            ppe_converged=report.converged,
+            ppe_rebuilt=report.rebuilt_hierarchy,
+            ppe_pinned=system.pinned,
+        )
+
+    def _symmetric_pressure_acceleration(self, ctx: StepContext) -> np.ndarray:
+        state, pk = ctx.state, ctx.pk
+        p_i, p_j = self._pair_pressures(ctx)
+        pair_force = pressure_pair_forces(pk, p_i, p_j, state.volume)
+        return scatter_pair_forces(pk, pair_force) / state.mass[:, None]
+
+    def _difference_pressure_acceleration(self, ctx: StepContext) -> np.ndarray:
+        state = ctx.state
+        p_i, p_j = self._pair_pressures(ctx)
+        return -pair_gradient(ctx.pk, p_i, p_j, state.volume) / self.rho0
+
+    def _corrected_pressure_acceleration(self, ctx: StepContext) -> np.ndarray:
+        correction = gradient_correction(ctx.pk, ctx.state.volume)
+        raw = self._difference_pressure_acceleration(ctx)
+        return np.einsum("nab,nb->na", correction, raw)
+
+    def _correct(self, ctx: StepContext) -> None:
+        state = ctx.state
+        acc = self._pressure_acceleration(ctx)
+        moving = ctx.moving
+        state.u[moving] = ctx.u_star[moving] + ctx.dt * acc[moving]
+
+    def _move(self, ctx: StepContext) -> None:
+        state = ctx.state
+        ctx.position_before = state.x.copy()
+        moving = ctx.moving
+        state.x[moving] += ctx.dt * state.u[moving]
+
+    def _wall_guard(self, ctx: StepContext) -> None:
+        """Put back any fluid particle whose centre entered a wall and remove its
+        velocity into the wall; counted in diagnostics as `wall_corrections`."""
+        state = ctx.state
+        if self.periodicity.any:
+            self.periodicity.wrap(state.x)
+        moved = 0
+        fluid_idx = np.flatnonzero(ctx.moving)
+        gap = 1e-3 * self.dx
+        for shape in self.walls:
+            inside = fluid_idx[contains(shape, state.x[fluid_idx], self.dim)]
+            if inside.size == 0:
+                continue
+            new_x, normal = push_outside(shape, state.x[inside], self.dim, gap)
+            state.x[inside] = new_x
+            u_n = np.einsum("kd,kd->k", state.u[inside], normal)
+            into = u_n < 0
+            state.u[inside[into]] -= u_n[into, None] * normal[into]
+            moved += inside.size
+        ctx.report["wall_corrections"] = moved
+
+    def _checks(self, ctx: StepContext) -> None:
+        state = ctx.state
+        where = f"step {state.step + 1}, t = {state.t + ctx.dt:.6g} s"
+        if not ctx.report.get("ppe_converged", True):
+            raise SimulationError(
+                f"pressure solve did not converge at {where}: relative residual "
+                f"{ctx.report['ppe_residual']:.3g} after {ctx.report['ppe_iterations']} iterations "
+                f"(tolerance {self.solver.rtol:g}); try a smaller dt or cfl, a larger "
+                "ppe_maxiter, or a looser ppe_rtol"
+            )
+        bad = ~np.isfinite(state.x).all(axis=1) | ~np.isfinite(state.u).all(axis=1)
+        bad |= ~np.isfinite(state.p)
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            raise SimulationError(
+                f"non-finite value at {where}: particle {k} ({bad.sum()} in all); "
+                "try a smaller dt or cfl or a smaller dx"
+            )
+        lo, hi = self.periodicity.lo, self.periodicity.hi
+        outside = np.any((state.x < lo) | (state.x > hi), axis=1)
+        if outside.any():
+            k = int(np.flatnonzero(outside)[0])
+            raise SimulationError(
+                f"particle {k} left the domain at {where}, at position "
+                f"{np.round(state.x[k], 6).tolist()} m ({outside.sum()} outside); enlarge the "
+                "domain, or lower cfl if the flow is not meant to leave"
+            )
