@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .operators import PairKernel
+from .operators import PairKernel, gradient_correction
 from .state import ParticleState
 
 
@@ -20,3 +20,10 @@ class StepContext:
     u_star: np.ndarray | None = None
     position_before: np.ndarray | None = None
     report: dict = field(default_factory=dict)
+    _gradient_correction: np.ndarray | None = None
+
+    def gradient_correction(self) -> np.ndarray:
+        """Kernel gradient correction of this step's pairs, computed once when first needed."""
+        if self._gradient_correction is None:
+            self._gradient_correction = gradient_correction(self.pk, self.state.volume)
+        return self._gradient_correction

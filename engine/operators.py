@@ -120,6 +120,19 @@ def gradient_correction(pk: PairKernel, volume: np.ndarray, min_eigenvalue: floa
                 np.bincount(pk.i, volume[pk.j] * o, minlength=pk.n)
                 + np.bincount(pk.j, volume[pk.i] * o, minlength=pk.n)
             )
+    if d == 2:
+        a, b, c, e = moment[:, 0, 0], moment[:, 0, 1], moment[:, 1, 0], moment[:, 1, 1]
+        off = 0.5 * (b + c)
+        smallest = 0.5 * (a + e) - np.sqrt((0.5 * (a - e)) ** 2 + off**2)
+        det = a * e - b * c
+        good = (smallest > min_eigenvalue) & (np.abs(det) > 1e-12)
+        correction = np.zeros_like(moment)
+        inv_det = np.where(good, 1.0 / np.where(good, det, 1.0), 0.0)
+        correction[:, 0, 0] = np.where(good, e * inv_det, 1.0)
+        correction[:, 1, 1] = np.where(good, a * inv_det, 1.0)
+        correction[:, 0, 1] = -b * inv_det
+        correction[:, 1, 0] = -c * inv_det
+        return correction
     sym = 0.5 * (moment + np.swapaxes(moment, 1, 2))
     good = np.linalg.eigvalsh(sym)[:, 0] > min_eigenvalue
     correction = np.broadcast_to(np.eye(d), (pk.n, d, d)).copy()

@@ -144,7 +144,7 @@ class Numerics(_Model):
     alpha: float = Field(0.01, ge=0, le=1, description="density-invariance relaxation")
     ppe_rtol: float = Field(1e-6, gt=0, lt=1)
     ppe_maxiter: int = Field(500, ge=1)
-    amg: Literal["smoothed_aggregation", "ruge_stuben"] = "smoothed_aggregation"
+    amg: Literal["smoothed_aggregation", "ruge_stuben"] = "ruge_stuben"
     amg_rebuild_interval: int = Field(20, ge=1, description="solves between hierarchy rebuilds")
     free_surface_threshold: float = Field(
         0.9, gt=0, lt=1, description="kernel sum below which a particle is on the free surface"

@@ -26,7 +26,6 @@ from .kernels import Kernel
 from .neighbours import Periodicity, find_pairs
 from .operators import (
     divergence,
-    gradient_correction,
     pair_gradient,
     kernel_sum,
     laplacian_coefficients,
@@ -209,7 +208,7 @@ class Stepper:
         return -pair_gradient(ctx.pk, p_i, p_j, state.volume) / self.rho0
 
     def _corrected_pressure_acceleration(self, ctx: StepContext) -> np.ndarray:
-        correction = gradient_correction(ctx.pk, ctx.state.volume)
+        correction = ctx.gradient_correction()
         raw = self._difference_pressure_acceleration(ctx)
         return np.einsum("nab,nb->na", correction, raw)
 

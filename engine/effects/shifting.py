@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from ..operators import gradient, gradient_correction, kernel_sum_gradient
+from ..operators import gradient, kernel_sum_gradient
 from ..scene import Shifting
 
 
@@ -45,7 +45,7 @@ class ShiftingEffect:
         too_long = length > cap
         shift[too_long] *= (cap / length[too_long])[:, None]
         moved = np.flatnonzero(np.any(shift != 0.0, axis=1))
-        correction = gradient_correction(ctx.pk, state.volume)[moved]
+        correction = ctx.gradient_correction()[moved]
         for axis in range(self.dim):
             grad_u = gradient(ctx.pk, state.u[:, axis], state.volume)[moved]
             grad_u = np.einsum("kab,kb->ka", correction, grad_u)

@@ -1,0 +1,271 @@
+"""PPE assembly and the AMG-preconditioned CG solver on 2D lattices."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+from scipy.sparse.linalg import spsolve
+
+from engine.geometry import lattice
+from engine.kernels import Kernel
+from engine.neighbours import Periodicity, find_pairs
+from engine.operators import divergence, laplacian, laplacian_coefficients, pair_kernel
+from engine.pressure import PressureSolver, assemble_ppe
+
+DX = 0.05
+RHO0 = 1000.0
+DT = 1e-3
+NX, NZ = 24, 20
+
+
+def _pk(x, periodicity=None):
+    kernel = Kernel("wendland_c2", 2, 1.3 * DX)
+    pk = pair_kernel(find_pairs(x, kernel.support, periodicity), kernel)
+    volume = np.full(x.shape[0], DX**2)
+    return pk, volume
+
+
+def _manufactured_u(x):
+    """A smooth velocity field with non-zero divergence."""
+    return np.column_stack([np.sin(2.1 * x[:, 0]) * np.cos(1.3 * x[:, 1]), 0.4 * x[:, 1] ** 2])
+
+
+def _tank(x=None, alpha=0.0, density_ratio=None, boundary=None):
+    if x is None:
+        x = lattice(np.zeros(2), np.array([NX * DX, NZ * DX]), DX)
+    n = x.shape[0]
+    pk, volume = _pk(x)
+    c = laplacian_coefficients(pk, volume)
+    div = divergence(pk, _manufactured_u(x), volume)
+    top = x[:, 1] > (NZ - 1) * DX
+    assert top.sum() == NX
+    unknown = np.ones(n, dtype=bool)
+    system = assemble_ppe(
+        pk,
+        c,
+        div,
+        np.ones(n) if density_ratio is None else density_ratio,
+        unknown,
+        top,
+        np.zeros(n) if boundary is None else boundary,
+        RHO0,
+        DT,
+        alpha,
+    )
+    return x, pk, volume, c, div, top, system
+
+
+@pytest.fixture(scope="module")
+def tank():
+    return _tank()
+
+
+def test_matrix_structure(tank):
+    x, pk, _volume, _c, _div, top, system = tank
+    A = system.matrix.tocsr()
+    n = x.shape[0]
+    assert A.shape == (n, n)
+    np.testing.assert_array_equal(system.index, np.arange(n))
+    np.testing.assert_array_equal(system.dirichlet, top)
+    assert system.pinned == 0
+    asym = sp.linalg.norm(A - A.T)
+    assert asym <= 1e-14 * sp.linalg.norm(A)
+    diag = A.diagonal()
+    assert np.all(diag > 0.0)
+    off = (A - sp.diags(diag)).tocoo()
+    assert off.nnz > 0
+    assert np.all(off.data <= 0.0)
+    # Dirichlet rows: scale * identity, and their columns are empty too.
+    rows = np.flatnonzero(top)
+    dense_rows = A[rows].toarray()
+    dense_cols = A[:, rows].toarray()
+    scale = diag[rows[0]]
+    np.testing.assert_allclose(diag[rows], scale, rtol=0)
+    expected = np.zeros_like(dense_rows)
+    expected[np.arange(rows.size), rows] = scale
+    np.testing.assert_array_equal(dense_rows, expected)
+    np.testing.assert_array_equal(dense_cols, expected.T)
+    # the scale is the mean diagonal of the other rows (so the system is well scaled)
+    assert scale == pytest.approx(diag[~top].mean(), rel=1e-12)
+    np.testing.assert_array_equal(system.rhs[top], 0.0)
+
+
+def test_matrix_is_minus_laplacian_with_zero_dirichlet(tank):
+    """(A p)_i = -lap(p)_i on the non-Dirichlet rows for any p that vanishes on them,
+    and the rows are weakly diagonally dominant (a graph Laplacian)."""
+    x, pk, _volume, c, _div, top, system = tank
+    rng = np.random.default_rng(0)
+    p = rng.normal(size=x.shape[0])
+    p[top] = 0.0
+    Ap = system.matrix @ p
+    lap = laplacian(pk, c, p)
+    np.testing.assert_allclose(Ap[~top], -lap[~top], rtol=1e-10, atol=1e-10 * np.abs(lap).max())
+    A = system.matrix.tocsr()
+    diag = A.diagonal()
+    off_sum = np.asarray(abs(A).sum(axis=1)).ravel() - diag
+    assert np.all(off_sum[~top] <= diag[~top] * (1 + 1e-12))
+
+
+def test_rhs(tank):
+    x, _pk, _volume, _c, div, top, system = tank
+    np.testing.assert_allclose(system.rhs[~top], -(RHO0 / DT) * div[~top], rtol=1e-13)
+
+
+def test_rhs_density_and_boundary_terms():
+    x = lattice(np.zeros(2), np.array([NX * DX, NZ * DX]), DX)
+    rng = np.random.default_rng(5)
+    ratio = 1.0 + 0.01 * rng.normal(size=x.shape[0])
+    boundary = rng.normal(size=x.shape[0]) * 1e3
+    alpha = 0.3
+    *_, div, top, system = _tank(x, alpha=alpha, density_ratio=ratio, boundary=boundary)
+    source = (RHO0 / DT) * div + alpha * RHO0 * (1.0 - ratio) / DT**2
+    np.testing.assert_allclose(system.rhs[~top], -(source - boundary)[~top], rtol=1e-12, atol=1e-9)
+    np.testing.assert_array_equal(system.rhs[top], 0.0)
+
+
+@pytest.mark.parametrize("method", ["smoothed_aggregation", "ruge_stuben"])
+def test_solver_converges_and_matches_direct_solve(tank, method):
+    *_, system = tank
+    rtol = 1e-9
+    solver = PressureSolver(method=method, rtol=rtol)
+    p, report = solver.solve(system)
+    assert report.converged
+    assert report.residual <= rtol
+    assert report.rebuilt_hierarchy
+    assert 0 < report.iterations < 100
+    b = system.rhs
+    assert np.linalg.norm(b - system.matrix @ p) / np.linalg.norm(b) == pytest.approx(
+        report.residual, rel=1e-6, abs=1e-15
+    )
+    direct = spsolve(system.matrix.tocsc(), b)
+    assert np.linalg.norm(p - direct) <= 1e-5 * np.linalg.norm(direct)
+    np.testing.assert_array_equal(p[system.dirichlet], 0.0)
+
+
+def test_solver_rejects_unknown_method():
+    with pytest.raises(ValueError, match="unknown method"):
+        PressureSolver(method="jacobi")
+
+
+def test_zero_rhs_gives_zero_pressure(tank):
+    *_, system = tank
+    zero = type(system)(system.matrix, np.zeros_like(system.rhs), system.index, system.dirichlet, 0)
+    p, report = PressureSolver().solve(zero)
+    np.testing.assert_array_equal(p, 0.0)
+    assert report.converged and report.iterations == 0
+
+
+def test_hierarchy_reused_on_perturbed_matrix():
+    rng = np.random.default_rng(11)
+    *_, first = _tank()
+    solver = PressureSolver(method="smoothed_aggregation", rtol=1e-8)
+    p1, r1 = solver.solve(first)
+    assert r1.converged and r1.rebuilt_hierarchy
+    x = lattice(np.zeros(2), np.array([NX * DX, NZ * DX]), DX)
+    x = x + rng.uniform(-0.01, 0.01, size=x.shape) * DX
+    *_, second = _tank(x)
+    assert second.matrix.shape == first.matrix.shape
+    assert sp.linalg.norm(second.matrix - first.matrix) > 0.0
+    p2, r2 = solver.solve(second, x0=p1)
+    assert not r2.rebuilt_hierarchy
+    assert r2.converged and r2.residual <= 1e-8
+    direct = spsolve(second.matrix.tocsc(), second.rhs)
+    assert np.linalg.norm(p2 - direct) <= 1e-5 * np.linalg.norm(direct)
+
+
+def test_hierarchy_rebuilt_when_size_changes():
+    solver = PressureSolver(rtol=1e-8)
+    *_, a = _tank()
+    x = lattice(np.zeros(2), np.array([(NX - 2) * DX, NZ * DX]), DX)
+    pk, volume = _pk(x)
+    n = x.shape[0]
+    top = x[:, 1] > (NZ - 1) * DX
+    b = assemble_ppe(
+        pk, laplacian_coefficients(pk, volume), divergence(pk, _manufactured_u(x), volume),
+        np.ones(n), np.ones(n, dtype=bool), top, np.zeros(n), RHO0, DT, 0.0,
+    )
+    solver.solve(a)
+    _p, report = solver.solve(b)
+    assert report.rebuilt_hierarchy and report.converged
+
+
+# --- a closed periodic box: pure Neumann problem ------------------------------
+
+
+def _periodic_system(air_weight=None):
+    L = 20 * DX
+    x = lattice(np.zeros(2), np.array([L, L]), DX)
+    per = Periodicity(lo=np.zeros(2), hi=np.array([L, L]), periodic=np.array([True, True]))
+    pk, volume = _pk(x, per)
+    n = x.shape[0]
+    c = laplacian_coefficients(pk, volume)
+    k = 2 * np.pi / L
+    # periodic velocity with a divergence; plus an offset source so the rhs mean is not zero
+    u = np.column_stack([np.sin(k * x[:, 0]) * np.cos(k * x[:, 1]), np.sin(k * x[:, 1])])
+    div = divergence(pk, u, volume) + 0.5
+    system = assemble_ppe(
+        pk, c, div, np.ones(n), np.ones(n, dtype=bool), np.zeros(n, dtype=bool),
+        np.zeros(n), RHO0, DT, 0.0, air_weight=air_weight,
+    )
+    return x, pk, c, div, system
+
+
+def test_periodic_box_pins_exactly_one_row_and_solves():
+    x, pk, c, div, system = _periodic_system()
+    assert system.pinned == 1
+    assert system.dirichlet.sum() == 1
+    A = system.matrix
+    assert sp.linalg.norm(A - A.T) <= 1e-14 * sp.linalg.norm(A)
+    k = int(np.flatnonzero(system.dirichlet)[0])
+    # the pinned row's column is empty apart from its diagonal
+    col = A[:, k].toarray().ravel()
+    assert np.count_nonzero(col) == 1 and col[k] > 0
+    for method in ("smoothed_aggregation", "ruge_stuben"):
+        p, report = PressureSolver(method=method, rtol=1e-10).solve(system)
+        assert report.converged and report.residual <= 1e-10
+        assert p[k] == 0.0
+        # p solves the Neumann problem -lap p = b - mean(b) on EVERY row, pinned one included
+        b_full = -(RHO0 / DT) * div
+        b_full = b_full - b_full.mean()
+        residual = -laplacian(pk, c, p) - b_full
+        assert np.abs(residual).max() <= 1e-7 * np.abs(b_full).max()
+
+
+def test_periodic_box_touching_air_is_not_pinned():
+    n = 400
+    air = np.zeros(n)
+    air[5] = 1.0e3
+    _x, _pk_, _c, _div, system = _periodic_system(air_weight=air)
+    assert system.pinned == 0
+    assert not system.dirichlet.any()
+    p, report = PressureSolver(rtol=1e-10).solve(system)
+    assert report.converged
+    direct = spsolve(system.matrix.tocsc(), system.rhs)
+    assert np.linalg.norm(p - direct) <= 1e-5 * np.linalg.norm(direct)
+
+
+def test_two_floating_components_get_one_pin_each():
+    """Two separate closed blobs of unknowns with no free surface: one pin per blob."""
+    a = lattice(np.zeros(2), np.array([6 * DX, 6 * DX]), DX)
+    b = a + np.array([1.0, 0.0])
+    x = np.concatenate([a, b])
+    pk, volume = _pk(x)
+    n = x.shape[0]
+    c = laplacian_coefficients(pk, volume)
+    div = np.linspace(0.0, 1.0, n)
+    system = assemble_ppe(
+        pk, c, div, np.ones(n), np.ones(n, dtype=bool), np.zeros(n, dtype=bool),
+        np.zeros(n), RHO0, DT, 0.0,
+    )
+    assert system.pinned == 2
+    pins = np.flatnonzero(system.dirichlet)
+    assert (pins < a.shape[0]).sum() == 1 and (pins >= a.shape[0]).sum() == 1
+    p, report = PressureSolver(rtol=1e-10).solve(system)
+    assert report.converged
+    # each blob's right-hand side had its own mean removed
+    for blob in (slice(0, a.shape[0]), slice(a.shape[0], n)):
+        b_full = -(RHO0 / DT) * div[blob]
+        b_full = b_full - b_full.mean()
+        res = -laplacian(pk, c, p)[blob] - b_full
+        assert np.abs(res).max() <= 1e-7 * np.abs(b_full).max()

@@ -1,0 +1,275 @@
+"""Invalid scenes are refused before any work, with messages that name the field."""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from engine.geometry import build_particles
+from engine.presets import PRESETS, build_preset
+from engine.run import run
+from engine.scene import Scene, SceneError, load_scene
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module")
+def base() -> dict:
+    """A valid 2D scene as plain data (the hydrostatic tank, coarse)."""
+    return build_preset("hydrostatic_tank", dx=0.05).model_dump(mode="json")
+
+
+def _edit(base: dict, fn) -> dict:
+    data = copy.deepcopy(base)
+    fn(data)
+    return data
+
+
+def _refused(data: dict) -> str:
+    with pytest.raises(SceneError) as info:
+        load_scene(data)
+    return str(info.value)
+
+
+def test_base_scene_is_valid(base):
+    scene = load_scene(base)
+    assert isinstance(scene, Scene)
+    particles = build_particles(scene)
+    assert (particles.kind == 0).sum() == 8 * 12  # 0.4 x 0.6 m of water at dx = 0.05
+
+
+@pytest.mark.parametrize("dx", [0.0, -0.01])
+def test_non_positive_dx(base, dx):
+    msg = _refused(_edit(base, lambda d: d["numerics"].__setitem__("dx", dx)))
+    assert "numerics.dx" in msg
+    with pytest.raises(SceneError, match=r"parameters\.dx"):
+        build_preset("dam_break", dx=dx)
+    with pytest.raises(SceneError, match=r"parameters\.dx"):
+        build_preset("dam_break", dx=str(dx))
+
+
+@pytest.mark.parametrize("t_end", [0.0, -1.0])
+def test_non_positive_t_end(base, t_end):
+    msg = _refused(_edit(base, lambda d: d.__setitem__("t_end", t_end)))
+    assert msg.startswith("t_end")
+    with pytest.raises(SceneError, match="t_end"):
+        build_preset("hydrostatic_tank", t_end=t_end)
+
+
+def test_block_outside_domain(base):
+    def move(d):
+        d["blocks"][0]["shape"]["hi"] = [5.0, 0.6]
+
+    msg = _refused(_edit(base, move))
+    assert "blocks[0]" in msg and "outside the domain" in msg and "axis 0" in msg
+
+
+def test_wall_outside_domain(base):
+    def move(d):
+        d["walls"][1]["shape"]["lo"] = [-3.0, 0.0]
+
+    msg = _refused(_edit(base, move))
+    assert "walls[1]" in msg and "left" in msg
+
+
+def test_probe_outside_domain(base):
+    msg = _refused(_edit(base, lambda d: d["probes"][0].__setitem__("x", [0.2, 7.0])))
+    assert "probes[0]" in msg
+
+
+def test_block_overlapping_wall(base):
+    def widen(d):
+        d["blocks"][0]["shape"]["hi"] = [0.45, 0.6]  # into the right wall (x >= 0.4)
+
+    scene = load_scene(_edit(base, widen))  # a valid model: the clash is found when filling
+    with pytest.raises(SceneError) as info:
+        build_particles(scene)
+    msg = str(info.value)
+    assert "blocks[0]" in msg and "water" in msg
+    assert "'right'" in msg and "overlaps" in msg
+    # run() refuses it before creating any output
+    with pytest.raises(SceneError, match=r"blocks\[0\]"):
+        run(scene, max_steps=1)
+
+
+def test_block_without_particles(base):
+    def shrink(d):
+        d["blocks"][0]["shape"]["lo"] = [0.2, 0.2]
+        d["blocks"][0]["shape"]["hi"] = [0.21, 0.21]
+
+    with pytest.raises(SceneError, match=r"blocks\[0\].*holds no particle"):
+        build_particles(load_scene(_edit(base, shrink)))
+
+
+@pytest.mark.parametrize(
+    "where,edit",
+    [
+        ("numerics.dx", lambda d: d["numerics"].__setitem__("dx", math.nan)),
+        ("t_end", lambda d: d.__setitem__("t_end", math.inf)),
+        ("blocks.0.shape", lambda d: d["blocks"][0]["shape"].__setitem__("lo", [math.nan, 0.0])),
+        ("effects.0", lambda d: d["effects"][0].__setitem__("g", math.nan)),
+        ("fluid.rho0", lambda d: d["fluid"].__setitem__("rho0", math.nan)),
+    ],
+)
+def test_nan_and_inf_refused(base, where, edit):
+    msg = _refused(_edit(base, edit))
+    assert msg.startswith(where), msg
+    assert "finite" in msg
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, "nan", "inf"])
+def test_nan_preset_parameter_refused(value):
+    with pytest.raises(SceneError, match=r"parameters\.t_end"):
+        build_preset("hydrostatic_tank", t_end=value)
+    with pytest.raises(SceneError, match=r"parameters\.dx"):
+        build_preset("hydrostatic_tank", dx=value)
+
+
+def test_unknown_effect_kind(base):
+    msg = _refused(_edit(base, lambda d: d["effects"].append({"kind": "magic"})))
+    assert msg.startswith("effects")
+    assert "magic" in msg
+
+
+def test_duplicate_effect(base):
+    msg = _refused(_edit(base, lambda d: d["effects"].append({"kind": "gravity", "g": 1.0})))
+    assert msg.startswith("effects") and "gravity" in msg
+
+
+def test_unknown_field_refused(base):
+    msg = _refused(_edit(base, lambda d: d["numerics"].__setitem__("dxx", 0.1)))
+    assert "numerics.dxx" in msg
+
+
+def test_wrong_dimension_vectors(base):
+    msg = _refused(_edit(base, lambda d: d["blocks"][0].__setitem__("velocity", [1.0, 0.0, 0.0])))
+    assert "blocks[0].velocity" in msg
+    msg = _refused(_edit(base, lambda d: d["gauges"][0].__setitem__("x", [0.1, 0.1])))
+    assert "gauges[0].x" in msg
+
+
+def test_unknown_kernel(base):
+    msg = _refused(_edit(base, lambda d: d["numerics"].__setitem__("kernel", "gaussian")))
+    assert msg.startswith("numerics.kernel") and "gaussian" in msg
+
+
+def test_no_blocks(base):
+    msg = _refused(_edit(base, lambda d: d.__setitem__("blocks", [])))
+    assert msg.startswith("blocks")
+
+
+def test_unknown_preset():
+    with pytest.raises(SceneError) as info:
+        build_preset("tsunami_everywhere")
+    msg = str(info.value)
+    assert msg.startswith("preset") and "tsunami_everywhere" in msg
+    for name in PRESETS:
+        assert name in msg
+
+
+@pytest.mark.parametrize("name", ["bogus", "DX", "h_factor"])
+def test_unknown_preset_parameter(name):
+    with pytest.raises(SceneError) as info:
+        build_preset("dam_break", **{name: "1"})
+    assert str(info.value).startswith(f"parameters.{name}:")
+
+
+@pytest.mark.parametrize(
+    "preset,name,value",
+    [
+        ("dam_break", "dx", "abc"),
+        ("dam_break", "shifting", "maybe"),
+        ("hydrostatic_tank", "dim", "two"),
+        ("hydrostatic_tank", "dim", "2.5"),
+        ("hydrostatic_tank", "t_end", "soon"),
+        ("taylor_green", "reynolds", "1e2x"),
+    ],
+)
+def test_bad_string_value_for_preset_parameter(preset, name, value):
+    with pytest.raises(SceneError) as info:
+        build_preset(preset, **{name: value})
+    msg = str(info.value)
+    assert msg.startswith(f"parameters.{name}:"), msg
+    assert repr(value) in msg
+
+
+@pytest.mark.parametrize(
+    "preset,name,value",
+    [
+        ("dam_break", "dx", [0.01]),
+        ("hydrostatic_tank", "width", {"a": 1}),
+        ("hydrostatic_tank", "depth", None),
+        ("dam_break", "dx", "none"),
+    ],
+)
+def test_bad_non_string_value_for_preset_parameter(preset, name, value):
+    """Values that are not strings (Python callers, JSON) get the same treatment:
+    a SceneError naming the parameter, not a TypeError or an anonymous message."""
+    with pytest.raises(SceneError) as info:
+        build_preset(preset, **{name: value})
+    assert str(info.value).startswith(f"parameters.{name}:"), str(info.value)
+
+
+def test_string_parameters_are_converted():
+    scene = build_preset("dam_break", dx="0.02", shifting="false", dim="2", t_end="0.5", cfl="0.2")
+    assert scene.numerics.dx == 0.02
+    assert scene.t_end == 0.5
+    assert scene.numerics.cfl == 0.2
+    assert [e.kind for e in scene.effects] == ["gravity", "viscosity"]
+
+
+def test_refused_dict_scene_in_run(base):
+    with pytest.raises(SceneError, match="t_end"):
+        run(_edit(base, lambda d: d.__setitem__("t_end", -2.0)), max_steps=1)
+
+
+# --- the command line ------------------------------------------------------------
+
+
+def _isph(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "engine.cli", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=60,
+    )
+
+
+def _assert_one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> None:
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("error: ")
+    for needle in needles:
+        assert needle in lines[0]
+
+
+def test_cli_invalid_scene_file(tmp_path, base):
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(_edit(base, lambda d: d.__setitem__("t_end", -1.0))))
+    proc = _isph("run", "--scene", str(bad), "--out", str(tmp_path / "out"), "--quiet", cwd=tmp_path)
+    _assert_one_line_error(proc, "t_end")
+    assert not (tmp_path / "out" / "results.zarr").exists()
+
+
+def test_cli_invalid_preset_parameter(tmp_path):
+    proc = _isph("scene", "dam_break", "--set", "dx=-1", cwd=tmp_path)
+    _assert_one_line_error(proc, "parameters.dx")
+    assert proc.stdout == ""
+
+
+def test_cli_overlap_found_at_run_time(tmp_path, base):
+    """A scene that only fails when filled (block in a wall): still one line on
+    stderr, even with the progress bar on (no --quiet)."""
+    bad = tmp_path / "overlap.json"
+    bad.write_text(json.dumps(_edit(base, lambda d: d["blocks"][0]["shape"].__setitem__("hi", [0.45, 0.6]))))
+    proc = _isph("run", "--scene", str(bad), "--out", str(tmp_path / "out"), cwd=tmp_path)
+    _assert_one_line_error(proc, "blocks[0]", "right")
