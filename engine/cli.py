@@ -68,21 +68,30 @@ class _TqdmProgress:
     """Progress bar over simulated time, with steps per second and ETA."""
 
     def __init__(self, t_end: float) -> None:
+        self.t_end = t_end
+        self.bar = None  # made at the first step, after the scene has passed its checks
+
+    def _open(self) -> None:
         from tqdm import tqdm
 
         self.bar = tqdm(
-            total=t_end,
+            total=self.t_end,
             bar_format="{l_bar}{bar}| {n:.4g}/{total:.4g} s simulated [{elapsed}<{remaining}{postfix}]",
             mininterval=0.5,
         )
 
     def __call__(self, info: dict) -> None:
+        if self.bar is None:
+            self._open()
         wall = max(info["wall_seconds"], 1e-9)
-        self.bar.set_postfix_str(f"step {info['step']}, {info['step'] / wall:.1f} steps/s", refresh=False)
+        self.bar.set_postfix_str(
+            f"step {info['step']}, {info['step'] / wall:.1f} steps/s", refresh=False
+        )
         self.bar.update(min(info["t"], self.bar.total) - self.bar.n)
 
     def close(self) -> None:
-        self.bar.close()
+        if self.bar is not None:
+            self.bar.close()
 
 
 def cmd_run(args) -> int:
@@ -105,9 +114,13 @@ def cmd_run(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="isph", description="Stabilized ISPH bridge-washout simulator")
+    parser = argparse.ArgumentParser(
+        prog="isph", description="Stabilized ISPH bridge-washout simulator"
+    )
     sub = parser.add_subparsers(dest="command", required=True)
-    sub.add_parser("presets", help="list presets and their parameters").set_defaults(func=cmd_presets)
+    sub.add_parser("presets", help="list presets and their parameters").set_defaults(
+        func=cmd_presets
+    )
     for name, func, help_text in (
         ("run", cmd_run, "run a preset or a scene file"),
         ("scene", cmd_scene, "print the resolved scene as JSON (for --scene)"),
@@ -115,8 +128,13 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=help_text)
         p.add_argument("preset", nargs="?", help="preset name (see `isph presets`)")
         p.add_argument("--scene", help="scene JSON file instead of a preset")
-        p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                       help="preset parameter (repeatable)")
+        p.add_argument(
+            "--set",
+            action="append",
+            default=[],
+            metavar="KEY=VALUE",
+            help="preset parameter (repeatable)",
+        )
         if name == "run":
             p.add_argument("--out", required=True, help="output directory for results.zarr")
             p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -1,4 +1,7 @@
-"""Print a dam-break run's surge front against Koshizuka & Oka (1996): `python -m engine.compare_front DIR`."""
+"""Print a dam-break run's surge front against Koshizuka & Oka (1996).
+
+    python -m engine.compare_front RUN_DIR
+"""
 
 from __future__ import annotations
 
@@ -20,7 +23,9 @@ def main(argv: list[str] | None = None) -> int:
     T, simulated, reference, rms = front_error(
         read_series(root, "time"), read_series(root, "diagnostics/front_x"), width
     )
-    print(f"status: {root.attrs['status']}   column width L = {width} m   dx = {scene['numerics']['dx']:.5g} m")
+    print(
+        f"status: {root.attrs['status']}   column width L = {width} m   dx = {scene['numerics']['dx']:.5g} m"
+    )
     print(f"{'T = t sqrt(2g/L)':>18} {'x/L simulated':>14} {'x/L measured':>13}")
     for row in zip(T, simulated, reference):
         print(f"{row[0]:18.3f} {row[1]:14.3f} {row[2]:13.3f}")

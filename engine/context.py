@@ -18,7 +18,7 @@ class StepContext:
     pk: PairKernel | None = None
     lap_coefficients: np.ndarray | None = None
     u_star: np.ndarray | None = None
-    position_before: np.ndarray | None = None
+    u_start: np.ndarray | None = None  # velocities at the start of the step
     report: dict = field(default_factory=dict)
     _gradient_correction: np.ndarray | None = None
 

@@ -154,6 +154,29 @@ def build_particles(scene: Scene) -> ParticleSet:
                 "make it larger or dx smaller"
             )
 
+    body_of = np.full(points.shape[0], -1)
+    for k, body in enumerate(scene.bodies):
+        inside = contains(body.shape, points, dim)
+        clash = inside & ((wall_of >= 0) | (body_of >= 0))
+        if clash.any():
+            first = np.flatnonzero(clash)[0]
+            other = (
+                f"wall {scene.walls[wall_of[first]].name!r}"
+                if wall_of[first] >= 0
+                else f"body {scene.bodies[body_of[first]].name!r}"
+            )
+            raise SceneError(
+                f"bodies[{k}] ({body.name}): overlaps {other} at "
+                f"{np.round(points[first], 6).tolist()}; bodies must not share space"
+            )
+        if not inside.any():
+            raise SceneError(
+                f"bodies[{k}] ({body.name}): holds no particle at dx = {dx} m; "
+                "make it larger or dx smaller"
+            )
+        body_of[inside] = k
+    block_of[body_of >= 0] = -1  # bodies displace the water they are placed in
+
     solid = wall_of >= 0
     keep_wall = np.zeros(points.shape[0], dtype=bool)
     if solid.any() and (~solid).any():
@@ -162,15 +185,23 @@ def build_particles(scene: Scene) -> ParticleSet:
         keep_wall[np.flatnonzero(solid)[np.isfinite(dist)]] = True
 
     fluid = block_of >= 0
-    x = np.concatenate([points[fluid], points[keep_wall]])
+    in_body = body_of >= 0
+    x = np.concatenate([points[fluid], points[keep_wall], points[in_body]])
     kind = np.concatenate(
-        [np.full(fluid.sum(), FLUID, dtype=np.int8), np.full(keep_wall.sum(), WALL, dtype=np.int8)]
+        [
+            np.full(fluid.sum(), FLUID, dtype=np.int8),
+            np.full(keep_wall.sum(), WALL, dtype=np.int8),
+            np.full(in_body.sum(), BODY, dtype=np.int8),
+        ]
     )
-    group = np.concatenate([block_of[fluid], wall_of[keep_wall]])
+    group = np.concatenate([block_of[fluid], wall_of[keep_wall], body_of[in_body]])
     u = np.zeros_like(x)
     for k, block in enumerate(scene.blocks):
         if block.velocity is not None:
             u[(kind == FLUID) & (group == k)] = block.velocity
+    for k, body in enumerate(scene.bodies):
+        if body.velocity is not None and body.motion == "free":
+            u[(kind == BODY) & (group == k)] = body.velocity
     if scene.initial_flow is not None:
         flow = scene.initial_flow
         sel = kind == FLUID
@@ -178,4 +209,7 @@ def build_particles(scene: Scene) -> ParticleSet:
         k2 = 2.0 * np.pi / flow.L
         u[sel, 0] = -flow.U * np.cos(k2 * px) * np.sin(k2 * pz)
         u[sel, -1] = flow.U * np.sin(k2 * px) * np.cos(k2 * pz)
+    for k, effect in enumerate(scene.effects):
+        if effect.kind == "inflow" and not contains(effect.zone, x[kind == FLUID], dim).any():
+            raise SceneError(f"effects[{k}].zone (inflow): holds no water at t = 0")
     return ParticleSet(x=x, u=u, kind=kind, group=group)

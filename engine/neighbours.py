@@ -32,7 +32,10 @@ class Periodicity:
     def wrap(self, x: np.ndarray) -> np.ndarray:
         """Positions wrapped into [lo, hi) along periodic axes (in place, returned)."""
         for axis in np.flatnonzero(self.periodic):
-            x[:, axis] = self.lo[axis] + np.mod(x[:, axis] - self.lo[axis], self.length[axis])
+            L = self.length[axis]
+            offset = np.mod(x[:, axis] - self.lo[axis], L)
+            offset[offset >= L] = 0.0  # np.mod(-1e-17, 1.0) rounds to 1.0
+            x[:, axis] = self.lo[axis] + offset
         return x
 
     def minimum_image(self, r_vec: np.ndarray) -> np.ndarray:
@@ -58,7 +61,7 @@ class PairList:
 
 
 def find_pairs(x: np.ndarray, cutoff: float, periodicity: Periodicity | None = None) -> PairList:
-    """All pairs closer than `cutoff` (m), vectorised through cKDTree.query_pairs.
+    """All pairs within `cutoff` (m), vectorised through cKDTree.query_pairs.
 
     Along periodic axes the tree gets a toroidal `boxsize`; along the others the
     coordinates are shifted to be positive and given a box far larger than the

@@ -88,7 +88,8 @@ def divergence(pk: PairKernel, u: np.ndarray, volume: np.ndarray) -> np.ndarray:
 
 
 def gradient(pk: PairKernel, f: np.ndarray, volume: np.ndarray) -> np.ndarray:
-    """grad f_i = sum_j V_j (f_j - f_i) grad_i W_ij (difference form, exact for linear f)."""
+    """grad f_i = sum_j V_j (f_j - f_i) grad_i W_ij (difference form; on a lattice about 2.6%
+    low for h = 1.3 dx, exact for linear f after `gradient_correction`)."""
     df = f[pk.j] - f[pk.i]
     on_i = (volume[pk.j] * df)[:, None] * pk.grad_w
     on_j = (volume[pk.i] * df)[:, None] * pk.grad_w  # (f_i - f_j) grad_j W_ji
@@ -100,7 +101,9 @@ def kernel_sum_gradient(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
     return _scatter(pk, volume[pk.j][:, None] * pk.grad_w, -volume[pk.i][:, None] * pk.grad_w)
 
 
-def gradient_correction(pk: PairKernel, volume: np.ndarray, min_eigenvalue: float = 0.2) -> np.ndarray:
+def gradient_correction(
+    pk: PairKernel, volume: np.ndarray, min_eigenvalue: float = 0.2
+) -> np.ndarray:
     """Kernel gradient correction (Bonet & Lok 1999, CMAME 180, eq. 41), (n, d, d):
 
         L_i = [sum_j V_j (x_j - x_i) (x) grad_i W_ij]^-1
@@ -167,7 +170,11 @@ def scatter_pair_forces(pk: PairKernel, pair_force: np.ndarray) -> np.ndarray:
     return _scatter(pk, pair_force, -pair_force)
 
 
-def pair_gradient(pk: PairKernel, f_i: np.ndarray, f_j: np.ndarray, volume: np.ndarray) -> np.ndarray:
+def pair_gradient(
+    pk: PairKernel, f_i: np.ndarray, f_j: np.ndarray, volume: np.ndarray
+) -> np.ndarray:
     """Difference-form gradient with per-pair end values: sum_j V_j (f_j - f_i) grad_i W_ij."""
     df = f_j - f_i
-    return _scatter(pk, (volume[pk.j] * df)[:, None] * pk.grad_w, (volume[pk.i] * df)[:, None] * pk.grad_w)
+    return _scatter(
+        pk, (volume[pk.j] * df)[:, None] * pk.grad_w, (volume[pk.i] * df)[:, None] * pk.grad_w
+    )

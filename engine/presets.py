@@ -76,8 +76,14 @@ def tank_walls(lo: list[float], hi: list[float], thickness: float) -> list[Wall]
     In 3D the tank is closed in y too."""
     dim = len(lo)
     t = thickness
-    walls = [Wall(name="floor", shape=Box(lo=[a - t for a in lo[:-1]] + [lo[-1] - t],
-                                         hi=[b + t for b in hi[:-1]] + [lo[-1]]))]
+    walls = [
+        Wall(
+            name="floor",
+            shape=Box(
+                lo=[a - t for a in lo[:-1]] + [lo[-1] - t], hi=[b + t for b in hi[:-1]] + [lo[-1]]
+            ),
+        )
+    ]
     for axis in range(dim - 1):
         for side, name in ((0, "left"), (1, "right")) if axis == 0 else ((0, "front"), (1, "back")):
             wlo = [a - t for a in lo[:-1]] + [lo[-1]]
@@ -199,7 +205,10 @@ def poiseuille(
             Wall(name="lower_plate", shape=Box(lo=[0.0, -t], hi=[width, 0.0])),
             Wall(name="upper_plate", shape=Box(lo=[0.0, gap], hi=[width, gap + t])),
         ],
-        effects=[{"kind": "viscosity", "nu": nu}, {"kind": "body_force", "acceleration": [force, 0.0]}],
+        effects=[
+            {"kind": "viscosity", "nu": nu},
+            {"kind": "body_force", "acceleration": [force, 0.0]},
+        ],
         numerics=Numerics(dx=dx),
         output=Output(),
     )
@@ -226,7 +235,9 @@ def preset_parameters(name: str) -> list[ParamSpec]:
     for pname, param in inspect.signature(builder).parameters.items():
         hint = hints[pname]
         base = typing.get_args(hint)[0] if typing.get_origin(hint) is Annotated else hint
-        meta = next((m for m in getattr(hint, "__metadata__", ()) if isinstance(m, Param)), Param(""))
+        meta = next(
+            (m for m in getattr(hint, "__metadata__", ()) if isinstance(m, Param)), Param("")
+        )
         specs.append(ParamSpec(pname, base, param.default, meta.description, meta.units))
     return specs + list(COMMON_PARAMETERS.values())
 
@@ -238,27 +249,37 @@ def _builder(name: str) -> Callable[..., Scene]:
 
 
 def _coerce(name: str, kind: type, value: object) -> object:
-    if not isinstance(value, str):
-        if kind is float and isinstance(value, int) and not isinstance(value, bool):
-            return float(value)
+    """A parameter value of the declared type, from a string (command line) or a value."""
+    if isinstance(value, str):
+        text = value.strip()
+        if text.lower() in ("none", "null", ""):
+            value = None
+        else:
+            try:
+                if kind is bool:
+                    if text.lower() in ("1", "true", "yes", "on"):
+                        return True
+                    if text.lower() in ("0", "false", "no", "off"):
+                        return False
+                    raise ValueError(text)
+                return kind(text)
+            except ValueError:
+                raise SceneError(
+                    f"parameters.{name}: {value!r} is not a valid {kind.__name__}"
+                ) from None
+    if value is None:
+        if name in COMMON_PARAMETERS:
+            return None
+        raise SceneError(f"parameters.{name}: needs a {kind.__name__} value, not none")
+    if kind is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if kind is int and isinstance(value, int) and not isinstance(value, bool):
         return value
-    text = value.strip()
-    if text.lower() in ("none", "null", ""):
-        return None
-    try:
-        if kind is bool:
-            if text.lower() in ("1", "true", "yes", "on"):
-                return True
-            if text.lower() in ("0", "false", "no", "off"):
-                return False
-            raise ValueError(text)
-        if kind is int:
-            return int(text)
-        if kind is float:
-            return float(text)
-    except ValueError:
-        raise SceneError(f"parameters.{name}: {value!r} is not a valid {kind.__name__}") from None
-    return text
+    if kind is bool and isinstance(value, bool):
+        return value
+    if kind is str and isinstance(value, str):
+        return value
+    raise SceneError(f"parameters.{name}: {value!r} is not a valid {kind.__name__}")
 
 
 def build_preset(name: str, **params: object) -> Scene:

@@ -183,7 +183,9 @@ class PressureSolver:
         )
         return p, count[0]
 
-    def solve(self, system: PPESystem, x0: np.ndarray | None = None) -> tuple[np.ndarray, SolveReport]:
+    def solve(
+        self, system: PPESystem, x0: np.ndarray | None = None
+    ) -> tuple[np.ndarray, SolveReport]:
         """Pressures of the system's rows; x0 (same rows) warm-starts CG."""
         b = system.rhs
         b_norm = float(np.linalg.norm(b))

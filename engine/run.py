@@ -11,10 +11,12 @@ import numpy as np
 
 from .diagnostics import DIAGNOSTIC_UNITS, Recorder
 from .effects import build_effects
+from .effects.bodies import init_bodies
 from .errors import SimulationError
 from .geometry import FLUID, WALL, build_particles, lattice
 from .kernels import Kernel
 from .results import ResultsWriter, Series
+from .rigid import moment_to_xyz, rotation_vector, to_xyz
 from .scene import Scene, SceneError, load_scene
 from .state import ParticleState, initial_state
 from .step import Stepper
@@ -32,6 +34,7 @@ class RunSummary:
     n_fluid: int
     n_wall: int
     out: Path | None
+    release_times: dict[str, float | None] = field(default_factory=dict)
     history: dict[str, np.ndarray] = field(default_factory=dict)
     state: ParticleState | None = None
 
@@ -50,6 +53,7 @@ class RunSummary:
             "n_particles": self.n_particles,
             "n_fluid": self.n_fluid,
             "n_wall": self.n_wall,
+            "release_times": self.release_times,
             "particle_steps_per_second": round(self.particle_steps_per_second, 1),
             "out": str(self.out) if self.out else None,
         }
@@ -87,8 +91,37 @@ def lattice_kernel_sum(scene: Scene) -> float:
     return float(num.dx**scene.dim * kernel.w(r).sum())
 
 
+BODY_SERIES = {
+    "displacement": "m",
+    "rotation": "rad",
+    "velocity": "m/s",
+    "force": "N/m in 2D, N in 3D",
+    "force_surface": "N/m in 2D, N in 3D",
+    "moment": "N m/m in 2D, N m in 3D",
+}
+
+
+def _body_row(state: ParticleState) -> dict:
+    row = {}
+    dim = state.dim
+    for body in state.bodies:
+        base = f"bodies/{body.name}"
+        row[f"{base}/displacement"] = to_xyz(body.centre - body.centre0, dim)
+        row[f"{base}/rotation"] = rotation_vector(body.orientation)
+        row[f"{base}/velocity"] = to_xyz(body.velocity, dim)
+        row[f"{base}/force"] = to_xyz(body.force, dim)
+        row[f"{base}/force_surface"] = to_xyz(body.force_surface, dim)
+        row[f"{base}/moment"] = moment_to_xyz(body.moment, dim)
+        row[f"{base}/released"] = 1.0 if body.released else 0.0
+    return row
+
+
 def _history_series(scene: Scene) -> list[Series]:
     series = [Series(f"diagnostics/{k}", (), (), u) for k, u in DIAGNOSTIC_UNITS.items()]
+    for body in scene.bodies:
+        for name, units in BODY_SERIES.items():
+            series.append(Series(f"bodies/{body.name}/{name}", (3,), ("component",), units))
+        series.append(Series(f"bodies/{body.name}/released", (), (), "1"))
     series.append(Series("gauges/level", (len(scene.gauges),), ("gauge",), "m"))
     series.append(Series("probes/pressure", (len(scene.probes),), ("probe",), "Pa"))
     return series
@@ -143,8 +176,10 @@ def run(
     scene = scene if isinstance(scene, Scene) else load_scene(scene)
     _refuse_unavailable(scene)
     particles = build_particles(scene)
-    state = initial_state(particles, scene.numerics.dx, scene.fluid.rho0)
+    body_density = np.array([b.density for b in scene.bodies], dtype=float)
+    state = initial_state(particles, scene.numerics.dx, scene.fluid.rho0, body_density)
     state.sigma_ref = lattice_kernel_sum(scene)
+    init_bodies(scene, state)
     stepper = Stepper(scene, build_effects(scene))
     recorder = Recorder(scene, state)
     series = _history_series(scene)
@@ -171,6 +206,7 @@ def run(
         row["probes/pressure"] = recorder.pressures(state)
         diag = recorder.diagnostics(state, last_report, last_dt, time.perf_counter() - start)
         row.update({f"diagnostics/{k}": v for k, v in diag.items()})
+        row.update(_body_row(state))
         writer.append(row)
 
     record()
@@ -211,6 +247,7 @@ def run(
         wall_seconds=wall,
         steps=state.step,
         n_particles=state.n,
+        release_times={b.name: b.release_time for b in state.bodies if b.mode == "bearing"},
     )
     return RunSummary(
         status=status,
@@ -223,6 +260,7 @@ def run(
         n_fluid=int((state.kind == FLUID).sum()),
         n_wall=int((state.kind == WALL).sum()),
         out=out_dir,
+        release_times={b.name: b.release_time for b in state.bodies if b.mode == "bearing"},
         history=writer.history() if isinstance(writer, _MemoryWriter) else {},
         state=state,
     )

@@ -84,6 +84,41 @@ class Wall(_Model):
     shape: Shape
 
 
+class Bearing(_Model):
+    """Bearings holding a girder on its piers (all forces per metre of span in 2D).
+
+    Held while |F_horizontal| <= friction * max(W - F_uplift, 0) + shear_capacity and
+    F_uplift - W <= uplift_capacity, with W the girder's weight and F the fluid force."""
+
+    friction: float = Field(0.6, ge=0, description="friction coefficient mu, 1")
+    shear_capacity: float = Field(
+        0.0, ge=0, description="shear resistance beyond friction, N (N/m in 2D)"
+    )
+    uplift_capacity: float = Field(
+        0.0, ge=0, description="net uplift the anchors hold, N (N/m in 2D)"
+    )
+
+
+class Body(_Model):
+    """A rigid body coupled to the water (seed eqs. 5-7).
+
+    motion: `fixed` never moves; `free` moves under fluid force and gravity;
+    `bearing` is held until its bearings give way, then moves freely."""
+
+    name: str
+    shape: Shape
+    density: float = Field(gt=0, description="kg/m^3")
+    motion: Literal["fixed", "free", "bearing"] = "free"
+    velocity: list[float] | None = Field(None, description="initial velocity, m/s")
+    bearing: Bearing | None = None
+
+    @model_validator(mode="after")
+    def _bearing_for_bearing_motion(self) -> "Body":
+        if self.motion == "bearing" and self.bearing is None:
+            raise ValueError("motion 'bearing' needs bearing parameters")
+        return self
+
+
 class Fluid(_Model):
     rho0: float = Field(1000.0, gt=0, description="reference density, kg/m^3")
 
@@ -128,7 +163,30 @@ class Shifting(_Model):
     max_fraction_of_dx: float = Field(0.1, gt=0, le=0.5)
 
 
-Effect = Annotated[Union[Gravity, Viscosity, BodyForce, Shifting], Field(discriminator="kind")]
+class Inflow(_Model):
+    """Water inside `zone` is held at `velocity` (m/s); with `inject`, new particles
+    enter at the zone's upstream face (lowest x) up to `water_level` (m) so that the
+    reservoir never runs dry."""
+
+    kind: Literal["inflow"] = "inflow"
+    zone: Box
+    velocity: list[float]
+    inject: bool = True
+    water_level: float | None = Field(
+        None, description="top of injected water, m (default: zone top)"
+    )
+
+
+class Outflow(_Model):
+    """Fluid entering `zone` is removed, so nothing reflects back upstream."""
+
+    kind: Literal["outflow"] = "outflow"
+    zone: Box
+
+
+Effect = Annotated[
+    Union[Gravity, Viscosity, BodyForce, Shifting, Inflow, Outflow], Field(discriminator="kind")
+]
 
 
 # --- numerics and output -----------------------------------------------------
@@ -230,6 +288,7 @@ class Scene(_Model):
     fluid: Fluid = Fluid()
     blocks: list[FluidBlock] = Field(default_factory=list)
     walls: list[Wall] = Field(default_factory=list)
+    bodies: list[Body] = Field(default_factory=list)
     effects: list[Effect] = Field(default_factory=list)
     numerics: Numerics
     output: Output = Output()
@@ -256,7 +315,7 @@ class Scene(_Model):
                         f"{self.domain.hi[axis] - self.domain.lo[axis]} m, not a whole number "
                         f"of spacings dx = {dx} m"
                     )
-        groups = [("blocks", self.blocks), ("walls", self.walls)]
+        groups = [("blocks", self.blocks), ("walls", self.walls), ("bodies", self.bodies)]
         for group, items in groups:
             for k, item in enumerate(items):
                 self._check_shape(f"{group}[{k}] ({item.name})", item.shape)
@@ -265,9 +324,19 @@ class Scene(_Model):
         for k, block in enumerate(self.blocks):
             if block.velocity is not None and len(block.velocity) != d:
                 raise ValueError(f"blocks[{k}].velocity: needs {d} components")
+        names = [b.name for b in self.bodies]
+        for k, body in enumerate(self.bodies):
+            if names.count(body.name) > 1:
+                raise ValueError(f"bodies[{k}].name: {body.name!r} is used by more than one body")
+            if body.velocity is not None and len(body.velocity) != d:
+                raise ValueError(f"bodies[{k}].velocity: needs {d} components")
         for k, effect in enumerate(self.effects):
             if isinstance(effect, BodyForce) and len(effect.acceleration) != d:
                 raise ValueError(f"effects[{k}].acceleration: needs {d} components")
+            if isinstance(effect, (Inflow, Outflow)):
+                self._check_shape(f"effects[{k}].zone ({effect.kind})", effect.zone)
+            if isinstance(effect, Inflow) and len(effect.velocity) != d:
+                raise ValueError(f"effects[{k}].velocity: needs {d} components")
         kinds = [e.kind for e in self.effects]
         for kind in set(kinds):
             if kinds.count(kind) > 1:

@@ -1,7 +1,8 @@
 """One projection step, assembled once from the fixed skeleton and the scene's effects.
 
     neighbours -> density -> predict [+ predict effects] -> pressure -> correct
-    -> move [+ after_move effects] -> wall_guard -> checks
+    [+ after_correct effects: bodies] -> move [+ after_move effects: shifting, then
+    inflow/outflow, which add or remove particles] -> wall_guard -> checks
 
 1. u* = u + dt (nu lap u + b)                               (predict and its effects)
 2. lap p = (rho0/dt) div u* + alpha (rho0 - rho)/dt^2       (pressure, see pressure.py)
@@ -26,9 +27,9 @@ from .kernels import Kernel
 from .neighbours import Periodicity, find_pairs
 from .operators import (
     divergence,
-    pair_gradient,
     kernel_sum,
     laplacian_coefficients,
+    pair_gradient,
     pair_kernel,
     pressure_pair_forces,
     scatter_pair_forces,
@@ -75,10 +76,25 @@ class Stepper:
         self.stage_seconds: dict[str, float] = {}
         self._first_dt: float | None = None
         self.stages: list[Stage] = (
-            [("neighbours", self._neighbours), ("density", self._density), ("predict", self._predict)]
+            [
+                ("neighbours", self._neighbours),
+                ("density", self._density),
+                ("predict", self._predict),
+            ]
             + [(e.name, e) for e in effects if e.stage == "predict"]
-            + [("pressure", self._pressure), ("correct", self._correct), ("move", self._move)]
-            + [(e.name, e) for e in effects if e.stage == "after_move"]
+            + [("pressure", self._pressure), ("correct", self._correct)]
+            + [(e.name, e) for e in effects if e.stage == "after_correct"]
+            + [("move", self._move)]
+            + [
+                (e.name, e)
+                for e in effects
+                if e.stage == "after_move" and not getattr(e, "resizes", False)
+            ]
+            + [
+                (e.name, e)
+                for e in effects
+                if e.stage == "after_move" and getattr(e, "resizes", False)
+            ]
             + [("wall_guard", self._wall_guard), ("checks", self._checks)]
         )
         self._pressure_acceleration = {
@@ -98,7 +114,13 @@ class Stepper:
             dt = num.dt
         else:
             moving = state.fluid
-            u_max = float(np.sqrt(np.max(np.sum(state.u[moving] ** 2, axis=1)))) if moving.any() else 0.0
+            u_max = (
+                float(np.sqrt(np.max(np.sum(state.u[moving] ** 2, axis=1))))
+                if moving.any()
+                else 0.0
+            )
+            if state.bodies:
+                u_max = max(u_max, max(float(np.linalg.norm(b.velocity)) for b in state.bodies))
             limits = [num.cfl * self.kernel.h / u_max if u_max > 0 else math.inf]
             limits += [e.dt_limit(state) for e in self.effects]
             if num.dt_max is not None:
@@ -124,7 +146,7 @@ class Stepper:
     # --- the step ----------------------------------------------------------------
 
     def step(self, state: ParticleState, dt: float) -> StepContext:
-        ctx = StepContext(state=state, dt=dt, moving=state.fluid.copy())
+        ctx = StepContext(state=state, dt=dt, moving=~state.wall)
         seconds = self.stage_seconds
         for name, stage in self.stages:
             start = time.perf_counter()
@@ -143,10 +165,11 @@ class Stepper:
     def _density(self, ctx: StepContext) -> None:
         state = ctx.state
         state.sigma = kernel_sum(ctx.pk, state.volume) / state.sigma_ref
-        state.free_surface = state.fluid & (state.sigma < self.surface_threshold)
+        state.free_surface = ~state.wall & (state.sigma < self.surface_threshold)
 
     def _predict(self, ctx: StepContext) -> None:
         state = ctx.state
+        ctx.u_start = state.u.copy()
         ctx.u_star = state.u.copy()
         ctx.u_star[state.wall] += ctx.dt * self.wall_acceleration
 
@@ -200,7 +223,8 @@ class Stepper:
         state, pk = ctx.state, ctx.pk
         p_i, p_j = self._pair_pressures(ctx)
         pair_force = pressure_pair_forces(pk, p_i, p_j, state.volume)
-        return scatter_pair_forces(pk, pair_force) / state.mass[:, None]
+        # Per unit of water-like mass rho0 V: bodies take part in the step as water.
+        return scatter_pair_forces(pk, pair_force) / (self.rho0 * state.volume)[:, None]
 
     def _difference_pressure_acceleration(self, ctx: StepContext) -> np.ndarray:
         state = ctx.state
@@ -220,9 +244,8 @@ class Stepper:
 
     def _move(self, ctx: StepContext) -> None:
         state = ctx.state
-        ctx.position_before = state.x.copy()
-        moving = ctx.moving
-        state.x[moving] += ctx.dt * state.u[moving]
+        fluid = state.fluid  # bodies are placed rigidly by their own stage
+        state.x[fluid] += ctx.dt * state.u[fluid]
 
     def _wall_guard(self, ctx: StepContext) -> None:
         """Put back any fluid particle whose centre entered a wall and remove its
@@ -231,7 +254,7 @@ class Stepper:
         if self.periodicity.any:
             self.periodicity.wrap(state.x)
         moved = 0
-        fluid_idx = np.flatnonzero(ctx.moving)
+        fluid_idx = np.flatnonzero(state.fluid)
         gap = 1e-3 * self.dx
         for shape in self.walls:
             inside = fluid_idx[contains(shape, state.x[fluid_idx], self.dim)]

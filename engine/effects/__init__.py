@@ -2,7 +2,10 @@
 
 An effect is built from its scene entry and declares the stage it runs in:
 `predict` effects add their acceleration to u* before the pressure solve;
-`after_move` effects act on positions after the particles have moved. An effect
+`after_correct` effects act on the projected velocities (rigid bodies);
+`after_move` effects act after the particles have moved (shifting, then the
+effects that add or remove particles: inflow, outflow). The rigid-body stage is
+part of every scene that has bodies. An effect
 may also bound the time step (`dt_limit`). The step calls only the effects a
 scene lists; an absent effect is never called and costs nothing.
 """
@@ -11,9 +14,14 @@ from __future__ import annotations
 
 from typing import Callable, Protocol
 
+import numpy as np
+
 from ..scene import Scene
+from .bodies import RigidBodies
 from .body_force import BodyForceEffect
 from .gravity import GravityEffect
+from .inflow import InflowEffect
+from .outflow import OutflowEffect
 from .shifting import ShiftingEffect
 from .viscosity import ViscosityEffect
 
@@ -32,13 +40,26 @@ REGISTRY: dict[str, Callable[..., EffectImpl]] = {
     "viscosity": ViscosityEffect,
     "body_force": BodyForceEffect,
     "shifting": ShiftingEffect,
+    "inflow": InflowEffect,
+    "outflow": OutflowEffect,
 }
 
-STAGES = ("predict", "after_move")
+STAGES = ("predict", "after_correct", "after_move")
 
 
 def build_effects(scene: Scene) -> list[EffectImpl]:
     """The effect implementations a scene calls for, in the order it lists them."""
     num = scene.numerics
     h = num.h_factor * num.dx
-    return [REGISTRY[config.kind](config, dim=scene.dim, h=h, cfl=num.cfl) for config in scene.effects]
+    effects = [
+        REGISTRY[config.kind](
+            config, dim=scene.dim, h=h, cfl=num.cfl, dx=num.dx, rho0=scene.fluid.rho0
+        )
+        for config in scene.effects
+    ]
+    if scene.bodies:
+        gravity = np.zeros(scene.dim)
+        for effect in effects:
+            gravity += getattr(effect, "wall_acceleration", np.zeros(scene.dim))
+        effects.append(RigidBodies(scene, gravity))
+    return effects

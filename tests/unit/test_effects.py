@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -12,7 +14,16 @@ from engine.run import run
 from engine.scene import load_scene
 from engine.step import Stepper
 
-SKELETON = ["neighbours", "density", "predict", "pressure", "correct", "move", "wall_guard", "checks"]
+SKELETON = [
+    "neighbours",
+    "density",
+    "predict",
+    "pressure",
+    "correct",
+    "move",
+    "wall_guard",
+    "checks",
+]
 
 
 def _without(scene, kind):
@@ -98,7 +109,7 @@ def test_stepper_stages_are_skeleton_plus_scene_effects(preset, kwargs, kinds):
     assert [e.kind for e in scene.effects] == kinds
     effects = build_effects(scene)
     assert [e.name for e in effects] == kinds
-    for effect, kind in zip(effects, kinds):
+    for effect, kind in zip(effects, kinds, strict=True):
         assert isinstance(effect, REGISTRY[kind])
     names = [name for name, _ in Stepper(scene, effects).stages]
     assert names == _expected_stages(effects)
@@ -127,15 +138,13 @@ def test_every_registered_effect_declares_a_known_stage():
 
 
 def test_gravity_adds_dt_g_to_predicted_velocity(dry_tank):
-    """A single gravity-only predict: u* = u - dt g e_z for fluid particles."""
-    from engine.context import StepContext
-    from engine.geometry import build_particles
-    from engine.state import initial_state
-
-    state = initial_state(build_particles(dry_tank), dry_tank.numerics.dx, 1000.0)
+    """A single gravity-only predict: u* = u - dt g e_z for the moving particles."""
     (gravity,) = build_effects(dry_tank)
-    ctx = StepContext(state=state, dt=1e-3, moving=state.fluid.copy(), u_star=np.zeros_like(state.u))
+    moving = np.array([True, False, True, True])
+    u_star = np.arange(8.0).reshape(4, 2)
+    ctx = SimpleNamespace(dt=1e-3, moving=moving, u_star=u_star.copy())
     gravity(ctx)
-    np.testing.assert_allclose(ctx.u_star[state.fluid, -1], -9.81e-3, rtol=1e-14)
-    np.testing.assert_array_equal(ctx.u_star[state.fluid, 0], 0.0)
-    np.testing.assert_array_equal(ctx.u_star[state.wall], 0.0)
+    expected = u_star.copy()
+    expected[moving, -1] -= 1e-3 * 9.81
+    np.testing.assert_allclose(ctx.u_star, expected, rtol=1e-15, atol=0)
+    np.testing.assert_array_equal(gravity.wall_acceleration, [0.0, -9.81])

@@ -26,8 +26,8 @@ def brute_force(x, cutoff, lo=None, hi=None, periodic=None):
     upper = np.triu(np.ones((n, n), dtype=bool), k=1)
     inside = upper & (dist < cutoff)
     edge = upper & (np.abs(dist - cutoff) <= 1e-12 * max(1.0, cutoff))
-    expected = {(int(i), int(j)): d[i, j] for i, j in zip(*np.nonzero(inside))}
-    on_cutoff = {(int(i), int(j)) for i, j in zip(*np.nonzero(edge))}
+    expected = {(int(i), int(j)): d[i, j] for i, j in zip(*np.nonzero(inside), strict=True)}
+    on_cutoff = {(int(i), int(j)) for i, j in zip(*np.nonzero(edge), strict=True)}
     return expected, on_cutoff
 
 
@@ -39,7 +39,7 @@ def check_against_brute_force(x, cutoff, per=None):
         expected, on_cutoff = brute_force(x, cutoff, per.lo, per.hi, per.periodic)
     assert pairs.n == x.shape[0]
     assert np.all(pairs.i < pairs.j)
-    got = list(zip(pairs.i.tolist(), pairs.j.tolist()))
+    got = list(zip(pairs.i.tolist(), pairs.j.tolist(), strict=True))
     assert len(got) == len(set(got)), "duplicate pairs"
     # A pair at exactly the cut-off (where every kernel vanishes) may go either way.
     assert set(expected) <= set(got) <= set(expected) | on_cutoff
@@ -116,7 +116,7 @@ def test_no_pairs():
 def test_pair_just_inside_cutoff_included_and_beyond_excluded():
     x = np.array([[0.0, 0.0], [0.5 + 1e-9, 0.0], [0.0, 0.5 - 1e-9]])
     pairs = find_pairs(x, 0.5)
-    got = set(zip(pairs.i.tolist(), pairs.j.tolist()))
+    got = set(zip(pairs.i.tolist(), pairs.j.tolist(), strict=True))
     assert got == {(0, 2)}
 
 
@@ -138,7 +138,7 @@ def test_find_pairs_accepts_wrapped_positions():
     per = Periodicity(lo=lo, hi=hi, periodic=np.array([True, True]))
     x = per.wrap(np.array([[-1e-17, 0.5], [0.05, 0.5], [0.95, 0.5]]))
     pairs = find_pairs(x, 0.15, per)
-    got = set(zip(pairs.i.tolist(), pairs.j.tolist()))
+    got = set(zip(pairs.i.tolist(), pairs.j.tolist(), strict=True))
     assert got == {(0, 1), (0, 2), (1, 2)}
 
 

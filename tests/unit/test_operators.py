@@ -24,6 +24,7 @@ from engine.operators import (
 )
 from engine.presets import build_preset
 from engine.run import lattice_kernel_sum
+from engine.scene import load_scene
 
 DX = 0.05
 H_FACTOR = 1.3
@@ -43,9 +44,13 @@ def _setup(dim, kernel_name="wendland_c2"):
     return x, kernel, pk, volume, interior
 
 
-@pytest.fixture(scope="module", params=[2, 3], ids=["2d", "3d"])
+@pytest.fixture(
+    scope="module",
+    params=[(2, "wendland_c2"), (3, "wendland_c2"), (2, "cubic_spline"), (3, "cubic_spline")],
+    ids=["2d-wendland", "3d-wendland", "2d-cubic", "3d-cubic"],
+)
 def lat(request):
-    return _setup(request.param)
+    return _setup(*request.param)
 
 
 def test_gradient_of_linear_field_interior(lat):
@@ -76,8 +81,9 @@ def test_corrected_gradient_exact_everywhere_not_identity(lat):
     g = np.einsum("nab,nb->na", C, gradient(pk, x @ a, volume))
     edge = ~interior
     assert edge.sum() > interior.sum() // 2
-    np.testing.assert_allclose(g[interior], np.broadcast_to(a, g[interior].shape), rtol=0, atol=1e-10)
-    np.testing.assert_allclose(g[edge], np.broadcast_to(a, g[edge].shape), rtol=0, atol=1e-10)
+    want = np.broadcast_to(a, g.shape)
+    np.testing.assert_allclose(g[interior], want[interior], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(g[edge], want[edge], rtol=0, atol=1e-10)
 
 
 @pytest.mark.parametrize("dim", [2, 3])
@@ -128,7 +134,8 @@ def test_laplacian_vector_field_is_componentwise(lat):
     f = np.column_stack([np.sin(3 * x[:, 0]), x[:, -1] ** 2])
     lap = laplacian(pk, c, f)
     for axis in range(2):
-        np.testing.assert_allclose(lap[:, axis], laplacian(pk, c, f[:, axis]), rtol=1e-13, atol=1e-12)
+        single = laplacian(pk, c, f[:, axis])
+        np.testing.assert_allclose(lap[:, axis], single, rtol=1e-13, atol=1e-12)
 
 
 def test_divergence_of_position_interior(lat):
@@ -150,9 +157,10 @@ def test_kernel_sum_interior(lat):
     # every particle near the edge has a cut support: a smaller kernel sum
     assert np.all(s[~interior] < s[interior][0] + 1e-12)
     # and the run's reference value is the same full-support lattice sum
-    preset = "hydrostatic_tank"
-    scene = build_preset(preset, dx=DX, **({"dim": 3} if dim == 3 else {}))
-    assert scene.numerics.h_factor == H_FACTOR and scene.numerics.kernel == kernel.name
+    data = build_preset("hydrostatic_tank", dx=DX, dim=dim).model_dump()
+    data["numerics"]["kernel"] = kernel.name
+    scene = load_scene(data)
+    assert scene.numerics.h_factor == H_FACTOR
     assert lattice_kernel_sum(scene) == pytest.approx(s[interior][0], rel=1e-12, abs=0)
 
 
@@ -218,15 +226,14 @@ def test_operators_match_direct_sums(cloud):
     np.testing.assert_allclose(laplacian(pk, coeff, f), lap, rtol=1e-10, atol=1e-8)
     # pairwise pressure forces: F_i = sum_j -V_i V_j (p_i + p_j) grad_i W_ij
     p = rng.uniform(0.0, 10.0, size=n)
-    force = -np.sum(
-        (volume[:, None] * V * (p[:, None] + p[None, :]))[..., None] * grad, axis=1
-    )
+    force = -np.sum((volume[:, None] * V * (p[:, None] + p[None, :]))[..., None] * grad, axis=1)
     pair_force = pressure_pair_forces(pk, p[pk.i], p[pk.j], volume)
     total = scatter_pair_forces(pk, pair_force)
     np.testing.assert_allclose(total, force, rtol=1e-10, atol=1e-10)
     np.testing.assert_allclose(total.sum(axis=0), 0.0, atol=1e-10 * np.abs(total).max())
     # pair_gradient with the particles' own values is the ordinary gradient
-    np.testing.assert_allclose(pair_gradient(pk, f[pk.i], f[pk.j], volume), grad_f, rtol=1e-10, atol=1e-10)
+    pair_grad = pair_gradient(pk, f[pk.i], f[pk.j], volume)
+    np.testing.assert_allclose(pair_grad, grad_f, rtol=1e-10, atol=1e-10)
 
 
 def test_kernel_sum_gradient_is_derivative_of_kernel_sum(cloud):

@@ -182,8 +182,16 @@ def test_hierarchy_rebuilt_when_size_changes():
     n = x.shape[0]
     top = x[:, 1] > (NZ - 1) * DX
     b = assemble_ppe(
-        pk, laplacian_coefficients(pk, volume), divergence(pk, _manufactured_u(x), volume),
-        np.ones(n), np.ones(n, dtype=bool), top, np.zeros(n), RHO0, DT, 0.0,
+        pk,
+        laplacian_coefficients(pk, volume),
+        divergence(pk, _manufactured_u(x), volume),
+        np.ones(n),
+        np.ones(n, dtype=bool),
+        top,
+        np.zeros(n),
+        RHO0,
+        DT,
+        0.0,
     )
     solver.solve(a)
     _p, report = solver.solve(b)
@@ -205,8 +213,17 @@ def _periodic_system(air_weight=None):
     u = np.column_stack([np.sin(k * x[:, 0]) * np.cos(k * x[:, 1]), np.sin(k * x[:, 1])])
     div = divergence(pk, u, volume) + 0.5
     system = assemble_ppe(
-        pk, c, div, np.ones(n), np.ones(n, dtype=bool), np.zeros(n, dtype=bool),
-        np.zeros(n), RHO0, DT, 0.0, air_weight=air_weight,
+        pk,
+        c,
+        div,
+        np.ones(n),
+        np.ones(n, dtype=bool),
+        np.zeros(n, dtype=bool),
+        np.zeros(n),
+        RHO0,
+        DT,
+        0.0,
+        air_weight=air_weight,
     )
     return x, pk, c, div, system
 
@@ -255,8 +272,16 @@ def test_two_floating_components_get_one_pin_each():
     c = laplacian_coefficients(pk, volume)
     div = np.linspace(0.0, 1.0, n)
     system = assemble_ppe(
-        pk, c, div, np.ones(n), np.ones(n, dtype=bool), np.zeros(n, dtype=bool),
-        np.zeros(n), RHO0, DT, 0.0,
+        pk,
+        c,
+        div,
+        np.ones(n),
+        np.ones(n, dtype=bool),
+        np.zeros(n, dtype=bool),
+        np.zeros(n),
+        RHO0,
+        DT,
+        0.0,
     )
     assert system.pinned == 2
     pins = np.flatnonzero(system.dirichlet)

@@ -255,7 +255,8 @@ def _assert_one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> 
 def test_cli_invalid_scene_file(tmp_path, base):
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps(_edit(base, lambda d: d.__setitem__("t_end", -1.0))))
-    proc = _isph("run", "--scene", str(bad), "--out", str(tmp_path / "out"), "--quiet", cwd=tmp_path)
+    out = str(tmp_path / "out")
+    proc = _isph("run", "--scene", str(bad), "--out", out, "--quiet", cwd=tmp_path)
     _assert_one_line_error(proc, "t_end")
     assert not (tmp_path / "out" / "results.zarr").exists()
 
@@ -270,6 +271,7 @@ def test_cli_overlap_found_at_run_time(tmp_path, base):
     """A scene that only fails when filled (block in a wall): still one line on
     stderr, even with the progress bar on (no --quiet)."""
     bad = tmp_path / "overlap.json"
-    bad.write_text(json.dumps(_edit(base, lambda d: d["blocks"][0]["shape"].__setitem__("hi", [0.45, 0.6]))))
+    data = _edit(base, lambda d: d["blocks"][0]["shape"].__setitem__("hi", [0.45, 0.6]))
+    bad.write_text(json.dumps(data))
     proc = _isph("run", "--scene", str(bad), "--out", str(tmp_path / "out"), cwd=tmp_path)
     _assert_one_line_error(proc, "blocks[0]", "right")

@@ -1,0 +1,179 @@
+"""Rigid bodies coupled to the water, and the bearings that hold a girder.
+
+Body particles take part in the fluid step as if they were water (they are PPE
+unknowns and get u* = v + dt g), which gives each of them a fluid force
+
+    F_k = rho0 V_k ((u_k - v_k)/dt - g)                      (pressure + viscous)
+
+whose sum is the pressure and viscous stress integrated over the body's volume
+(Gauss: the surface integral of -p n + tau n). A moving body then takes the step
+with its own mass, v_k + dt (g + F_k/m_k), projected onto a rigid motion
+(engine/rigid.py, seed eqs. 5-7), and its particles are placed rigidly from its
+centre and orientation. A second estimate of the force, the pair sum
+-sum V_k V_j (p_k + p_j) grad W_kj over the body's surface pairs with water, is
+kept as `force_surface` for comparison.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..geometry import contains, push_outside
+from ..rigid import (
+    advance_orientation,
+    centre_of_mass,
+    cross,
+    inertia,
+    moment_of,
+    project_rigid,
+    rotation_matrix,
+)
+from ..scene import Scene
+from ..state import BodyState, ParticleState
+
+
+def init_bodies(scene: Scene, state: ParticleState) -> None:
+    """Set each body's centre, mass, inertia and its particles' body-frame offsets."""
+    dim = scene.dim
+    state.bodies = []
+    for b, body in enumerate(scene.bodies):
+        idx = state.body_particles(b)
+        m = state.mass[idx]
+        centre = centre_of_mass(state.x[idx], m)
+        offsets = state.x[idx] - centre
+        state.body_offset[idx] = offsets
+        velocity = (
+            np.zeros(dim)
+            if body.velocity is None or body.motion != "free"
+            else np.array(body.velocity, float)
+        )
+        state.bodies.append(
+            BodyState(
+                name=body.name,
+                mode=body.motion,
+                mass=float(m.sum()),
+                inertia=inertia(offsets, m),
+                centre0=centre.copy(),
+                centre=centre.copy(),
+                velocity=velocity,
+                orientation=np.zeros(1) if dim == 2 else np.array([1.0, 0.0, 0.0, 0.0]),
+                omega=np.zeros(1 if dim == 2 else 3),
+                force=np.zeros(dim),
+                force_surface=np.zeros(dim),
+                moment=np.zeros(1 if dim == 2 else 3),
+            )
+        )
+
+
+def bearing_gives_way(force: np.ndarray, weight: float, bearing) -> bool:
+    """Release criterion: |F_h| > mu max(W - F_up, 0) + shear capacity, or F_up - W > uplift capacity."""
+    horizontal = float(np.linalg.norm(force[:-1]))
+    uplift = float(force[-1])
+    holding = bearing.friction * max(weight - uplift, 0.0) + bearing.shear_capacity
+    return horizontal > holding or uplift - weight > bearing.uplift_capacity
+
+
+class RigidBodies:
+    """The `bodies` stage: forces, bearings and rigid motion of every body in the scene."""
+
+    stage = "after_correct"
+    name = "bodies"
+
+    def __init__(self, scene: Scene, gravity: np.ndarray) -> None:
+        self.scene = scene
+        self.dim = scene.dim
+        self.rho0 = scene.fluid.rho0
+        self.gravity = gravity
+        self.g = float(np.linalg.norm(gravity))
+        self.walls = [w.shape for w in scene.walls]
+        self.shapes = [b.shape for b in scene.bodies]
+        self.bearings = [b.bearing for b in scene.bodies]
+        self.dx = scene.numerics.dx
+
+    def dt_limit(self, state) -> float:
+        return math.inf
+
+    def __call__(self, ctx) -> None:
+        state, dt = ctx.state, ctx.dt
+        surface = self._surface_forces(ctx)
+        for b, body in enumerate(state.bodies):
+            idx = state.body_particles(b)
+            fluid_like = self.rho0 * state.volume[idx]
+            forces = fluid_like[:, None] * ((state.u[idx] - ctx.u_start[idx]) / dt - self.gravity)
+            r = state.x[idx] - body.centre
+            body.force = forces.sum(axis=0)
+            body.moment = moment_of(r, forces)
+            body.force_surface = surface[b]
+            if body.mode == "bearing" and not body.released:
+                if bearing_gives_way(body.force, body.mass * self.g, self.bearings[b]):
+                    body.released = True
+                    body.release_time = state.t + dt
+            if body.moves:
+                self._move(state, body, idx, forces, ctx.u_start[idx], dt)
+                self._keep_out_of_walls(state, body, idx)
+            else:
+                state.u[idx] = 0.0
+            self._keep_water_out(state, b, body)
+
+    def _surface_forces(self, ctx) -> list[np.ndarray]:
+        state, pk = ctx.state, ctx.pk
+        fluid = state.fluid
+        body_of = np.where(state.body, state.group, -1)
+        coef = -state.volume[pk.i] * state.volume[pk.j] * (state.p[pk.i] + state.p[pk.j])
+        pair = coef[:, None] * pk.grad_w  # force on i from j
+        out = []
+        for b in range(len(state.bodies)):
+            on_i = (body_of[pk.i] == b) & fluid[pk.j]
+            on_j = (body_of[pk.j] == b) & fluid[pk.i]
+            out.append(pair[on_i].sum(axis=0) - pair[on_j].sum(axis=0))
+        return out
+
+    def _move(self, state, body: BodyState, idx, forces, u_start, dt) -> None:
+        m = state.mass[idx]
+        v = u_start + dt * (self.gravity + forces / m[:, None])
+        r = state.x[idx] - body.centre
+        T, omega, _ = project_rigid(r, v, m)
+        body.velocity = T
+        body.omega = np.atleast_1d(omega)
+        body.centre = body.centre + dt * T
+        body.orientation = advance_orientation(body.orientation, body.omega, dt)
+        R = rotation_matrix(body.orientation, self.dim)
+        state.x[idx] = body.centre + state.body_offset[idx] @ R.T
+        state.u[idx] = T + cross(body.omega, state.x[idx] - body.centre)
+
+    def _keep_out_of_walls(self, state, body: BodyState, idx) -> None:
+        """Translate a body back out of any wall it entered and stop its motion into it."""
+        for shape in self.walls:
+            inside = contains(shape, state.x[idx], self.dim)
+            if not inside.any():
+                continue
+            moved, normal = push_outside(shape, state.x[idx][inside], self.dim, 1e-3 * self.dx)
+            shift = moved - state.x[idx][inside]
+            deepest = int(np.argmax(np.einsum("kd,kd->k", shift, shift)))
+            delta, n = shift[deepest], normal[deepest]
+            body.centre = body.centre + delta
+            state.x[idx] += delta
+            v_n = float(body.velocity @ n)
+            if v_n < 0.0:
+                body.velocity = body.velocity - v_n * n
+            state.u[idx] = body.velocity + cross(body.omega, state.x[idx] - body.centre)
+            state.counters["body_wall_contacts"] = state.counters.get("body_wall_contacts", 0) + 1
+
+    def _keep_water_out(self, state, b: int, body: BodyState) -> None:
+        """Put back water whose centre entered the body (tested in the body's own frame)."""
+        fluid = np.flatnonzero(state.fluid)
+        R = rotation_matrix(body.orientation, self.dim)
+        local = body.centre0 + (state.x[fluid] - body.centre) @ R  # R^T (x - X) + X0
+        inside = contains(self.shapes[b], local, self.dim)
+        if not inside.any():
+            return
+        moved, normal = push_outside(self.shapes[b], local[inside], self.dim, 1e-3 * self.dx)
+        hit = fluid[inside]
+        state.x[hit] = body.centre + (moved - body.centre0) @ R.T
+        n_world = normal @ R.T
+        body_velocity = body.velocity + cross(body.omega, state.x[hit] - body.centre)
+        relative = np.einsum("kd,kd->k", state.u[hit] - body_velocity, n_world)
+        into = relative < 0
+        state.u[hit[into]] -= relative[into, None] * n_world[into]
