@@ -65,9 +65,7 @@ def main() -> None:
         rows.append(measure(3, args.size_3d, args.steps))
     out = Path(__file__).parent / "output"
     out.mkdir(exist_ok=True)
-    keys = sorted(
-        {k for r in rows for k in r}, key=lambda k: list(rows[0]).index(k) if k in rows[0] else 99
-    )
+    keys = sorted({k for r in rows for k in r}, key=lambda k: list(rows[0]).index(k) if k in rows[0] else 99)
     with open(out / "step_cost.csv", "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=keys)
         writer.writeheader()
@@ -80,8 +78,7 @@ def main() -> None:
     for r in rows:
         print(
             f"{r['dim']:>3} {r['particles']:>9} {r['seconds_per_step']:>7.3f} "
-            f"{r['particle_steps_per_second']:>10} "
-            + " ".join(f"{r.get(k, 0):>9.4f}" for k in stages)
+            f"{r['particle_steps_per_second']:>10} " + " ".join(f"{r.get(k, 0):>9.4f}" for k in stages)
         )
     print(f"saved {out / 'step_cost.csv'}")
 

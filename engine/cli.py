@@ -84,9 +84,7 @@ class _TqdmProgress:
         if self.bar is None:
             self._open()
         wall = max(info["wall_seconds"], 1e-9)
-        self.bar.set_postfix_str(
-            f"step {info['step']}, {info['step'] / wall:.1f} steps/s", refresh=False
-        )
+        self.bar.set_postfix_str(f"step {info['step']}, {info['step'] / wall:.1f} steps/s", refresh=False)
         self.bar.update(min(info["t"], self.bar.total) - self.bar.n)
 
     def close(self) -> None:
@@ -114,13 +112,9 @@ def cmd_run(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="isph", description="Stabilized ISPH bridge-washout simulator"
-    )
+    parser = argparse.ArgumentParser(prog="isph", description="Stabilized ISPH bridge-washout simulator")
     sub = parser.add_subparsers(dest="command", required=True)
-    sub.add_parser("presets", help="list presets and their parameters").set_defaults(
-        func=cmd_presets
-    )
+    sub.add_parser("presets", help="list presets and their parameters").set_defaults(func=cmd_presets)
     for name, func, help_text in (
         ("run", cmd_run, "run a preset or a scene file"),
         ("scene", cmd_scene, "print the resolved scene as JSON (for --scene)"),

@@ -1,6 +1,6 @@
 """Print a dam-break run's surge front against Koshizuka & Oka (1996).
 
-    python -m engine.compare_front RUN_DIR
+python -m engine.compare_front RUN_DIR
 """
 
 from __future__ import annotations

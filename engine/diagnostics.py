@@ -32,9 +32,7 @@ class Recorder:
         self.kernel = Kernel(scene.numerics.kernel, scene.dim, scene.numerics.h_factor * self.dx)
         fluid_z = state.x[state.fluid, -1]
         self.floor = float(fluid_z.min()) - 0.5 * self.dx
-        self.gauge_xy = np.array([g.x for g in scene.gauges], dtype=float).reshape(
-            -1, scene.dim - 1
-        )
+        self.gauge_xy = np.array([g.x for g in scene.gauges], dtype=float).reshape(-1, scene.dim - 1)
         self.probe_x = np.array([p.x for p in scene.probes], dtype=float).reshape(-1, scene.dim)
 
     def levels(self, state: ParticleState) -> np.ndarray:
@@ -71,9 +69,7 @@ class Recorder:
         u = state.u[fluid]
         speed2 = np.sum(u**2, axis=1)
         interior = fluid & ~state.free_surface
-        density_error = (
-            float(np.max(np.abs(state.sigma[interior] - 1.0))) if interior.any() else 0.0
-        )
+        density_error = float(np.max(np.abs(state.sigma[interior] - 1.0))) if interior.any() else 0.0
         near_floor = state.x[fluid, -1] <= self.floor + 2.0 * self.dx
         front = float(state.x[fluid][near_floor, 0].max()) if near_floor.any() else np.nan
         return {

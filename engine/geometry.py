@@ -45,13 +45,20 @@ def contains(shape: Box | Polygon | Circle, points: np.ndarray, dim: int) -> np.
 
 
 def push_outside(
-    shape: Box | Polygon | Circle, points: np.ndarray, dim: int, gap: float
+    shape: Box | Polygon | Circle,
+    points: np.ndarray,
+    dim: int,
+    gap: float,
+    periodic: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """For points inside a shape: the nearest point a distance `gap` outside it, and the
-    outward unit normal there. Arrays of shape (k, dim)."""
+    outward unit normal there. Arrays of shape (k, dim). A box's faces across a
+    `periodic` axis are not walls (the box continues past them) and are never chosen."""
     if isinstance(shape, Box):
         lo, hi = np.asarray(shape.lo), np.asarray(shape.hi)
         depth = np.concatenate([points - lo, hi - points], axis=1)  # (k, 2 dim)
+        if periodic is not None and np.any(periodic):
+            depth[:, np.concatenate([periodic, periodic])] = np.inf
         face = np.argmin(depth, axis=1)
         axis = face % dim
         upper = face >= dim
@@ -150,8 +157,7 @@ def build_particles(scene: Scene) -> ParticleSet:
         block_of[(block_of < 0) & inside] = k
         if not inside.any():
             raise SceneError(
-                f"blocks[{k}] ({block.name}): holds no particle at dx = {dx} m; "
-                "make it larger or dx smaller"
+                f"blocks[{k}] ({block.name}): holds no particle at dx = {dx} m; make it larger or dx smaller"
             )
 
     body_of = np.full(points.shape[0], -1)
@@ -171,8 +177,7 @@ def build_particles(scene: Scene) -> ParticleSet:
             )
         if not inside.any():
             raise SceneError(
-                f"bodies[{k}] ({body.name}): holds no particle at dx = {dx} m; "
-                "make it larger or dx smaller"
+                f"bodies[{k}] ({body.name}): holds no particle at dx = {dx} m; make it larger or dx smaller"
             )
         body_of[inside] = k
     block_of[body_of >= 0] = -1  # bodies displace the water they are placed in

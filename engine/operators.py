@@ -101,9 +101,7 @@ def kernel_sum_gradient(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
     return _scatter(pk, volume[pk.j][:, None] * pk.grad_w, -volume[pk.i][:, None] * pk.grad_w)
 
 
-def gradient_correction(
-    pk: PairKernel, volume: np.ndarray, min_eigenvalue: float = 0.2
-) -> np.ndarray:
+def gradient_correction(pk: PairKernel, volume: np.ndarray, min_eigenvalue: float = 0.2) -> np.ndarray:
     """Kernel gradient correction (Bonet & Lok 1999, CMAME 180, eq. 41), (n, d, d):
 
         L_i = [sum_j V_j (x_j - x_i) (x) grad_i W_ij]^-1
@@ -156,9 +154,7 @@ def laplacian(pk: PairKernel, coefficients: np.ndarray, f: np.ndarray) -> np.nda
     return _scatter(pk, contrib, -contrib)
 
 
-def pressure_pair_forces(
-    pk: PairKernel, p_i: np.ndarray, p_j: np.ndarray, volume: np.ndarray
-) -> np.ndarray:
+def pressure_pair_forces(pk: PairKernel, p_i: np.ndarray, p_j: np.ndarray, volume: np.ndarray) -> np.ndarray:
     """Per-pair force on i, F_ij = -V_i V_j (p_i + p_j) grad_i W_ij (N, or N/m in 2D), with
     the pressures seen at each end of the pair given per pair."""
     coef = -volume[pk.i] * volume[pk.j] * (p_i + p_j)
@@ -170,11 +166,7 @@ def scatter_pair_forces(pk: PairKernel, pair_force: np.ndarray) -> np.ndarray:
     return _scatter(pk, pair_force, -pair_force)
 
 
-def pair_gradient(
-    pk: PairKernel, f_i: np.ndarray, f_j: np.ndarray, volume: np.ndarray
-) -> np.ndarray:
+def pair_gradient(pk: PairKernel, f_i: np.ndarray, f_j: np.ndarray, volume: np.ndarray) -> np.ndarray:
     """Difference-form gradient with per-pair end values: sum_j V_j (f_j - f_i) grad_i W_ij."""
     df = f_j - f_i
-    return _scatter(
-        pk, (volume[pk.j] * df)[:, None] * pk.grad_w, (volume[pk.i] * df)[:, None] * pk.grad_w
-    )
+    return _scatter(pk, (volume[pk.j] * df)[:, None] * pk.grad_w, (volume[pk.i] * df)[:, None] * pk.grad_w)

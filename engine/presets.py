@@ -15,12 +15,16 @@ from types import MappingProxyType
 from typing import Annotated, Callable
 
 from .scene import (
+    Bearing,
+    Body,
     Box,
+    Circle,
     Domain,
     FluidBlock,
     Gauge,
     Numerics,
     Output,
+    Polygon,
     Probe,
     Scene,
     SceneError,
@@ -56,9 +60,7 @@ COMMON_PARAMETERS: dict[str, ParamSpec] = {
         "history_interval", float, None, "time between history rows (default: every step)", "s"
     ),
     "snapshot_interval": ParamSpec("snapshot_interval", float, None, "time between snapshots", "s"),
-    "checkpoint_interval": ParamSpec(
-        "checkpoint_interval", float, None, "time between checkpoints", "s"
-    ),
+    "checkpoint_interval": ParamSpec("checkpoint_interval", float, None, "time between checkpoints", "s"),
 }
 
 _NUMERICS_KEYS = ("dt", "cfl", "alpha", "ppe_rtol")
@@ -79,9 +81,7 @@ def tank_walls(lo: list[float], hi: list[float], thickness: float) -> list[Wall]
     walls = [
         Wall(
             name="floor",
-            shape=Box(
-                lo=[a - t for a in lo[:-1]] + [lo[-1] - t], hi=[b + t for b in hi[:-1]] + [lo[-1]]
-            ),
+            shape=Box(lo=[a - t for a in lo[:-1]] + [lo[-1] - t], hi=[b + t for b in hi[:-1]] + [lo[-1]]),
         )
     ]
     for axis in range(dim - 1):
@@ -214,12 +214,204 @@ def poiseuille(
     )
 
 
+def floating_box(
+    dx: Annotated[float, Param("particle spacing", "m")] = 0.02,
+    density_ratio: Annotated[float, Param("box density over water density", "1")] = 0.5,
+    box_width: Annotated[float, Param("box width (wider than 1.22 x height is stable in roll)", "m")] = 0.4,
+    box_height: Annotated[float, Param("box height", "m")] = 0.2,
+    initial_draft: Annotated[float, Param("submerged fraction of the height at t = 0", "1")] = 0.25,
+    tank_width: Annotated[float, Param("tank width", "m")] = 1.2,
+    depth: Annotated[float, Param("still water depth", "m")] = 0.5,
+    motion: Annotated[str, Param("free, or fixed to measure the force on a held box")] = "free",
+) -> Scene:
+    """A 2D box in a still tank: density 0.5 rho0 floats half submerged, 2 rho0 sinks (Archimedes)."""
+    t = wall_layers() * dx
+    top = depth + 3.0 * box_height
+    x0 = 0.5 * (tank_width - box_width)
+    z0 = depth - initial_draft * box_height
+    return Scene(
+        name="floating_box",
+        dim=2,
+        domain=Domain(lo=[-t, -t], hi=[tank_width + t, top]),
+        t_end=3.0,
+        blocks=[FluidBlock(name="water", shape=Box(lo=[0.0, 0.0], hi=[tank_width, depth]))],
+        walls=tank_walls([0.0, 0.0], [tank_width, top], t),
+        bodies=[
+            Body(
+                name="box",
+                shape=Box(lo=[x0, z0], hi=[x0 + box_width, z0 + box_height]),
+                density=1000.0 * density_ratio,
+                motion=motion,
+            )
+        ],
+        effects=_water_effects() + [{"kind": "shifting"}],
+        numerics=Numerics(dx=dx),
+        gauges=[Gauge(name="left", x=[0.1 * tank_width]), Gauge(name="right", x=[0.9 * tank_width])],
+    )
+
+
+def water_entry(
+    dx: Annotated[float, Param("particle spacing", "m")] = 0.011,
+    diameter: Annotated[float, Param("cylinder diameter D", "m")] = 0.11,
+    density: Annotated[float, Param("cylinder density", "kg/m^3")] = 500.0,
+    entry_speed: Annotated[float, Param("downward speed at entry", "m/s")] = 2.955,
+    tank_width: Annotated[float, Param("tank width", "m")] = 1.0,
+    depth: Annotated[float, Param("still water depth", "m")] = 0.5,
+) -> Scene:
+    """A cylinder entering still water (Greenhow & Lin 1983 set-up): D = 0.11 m, 500 kg/m^3, 2.955 m/s."""
+    t = wall_layers() * dx
+    top = depth + 4.0 * diameter
+    centre = [0.5 * tank_width, depth + 0.5 * diameter + dx]
+    return Scene(
+        name="water_entry",
+        dim=2,
+        domain=Domain(lo=[-t, -t], hi=[tank_width + t, top]),
+        t_end=0.3,
+        blocks=[FluidBlock(name="water", shape=Box(lo=[0.0, 0.0], hi=[tank_width, depth]))],
+        walls=tank_walls([0.0, 0.0], [tank_width, top], t),
+        bodies=[
+            Body(
+                name="cylinder",
+                shape=Circle(centre=centre, radius=0.5 * diameter),
+                density=density,
+                motion="free",
+                velocity=[0.0, -entry_speed],
+            )
+        ],
+        effects=_water_effects() + [{"kind": "shifting"}],
+        numerics=Numerics(dx=dx),
+        gauges=[Gauge(name="beside", x=[centre[0] + diameter])],
+    )
+
+
+def girder_section(front: float, soffit: float, width: float, height: float, slab: float, web: float):
+    """A pi-shaped girder section in the x-z plane: a deck slab over two main girders (m)."""
+    x0, x1 = front, front + width
+    zs, zt = soffit, soffit + height
+    zw = zt - slab
+    return [
+        [x0, zs], [x0 + web, zs], [x0 + web, zw], [x1 - web, zw],
+        [x1 - web, zs], [x1, zs], [x1, zt], [x0, zt],
+    ]  # fmt: skip
+
+
+def bridge_washout(
+    dx: Annotated[float, Param("particle spacing", "m")] = 0.25,
+    dim: Annotated[int, Param("2 (x-z section) or 3 (span extruded along y)")] = 2,
+    inflow_velocity: Annotated[float, Param("tsunami inflow velocity", "m/s")] = 10.0,
+    water_depth: Annotated[float, Param("inflow water depth", "m")] = 6.0,
+    reservoir_length: Annotated[float, Param("reservoir length, held at inflow velocity", "m")] = 50.0,
+    girder: Annotated[str, Param("girder support: fixed, free or bearing")] = "bearing",
+    girder_front: Annotated[float, Param("x of the girder's upstream face", "m")] = 62.0,
+    girder_width: Annotated[float, Param("girder width along the flow", "m")] = 10.0,
+    girder_height: Annotated[float, Param("girder height, soffit to deck top", "m")] = 2.5,
+    soffit: Annotated[float, Param("soffit elevation above the ground", "m")] = 5.0,
+    slab: Annotated[float, Param("deck slab thickness", "m")] = 0.4,
+    web: Annotated[float, Param("main girder web width", "m")] = 0.8,
+    girder_density: Annotated[float, Param("density of the girder section", "kg/m^3")] = 2500.0,
+    pier_width: Annotated[float, Param("pier width along the flow", "m")] = 2.0,
+    pier_cap: Annotated[
+        float, Param("2D: height of the pier cap beam under the girder (water passes below)", "m")
+    ] = 1.5,
+    friction: Annotated[float, Param("bearing friction coefficient", "1")] = 0.6,
+    shear_capacity: Annotated[
+        float, Param("bearing shear capacity beyond friction", "N/m (2D), N (3D)")
+    ] = 0.0,
+    uplift_capacity: Annotated[float, Param("net uplift the bearings hold", "N/m (2D), N (3D)")] = 0.0,
+    span: Annotated[float, Param("span (y extent) in 3D", "m")] = 12.2,
+    length: Annotated[float, Param("domain length", "m")] = 95.0,
+) -> Scene:
+    """A tsunami bore at inflow_velocity strikes a girder on its pier; bearings may give way.
+
+    As in the seed study: the reservoir (x < reservoir_length) is held at the inflow
+    velocity and refilled upstream; the last 8 m are a sink so nothing reflects back.
+    In 3D the pier is a wall pier from the ground to the soffit; a 2D section is taken
+    between piers, where the girder rests on a pier cap beam of height `pier_cap`
+    that the water passes under (a full-height pier would close the whole channel)."""
+    if girder not in ("fixed", "free", "bearing"):
+        raise SceneError(f"parameters.girder: {girder!r} is not one of fixed, free, bearing")
+    t = wall_layers() * dx
+    top = soffit + girder_height + 2.0 * inflow_velocity**2 / (2 * 9.81) + 4.0  # room for spray
+    y = [0.0, span] if dim == 3 else []
+    lo = [0.0] + y[:1] + [0.0]
+    section = girder_section(girder_front, soffit, girder_width, girder_height, slab, web)
+    centre_x = girder_front + 0.5 * girder_width
+    pier = [centre_x - 0.5 * pier_width, soffit]  # the girder sits on it: no gap to trap water
+
+    def box(x0, x1, z0, z1):
+        return Box(lo=[x0] + y[:1] + [z0], hi=[x1] + y[1:] + [z1])
+
+    side = [0.5 * span] if dim == 3 else []
+    walls = [
+        Wall(name="ground", shape=Box(lo=[-t] + [a - t for a in y[:1]] + [-t],
+                                      hi=[length] + [b + t for b in y[1:]] + [0.0])),
+        Wall(name="back", shape=Box(lo=[-t] + [a - t for a in y[:1]] + [0.0], hi=[0.0] + [b + t for b in y[1:]] + [top])),
+        Wall(name="pier", shape=box(pier[0], pier[0] + pier_width, 0.0 if dim == 3 else soffit - pier_cap, pier[1])),
+    ]  # fmt: skip
+    if dim == 3:
+        walls += [
+            Wall(name="side_front", shape=Box(lo=[0.0, -t, 0.0], hi=[length, 0.0, top])),
+            Wall(name="side_back", shape=Box(lo=[0.0, span, 0.0], hi=[length, span + t, top])),
+        ]
+    velocity = [inflow_velocity] + ([0.0] if dim == 3 else []) + [0.0]
+    girder_shape = Polygon(vertices=section, span=(0.0, span) if dim == 3 else None)
+    bearing = Bearing(friction=friction, shear_capacity=shear_capacity, uplift_capacity=uplift_capacity)
+    mid = soffit + 0.5 * girder_height
+    return Scene(
+        name="bridge_washout",
+        dim=dim,
+        domain=Domain(lo=[-t] + [a - t for a in y[:1]] + [-t], hi=[length] + [b + t for b in y[1:]] + [top]),
+        t_end=3.0,
+        blocks=[
+            FluidBlock(
+                name="reservoir", shape=box(0.0, reservoir_length, 0.0, water_depth), velocity=velocity
+            )
+        ],
+        walls=walls,
+        bodies=[
+            Body(
+                name="girder",
+                shape=girder_shape,
+                density=girder_density,
+                motion=girder,
+                bearing=bearing if girder == "bearing" else None,
+            )
+        ],
+        effects=_water_effects()
+        + [
+            {"kind": "shifting"},
+            {
+                "kind": "inflow",
+                "zone": box(0.0, reservoir_length, 0.0, water_depth + 2.0 * dx).model_dump(),
+                "velocity": velocity,
+                "water_level": water_depth,
+            },
+            {"kind": "outflow", "zone": box(length - 8.0, length, 0.0, top).model_dump()},
+        ],
+        numerics=Numerics(dx=dx),
+        gauges=[
+            Gauge(name="upstream", x=[0.8 * reservoir_length] + side),
+            Gauge(name="before_bridge", x=[girder_front - 2.0] + side),
+            Gauge(name="bridge", x=[centre_x] + side),
+        ],
+        probes=[
+            Probe(name="front_face", x=[girder_front - 0.5 * dx] + side + [mid]),
+            Probe(name="soffit", x=[girder_front + 0.5 * web] + side + [soffit - 0.5 * dx]),
+            Probe(name="deck_top", x=[centre_x] + side + [soffit + girder_height + 0.5 * dx]),
+            Probe(name="rear_face", x=[girder_front + girder_width + 0.5 * dx] + side + [mid]),
+        ],
+    )
+
+
 PRESETS: typing.Mapping[str, Callable[..., Scene]] = MappingProxyType(
     {
         "hydrostatic_tank": hydrostatic_tank,
         "dam_break": dam_break,
         "taylor_green": taylor_green,
         "poiseuille": poiseuille,
+        "floating_box": floating_box,
+        "water_entry": water_entry,
+        "bridge_washout": bridge_washout,
     }
 )
 
@@ -235,9 +427,7 @@ def preset_parameters(name: str) -> list[ParamSpec]:
     for pname, param in inspect.signature(builder).parameters.items():
         hint = hints[pname]
         base = typing.get_args(hint)[0] if typing.get_origin(hint) is Annotated else hint
-        meta = next(
-            (m for m in getattr(hint, "__metadata__", ()) if isinstance(m, Param)), Param("")
-        )
+        meta = next((m for m in getattr(hint, "__metadata__", ()) if isinstance(m, Param)), Param(""))
         specs.append(ParamSpec(pname, base, param.default, meta.description, meta.units))
     return specs + list(COMMON_PARAMETERS.values())
 
@@ -264,9 +454,7 @@ def _coerce(name: str, kind: type, value: object) -> object:
                     raise ValueError(text)
                 return kind(text)
             except ValueError:
-                raise SceneError(
-                    f"parameters.{name}: {value!r} is not a valid {kind.__name__}"
-                ) from None
+                raise SceneError(f"parameters.{name}: {value!r} is not a valid {kind.__name__}") from None
     if value is None:
         if name in COMMON_PARAMETERS:
             return None
@@ -289,8 +477,7 @@ def build_preset(name: str, **params: object) -> Scene:
     unknown = [k for k in params if k not in specs]
     if unknown:
         raise SceneError(
-            f"parameters.{unknown[0]}: unknown parameter for preset {name!r}; it accepts "
-            f"{', '.join(specs)}"
+            f"parameters.{unknown[0]}: unknown parameter for preset {name!r}; it accepts {', '.join(specs)}"
         )
     values = {k: _coerce(k, specs[k].type, v) for k, v in params.items()}
     for key, value in values.items():

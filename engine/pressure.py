@@ -44,8 +44,9 @@ class PPESystem:
     matrix: sp.csr_matrix
     rhs: np.ndarray
     index: np.ndarray  # global particle id of each row
-    dirichlet: np.ndarray  # bool per row, p = 0 there
+    dirichlet: np.ndarray  # bool per row, p = dirichlet_value there
     pinned: int  # rows pinned to remove a null space
+    dirichlet_value: np.ndarray | None = None  # Pa, per row (0 on the free surface)
 
 
 @dataclass(frozen=True)
@@ -68,6 +69,8 @@ def assemble_ppe(
     dt: float,
     alpha: float,
     air_weight: np.ndarray | None = None,
+    density_rows: np.ndarray | None = None,
+    prescribed: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> PPESystem:
     """Assemble -L p = -[(rho0/dt) div u* + alpha rho0 (1 - rho/rho0)/dt^2 - B] over the
     unknowns, where B_i = sum_w c_iw (p_w - p_i) is the known wall part (see module doc)."""
@@ -79,6 +82,11 @@ def assemble_ppe(
     li, lj, c = local[pk.i[both]], local[pk.j[both]], coefficients[both]
 
     dirichlet = free_surface[index].copy()
+    value = np.zeros(m)
+    if prescribed is not None:  # rows held at a known pressure (an inflow reservoir)
+        held, held_value = prescribed
+        dirichlet |= held[index]
+        value = np.where(held[index], held_value[index], 0.0)
     free_pair = ~(dirichlet[li] | dirichlet[lj])
     diag = np.bincount(li, c, minlength=m) + np.bincount(lj, c, minlength=m)
     air = np.zeros(m) if air_weight is None else air_weight[index]
@@ -103,8 +111,18 @@ def assemble_ppe(
         pinned = int(floating.size)
         free_pair = ~(dirichlet[li] | dirichlet[lj])
 
-    source = (rho0 / dt) * div_u_star[index] + alpha * rho0 * (1.0 - density_ratio[index]) / dt**2
+    # The density term corrects the packing of water; rigid bodies keep their own.
+    density_term = alpha * rho0 * (1.0 - density_ratio[index]) / dt**2
+    if density_rows is not None:
+        density_term = np.where(density_rows[index], density_term, 0.0)
+    source = (rho0 / dt) * div_u_star[index] + density_term
     b = -(source - boundary_laplacian[index])
+    # Known pressures of Dirichlet neighbours move to the right-hand side.
+    known_j = dirichlet[lj] & ~dirichlet[li]
+    known_i = dirichlet[li] & ~dirichlet[lj]
+    if np.any(value != 0.0):
+        b += np.bincount(li[known_j], c[known_j] * value[lj[known_j]], minlength=m)
+        b += np.bincount(lj[known_i], c[known_i] * value[li[known_i]], minlength=m)
     if floating.size:
         # A component with no Dirichlet neighbour is a pure Neumann problem: its
         # right-hand side must have zero sum to be solvable, so remove its mean
@@ -114,17 +132,18 @@ def assemble_ppe(
         sums = np.bincount(label, b, minlength=n_comp)
         counts = np.bincount(label, minlength=n_comp)
         b = np.where(in_floating[label], b - (sums / np.maximum(counts, 1))[label], b)
-    b = np.where(dirichlet, 0.0, b)
-
     positive = diag[~dirichlet]
     scale = float(positive.mean()) if positive.size and positive.mean() > 0 else 1.0
+    b = np.where(dirichlet, scale * value, b)
     diag = np.where(dirichlet | (diag <= 0.0), scale, diag)
     ci, cj, cv = li[free_pair], lj[free_pair], -c[free_pair]
     rows = np.concatenate([ci, cj, np.arange(m)])
     cols = np.concatenate([cj, ci, np.arange(m)])
     vals = np.concatenate([cv, cv, diag])
     matrix = sp.csr_matrix((vals, (rows, cols)), shape=(m, m))
-    return PPESystem(matrix=matrix, rhs=b, index=index, dirichlet=dirichlet, pinned=pinned)
+    return PPESystem(
+        matrix=matrix, rhs=b, index=index, dirichlet=dirichlet, pinned=pinned, dirichlet_value=value
+    )
 
 
 class PressureSolver:
@@ -183,15 +202,14 @@ class PressureSolver:
         )
         return p, count[0]
 
-    def solve(
-        self, system: PPESystem, x0: np.ndarray | None = None
-    ) -> tuple[np.ndarray, SolveReport]:
+    def solve(self, system: PPESystem, x0: np.ndarray | None = None) -> tuple[np.ndarray, SolveReport]:
         """Pressures of the system's rows; x0 (same rows) warm-starts CG."""
         b = system.rhs
         b_norm = float(np.linalg.norm(b))
         if b_norm == 0.0:
             return np.zeros_like(b), SolveReport(0, 0.0, True, False)
-        x0 = np.zeros_like(b) if x0 is None else np.where(system.dirichlet, 0.0, x0)
+        known = np.zeros_like(b) if system.dirichlet_value is None else system.dirichlet_value
+        x0 = known.copy() if x0 is None else np.where(system.dirichlet, known, x0)
         rebuilt = False
         if (
             self._preconditioner is None

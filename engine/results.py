@@ -54,9 +54,7 @@ class ResultsWriter:
                 "status": "running",
             }
         )
-        comp = self.root.create_array(
-            "component", shape=(3,), dtype="int64", dimension_names=["component"]
-        )
+        comp = self.root.create_array("component", shape=(3,), dtype="int64", dimension_names=["component"])
         comp[:] = np.arange(3)
         comp.attrs.update({"units": "1", "labels": COMPONENT_LABELS})
         for name, (values, attrs) in coordinates.items():

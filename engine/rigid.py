@@ -42,9 +42,7 @@ def moment_of(r: np.ndarray, f: np.ndarray) -> np.ndarray:
     return np.cross(r, f).sum(axis=0)
 
 
-def project_rigid(
-    r: np.ndarray, v: np.ndarray, m: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def project_rigid(r: np.ndarray, v: np.ndarray, m: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(T, omega, rigid velocities) for particles at offsets r from their centre of mass."""
     T = (m[:, None] * v).sum(axis=0) / m.sum()
     angular = moment_of(r, m[:, None] * v)

@@ -91,12 +91,8 @@ class Bearing(_Model):
     F_uplift - W <= uplift_capacity, with W the girder's weight and F the fluid force."""
 
     friction: float = Field(0.6, ge=0, description="friction coefficient mu, 1")
-    shear_capacity: float = Field(
-        0.0, ge=0, description="shear resistance beyond friction, N (N/m in 2D)"
-    )
-    uplift_capacity: float = Field(
-        0.0, ge=0, description="net uplift the anchors hold, N (N/m in 2D)"
-    )
+    shear_capacity: float = Field(0.0, ge=0, description="shear resistance beyond friction, N (N/m in 2D)")
+    uplift_capacity: float = Field(0.0, ge=0, description="net uplift the anchors hold, N (N/m in 2D)")
 
 
 class Body(_Model):
@@ -110,6 +106,9 @@ class Body(_Model):
     density: float = Field(gt=0, description="kg/m^3")
     motion: Literal["fixed", "free", "bearing"] = "free"
     velocity: list[float] | None = Field(None, description="initial velocity, m/s")
+    angular_velocity: list[float] | None = Field(
+        None, description="initial angular velocity (x, y, z), rad/s; a 2D body turns about y only"
+    )
     bearing: Bearing | None = None
 
     @model_validator(mode="after")
@@ -172,9 +171,7 @@ class Inflow(_Model):
     zone: Box
     velocity: list[float]
     inject: bool = True
-    water_level: float | None = Field(
-        None, description="top of injected water, m (default: zone top)"
-    )
+    water_level: float | None = Field(None, description="top of injected water, m (default: zone top)")
 
 
 class Outflow(_Model):
@@ -330,6 +327,12 @@ class Scene(_Model):
                 raise ValueError(f"bodies[{k}].name: {body.name!r} is used by more than one body")
             if body.velocity is not None and len(body.velocity) != d:
                 raise ValueError(f"bodies[{k}].velocity: needs {d} components")
+            if body.angular_velocity is not None:
+                w = body.angular_velocity
+                if len(w) != 3 or (d == 2 and (w[0] != 0.0 or w[2] != 0.0)):
+                    raise ValueError(
+                        f"bodies[{k}].angular_velocity: needs (x, y, z) components, only y in 2D"
+                    )
         for k, effect in enumerate(self.effects):
             if isinstance(effect, BodyForce) and len(effect.acceleration) != d:
                 raise ValueError(f"effects[{k}].acceleration: needs {d} components")

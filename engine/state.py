@@ -124,9 +124,7 @@ class ParticleState:
             setattr(self, name, np.concatenate([getattr(self, name), new[name]]))
 
 
-def initial_state(
-    particles: ParticleSet, dx: float, rho0: float, body_density: np.ndarray
-) -> ParticleState:
+def initial_state(particles: ParticleSet, dx: float, rho0: float, body_density: np.ndarray) -> ParticleState:
     """State at t = 0; body particles carry the mass of their body's density."""
     n, dim = particles.x.shape
     volume = np.full(n, dx**dim)

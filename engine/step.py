@@ -74,6 +74,7 @@ class Stepper:
             self.wall_acceleration += getattr(effect, "wall_acceleration", np.zeros(scene.dim))
         self.walls = [w.shape for w in scene.walls]
         self.stage_seconds: dict[str, float] = {}
+        self._pressure_sources = [e for e in effects if hasattr(e, "prescribed_pressure")]
         self._first_dt: float | None = None
         self.stages: list[Stage] = (
             [
@@ -85,16 +86,8 @@ class Stepper:
             + [("pressure", self._pressure), ("correct", self._correct)]
             + [(e.name, e) for e in effects if e.stage == "after_correct"]
             + [("move", self._move)]
-            + [
-                (e.name, e)
-                for e in effects
-                if e.stage == "after_move" and not getattr(e, "resizes", False)
-            ]
-            + [
-                (e.name, e)
-                for e in effects
-                if e.stage == "after_move" and getattr(e, "resizes", False)
-            ]
+            + [(e.name, e) for e in effects if e.stage == "after_move" and not getattr(e, "resizes", False)]
+            + [(e.name, e) for e in effects if e.stage == "after_move" and getattr(e, "resizes", False)]
             + [("wall_guard", self._wall_guard), ("checks", self._checks)]
         )
         self._pressure_acceleration = {
@@ -114,11 +107,7 @@ class Stepper:
             dt = num.dt
         else:
             moving = state.fluid
-            u_max = (
-                float(np.sqrt(np.max(np.sum(state.u[moving] ** 2, axis=1))))
-                if moving.any()
-                else 0.0
-            )
+            u_max = float(np.sqrt(np.max(np.sum(state.u[moving] ** 2, axis=1)))) if moving.any() else 0.0
             if state.bodies:
                 u_max = max(u_max, max(float(np.linalg.norm(b.velocity)) for b in state.bodies))
             limits = [num.cfl * self.kernel.h / u_max if u_max > 0 else math.inf]
@@ -205,6 +194,8 @@ class Stepper:
             self.rho0,
             ctx.dt,
             self.alpha,
+            density_rows=state.fluid,
+            prescribed=self._prescribed_pressure(state),
         )
         p_rows, report = self.solver.solve(system, x0=state.p[system.index])
         if self.clamp_negative:
@@ -218,6 +209,18 @@ class Stepper:
             ppe_rebuilt=report.rebuilt_hierarchy,
             ppe_pinned=system.pinned,
         )
+
+    def _prescribed_pressure(self, state: ParticleState):
+        """Rows held at a known pressure by effects (an inflow reservoir), or None."""
+        if not self._pressure_sources:
+            return None
+        held = np.zeros(state.n, dtype=bool)
+        value = np.zeros(state.n)
+        for effect in self._pressure_sources:
+            mask, pressure = effect.prescribed_pressure(state)
+            held |= mask
+            value = np.where(mask, pressure, value)
+        return held, value
 
     def _symmetric_pressure_acceleration(self, ctx: StepContext) -> np.ndarray:
         state, pk = ctx.state, ctx.pk
@@ -260,7 +263,7 @@ class Stepper:
             inside = fluid_idx[contains(shape, state.x[fluid_idx], self.dim)]
             if inside.size == 0:
                 continue
-            new_x, normal = push_outside(shape, state.x[inside], self.dim, gap)
+            new_x, normal = push_outside(shape, state.x[inside], self.dim, gap, self.periodicity.periodic)
             state.x[inside] = new_x
             u_n = np.einsum("kd,kd->k", state.u[inside], normal)
             into = u_n < 0

@@ -11,14 +11,8 @@ import numpy as np
 def koshizuka_oka_front() -> np.ndarray:
     """Dam-break surge front, Koshizuka & Oka (1996), Nucl. Sci. Eng. 123, 421-434:
     columns T = t sqrt(2 g/L) and Z = x_front/L (copied from shared/validation)."""
-    text = (
-        resources.files("engine.data")
-        .joinpath("koshizuka_oka_1996_dam_break_front.csv")
-        .read_text()
-    )
-    rows = [
-        line.split(",") for line in text.splitlines() if line and not line.startswith(("#", "T"))
-    ]
+    text = resources.files("engine.data").joinpath("koshizuka_oka_1996_dam_break_front.csv").read_text()
+    rows = [line.split(",") for line in text.splitlines() if line and not line.startswith(("#", "T"))]
     return np.array(rows, dtype=float)
 
 
@@ -33,9 +27,7 @@ def front_error(time: np.ndarray, front_x: np.ndarray, column_width: float, g: f
     return ref[:, 0], simulated, ref[:, 1], rms
 
 
-def poiseuille_velocity(
-    z: np.ndarray, t: float, gap: float, nu: float, force: float, terms: int = 200
-):
+def poiseuille_velocity(z: np.ndarray, t: float, gap: float, nu: float, force: float, terms: int = 200):
     """Start-up plane Poiseuille flow between plates at z = 0 and z = gap (Morris et al. 1997, eq. 21):
 
     u(z, t) = F/(2 nu) z (L - z)

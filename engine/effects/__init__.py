@@ -52,9 +52,7 @@ def build_effects(scene: Scene) -> list[EffectImpl]:
     num = scene.numerics
     h = num.h_factor * num.dx
     effects = [
-        REGISTRY[config.kind](
-            config, dim=scene.dim, h=h, cfl=num.cfl, dx=num.dx, rho0=scene.fluid.rho0
-        )
+        REGISTRY[config.kind](config, dim=scene.dim, h=h, cfl=num.cfl, dx=num.dx, rho0=scene.fluid.rho0)
         for config in scene.effects
     ]
     if scene.bodies:

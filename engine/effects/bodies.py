@@ -44,11 +44,11 @@ def init_bodies(scene: Scene, state: ParticleState) -> None:
         centre = centre_of_mass(state.x[idx], m)
         offsets = state.x[idx] - centre
         state.body_offset[idx] = offsets
-        velocity = (
-            np.zeros(dim)
-            if body.velocity is None or body.motion != "free"
-            else np.array(body.velocity, float)
-        )
+        free = body.motion == "free"
+        velocity = np.array(body.velocity, float) if free and body.velocity is not None else np.zeros(dim)
+        spin = np.array(body.angular_velocity, float) if free and body.angular_velocity else np.zeros(3)
+        omega = np.array([-spin[1]]) if dim == 2 else spin  # 2D: ccw in the x-z view is -y
+        state.u[idx] = velocity + cross(omega, offsets)
         state.bodies.append(
             BodyState(
                 name=body.name,
@@ -59,7 +59,7 @@ def init_bodies(scene: Scene, state: ParticleState) -> None:
                 centre=centre.copy(),
                 velocity=velocity,
                 orientation=np.zeros(1) if dim == 2 else np.array([1.0, 0.0, 0.0, 0.0]),
-                omega=np.zeros(1 if dim == 2 else 3),
+                omega=omega,
                 force=np.zeros(dim),
                 force_surface=np.zeros(dim),
                 moment=np.zeros(1 if dim == 2 else 3),
@@ -135,13 +135,32 @@ class RigidBodies:
         v = u_start + dt * (self.gravity + forces / m[:, None])
         r = state.x[idx] - body.centre
         T, omega, _ = project_rigid(r, v, m)
+        omega = np.atleast_1d(omega)
+        T = self._stop_at_walls(state, body, idx, T, omega, dt)
         body.velocity = T
-        body.omega = np.atleast_1d(omega)
+        body.omega = omega
         body.centre = body.centre + dt * T
         body.orientation = advance_orientation(body.orientation, body.omega, dt)
         R = rotation_matrix(body.orientation, self.dim)
         state.x[idx] = body.centre + state.body_offset[idx] @ R.T
         state.u[idx] = T + cross(body.omega, state.x[idx] - body.centre)
+
+    def _stop_at_walls(self, state, body: BodyState, idx, T, omega, dt) -> np.ndarray:
+        """Inelastic, frictionless contact: if the step would carry body particles into a
+        wall, remove the body's velocity component along that wall's normal into it."""
+        R = rotation_matrix(advance_orientation(body.orientation, omega, dt), self.dim)
+        predicted = body.centre + dt * T + state.body_offset[idx] @ R.T
+        for shape in self.walls:
+            inside = contains(shape, predicted, self.dim)
+            if not inside.any():
+                continue
+            moved, normal = push_outside(shape, predicted[inside], self.dim, 0.0)
+            depth = np.einsum("kd,kd->k", moved - predicted[inside], moved - predicted[inside])
+            n = normal[int(np.argmax(depth))]
+            into = float(T @ n)
+            if into < 0.0:
+                T = T - into * n
+        return T
 
     def _keep_out_of_walls(self, state, body: BodyState, idx) -> None:
         """Translate a body back out of any wall it entered and stop its motion into it."""

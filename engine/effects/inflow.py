@@ -6,6 +6,16 @@ step. With injection, the distance the water has travelled since the last column
 is accumulated in `state.counters["inflow_travel"]`; each time it passes dx a new
 column of particles (one lattice spacing apart, up to `water_level`) is placed at
 the zone's upstream face, so the reservoir never runs dry.
+
+Inside the zone the pressure is held hydrostatic below `water_level`,
+p = rho0 g (water_level - z), as at an open-channel inflow boundary with a given
+depth and velocity: the pressure solve then sees a reservoir, not water forced
+against the flow downstream of it (which would show up as suction at its edge).
+
+The wall particles just upstream of that face act as the inlet: they keep the
+inflow velocity (they do not move, but the pressure solve and the viscous term see
+them as a piston going with the water), so that water leaving the face is not
+held back by suction from a wall at rest.
 """
 
 from __future__ import annotations
@@ -14,18 +24,18 @@ import math
 
 import numpy as np
 
-from ..geometry import contains
+from ..geometry import WALL, contains
 from ..scene import Inflow
 
 
 class InflowEffect:
+    """Holds and refills the inflow zone (stage after_move; see the module doc)."""
+
     stage = "after_move"
     name = "inflow"
     resizes = True
 
-    def __init__(
-        self, config: Inflow, dim: int, h: float, cfl: float, dx: float, rho0: float
-    ) -> None:
+    def __init__(self, config: Inflow, dim: int, h: float, cfl: float, dx: float, rho0: float) -> None:
         self.zone = config.zone
         self.velocity = np.asarray(config.velocity, dtype=float)
         self.inject = config.inject
@@ -42,9 +52,18 @@ class InflowEffect:
         else:
             self.column = np.stack([np.zeros(levels.size), levels], axis=1)
         self.x_face = lo[0]
+        self.level = top
+        self.g = 9.81
+        inlet_lo = lo.copy()
+        inlet_lo[0] = lo[0] - 2.5 * h
+        inlet_hi = hi.copy()
+        inlet_hi[0] = lo[0]
+        self.inlet = type(config.zone)(lo=inlet_lo.tolist(), hi=inlet_hi.tolist())
 
     def __call__(self, ctx) -> None:
         state = ctx.state
+        inlet = (state.kind == WALL) & contains(self.inlet, state.x, self.dim)
+        state.u[inlet] = self.velocity
         fluid = np.flatnonzero(state.fluid)
         inside = fluid[contains(self.zone, state.x[fluid], self.dim)]
         state.u[inside] = self.velocity
@@ -56,12 +75,15 @@ class InflowEffect:
             travel -= self.dx
             column = self.column.copy()
             column[:, 0] = self.x_face + 0.5 * self.dx + travel
-            state.add_fluid(
-                column, np.tile(self.velocity, (column.shape[0], 1)), 0, self.dx, self.rho0
-            )
+            state.add_fluid(column, np.tile(self.velocity, (column.shape[0], 1)), 0, self.dx, self.rho0)
             added += column.shape[0]
         state.counters["inflow_travel"] = travel
         state.counters["injected"] = state.counters.get("injected", 0) + added
+
+    def prescribed_pressure(self, state) -> tuple[np.ndarray, np.ndarray]:
+        """(mask, Pa): fluid in the zone held at rho0 g (water_level - z)."""
+        mask = state.fluid & contains(self.zone, state.x, self.dim)
+        return mask, np.where(mask, self.rho0 * self.g * np.maximum(self.level - state.x[:, -1], 0.0), 0.0)
 
     def dt_limit(self, state) -> float:
         speed = float(np.linalg.norm(self.velocity))

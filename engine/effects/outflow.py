@@ -13,9 +13,7 @@ class OutflowEffect:
     name = "outflow"
     resizes = True
 
-    def __init__(
-        self, config: Outflow, dim: int, h: float, cfl: float, dx: float, rho0: float
-    ) -> None:
+    def __init__(self, config: Outflow, dim: int, h: float, cfl: float, dx: float, rho0: float) -> None:
         self.zone = config.zone
         self.dim = dim
 

@@ -18,9 +18,7 @@ class ViscosityEffect:
     stage = "predict"
     name = "viscosity"
 
-    def __init__(
-        self, config: Viscosity, dim: int, h: float, cfl: float, dx: float, rho0: float
-    ) -> None:
+    def __init__(self, config: Viscosity, dim: int, h: float, cfl: float, dx: float, rho0: float) -> None:
         self.nu = config.nu
         self.h = h
 
@@ -30,18 +28,14 @@ class ViscosityEffect:
         # Shepard average of fluid velocity at every wall particle.
         w_fluid_j = np.where(fluid[pk.j], pk.w, 0.0)
         w_fluid_i = np.where(fluid[pk.i], pk.w, 0.0)
-        weight = np.bincount(pk.i, w_fluid_j, minlength=pk.n) + np.bincount(
-            pk.j, w_fluid_i, minlength=pk.n
-        )
+        weight = np.bincount(pk.i, w_fluid_j, minlength=pk.n) + np.bincount(pk.j, w_fluid_i, minlength=pk.n)
         u = state.u.copy()
         wall = np.flatnonzero(state.wall)
         for axis in range(u.shape[1]):
             sums = np.bincount(pk.i, w_fluid_j * state.u[pk.j, axis], minlength=pk.n) + np.bincount(
                 pk.j, w_fluid_i * state.u[pk.i, axis], minlength=pk.n
             )
-            average = np.divide(
-                sums[wall], weight[wall], out=np.zeros(wall.size), where=weight[wall] > 0
-            )
+            average = np.divide(sums[wall], weight[wall], out=np.zeros(wall.size), where=weight[wall] > 0)
             u[wall, axis] = 2.0 * state.u[wall, axis] - average
         lap_u = laplacian(pk, ctx.lap_coefficients, u)
         moving = ctx.moving
