@@ -333,7 +333,6 @@ def bridge_washout(
     t = wall_layers() * dx
     top = soffit + girder_height + 2.0 * inflow_velocity**2 / (2 * 9.81) + 4.0  # room for spray
     y = [0.0, span] if dim == 3 else []
-    lo = [0.0] + y[:1] + [0.0]
     section = girder_section(girder_front, soffit, girder_width, girder_height, slab, web)
     centre_x = girder_front + 0.5 * girder_width
     pier = [centre_x - 0.5 * pier_width, soffit]  # the girder sits on it: no gap to trap water
@@ -342,12 +341,14 @@ def bridge_washout(
         return Box(lo=[x0] + y[:1] + [z0], hi=[x1] + y[1:] + [z1])
 
     side = [0.5 * span] if dim == 3 else []
+    y_lo = [a - t for a in y[:1]]
+    y_hi = [b + t for b in y[1:]]
+    pier_base = 0.0 if dim == 3 else soffit - pier_cap
     walls = [
-        Wall(name="ground", shape=Box(lo=[-t] + [a - t for a in y[:1]] + [-t],
-                                      hi=[length] + [b + t for b in y[1:]] + [0.0])),
-        Wall(name="back", shape=Box(lo=[-t] + [a - t for a in y[:1]] + [0.0], hi=[0.0] + [b + t for b in y[1:]] + [top])),
-        Wall(name="pier", shape=box(pier[0], pier[0] + pier_width, 0.0 if dim == 3 else soffit - pier_cap, pier[1])),
-    ]  # fmt: skip
+        Wall(name="ground", shape=Box(lo=[-t] + y_lo + [-t], hi=[length] + y_hi + [0.0])),
+        Wall(name="back", shape=Box(lo=[-t] + y_lo + [0.0], hi=[0.0] + y_hi + [top])),
+        Wall(name="pier", shape=box(pier[0], pier[0] + pier_width, pier_base, pier[1])),
+    ]
     if dim == 3:
         walls += [
             Wall(name="side_front", shape=Box(lo=[0.0, -t, 0.0], hi=[length, 0.0, top])),
