@@ -143,6 +143,10 @@ class RigidBodies:
         body.orientation = advance_orientation(body.orientation, body.omega, dt)
         R = rotation_matrix(body.orientation, self.dim)
         state.x[idx] = body.centre + state.body_offset[idx] @ R.T
+        if self.dim == 3:
+            # Keep the angular momentum through the rotation: omega = I(t+dt)^-1 I(t) omega.
+            momentum = inertia(r, m) @ body.omega
+            body.omega = np.linalg.solve(inertia(state.x[idx] - body.centre, m), momentum)
         state.u[idx] = T + cross(body.omega, state.x[idx] - body.centre)
 
     def _stop_at_walls(self, state, body: BodyState, idx, T, omega, dt) -> np.ndarray:

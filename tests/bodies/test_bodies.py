@@ -1,0 +1,157 @@
+"""Rigid bodies in scenes: free fall, spin, Archimedes, bearings.
+
+Sources: Newtonian mechanics (free fall z = -g t^2/2; torque-free rotation keeps the
+angular momentum I omega), Archimedes (a body held in still water feels rho0 g V).
+"""
+
+import numpy as np
+import pytest
+
+from engine import build_preset, load_scene, run
+from engine.effects.bodies import bearing_gives_way
+from engine.scene import Bearing
+
+G = 9.81
+
+
+def _air_scene(dim, body, t_end=0.2):
+    """A small tank with a puddle in one corner and a body high in the air."""
+    dx = 0.02
+    t = 3 * dx
+    if dim == 2:
+        domain = {"lo": [-t, -t], "hi": [1.0 + t, 2.0]}
+        puddle = {"kind": "box", "lo": [0.0, 0.0], "hi": [0.1, 0.04]}
+        walls = [{"name": "floor", "shape": {"kind": "box", "lo": [-t, -t], "hi": [1.0 + t, 0.0]}}]
+    else:
+        domain = {"lo": [-t, -t, -t], "hi": [0.6 + t, 0.6 + t, 2.0]}
+        puddle = {"kind": "box", "lo": [0.0, 0.0, 0.0], "hi": [0.1, 0.1, 0.04]}
+        walls = [
+            {"name": "floor", "shape": {"kind": "box", "lo": [-t, -t, -t], "hi": [0.6 + t, 0.6 + t, 0.0]}}
+        ]
+    return load_scene(
+        {
+            "name": "air",
+            "dim": dim,
+            "domain": domain,
+            "t_end": t_end,
+            "blocks": [{"name": "puddle", "shape": puddle}],
+            "walls": walls,
+            "bodies": [body],
+            "effects": [{"kind": "gravity", "g": G}],
+            "numerics": {"dx": dx, "dt": 0.002},
+        }
+    )
+
+
+def test_free_body_falls_as_g_t2_over_2():
+    body = {"name": "box", "shape": {"kind": "box", "lo": [0.4, 1.5], "hi": [0.6, 1.7]}, "density": 800.0}
+    summary = run(_air_scene(2, body, t_end=0.3))
+    assert summary.status == "complete", summary.error
+    h = summary.history
+    t, dz = h["time"], h["bodies/box/displacement"][:, 2]
+    # Semi-implicit Euler (velocity, then position) is first order: its error is g t dt/2.
+    dt = 0.002
+    assert np.all(np.abs(dz + 0.5 * G * t**2) <= 0.5 * G * t * dt * (1 + 1e-6) + 1e-12)
+    assert abs(dz[-1] + 0.5 * G * t[-1] ** 2) / (0.5 * G * t[-1] ** 2) < 0.01
+    assert np.abs(h["bodies/box/displacement"][:, 0]).max() < 1e-12
+
+
+def test_spinning_body_keeps_its_angular_velocity_2d():
+    body = {
+        "name": "bar",
+        "shape": {"kind": "box", "lo": [0.3, 1.5], "hi": [0.7, 1.6]},
+        "density": 500.0,
+        "angular_velocity": [0.0, 3.0, 0.0],
+    }
+    summary = run(_air_scene(2, body, t_end=0.2))
+    assert summary.status == "complete", summary.error
+    rotation = summary.history["bodies/bar/rotation"][:, 1]
+    np.testing.assert_allclose(rotation, 3.0 * summary.history["time"], rtol=1e-6, atol=1e-9)
+    state = summary.state
+    idx = state.body_particles(0)
+    # Particles stay rigid: distances to the centre unchanged.
+    r_now = np.linalg.norm(state.x[idx] - state.bodies[0].centre, axis=1)
+    r_body = np.linalg.norm(state.body_offset[idx], axis=1)
+    np.testing.assert_allclose(r_now, r_body, atol=1e-10)
+
+
+def test_spinning_body_keeps_its_angular_momentum_3d():
+    body = {
+        "name": "brick",
+        "shape": {"kind": "box", "lo": [0.2, 0.25, 1.4], "hi": [0.4, 0.35, 1.46]},
+        "density": 700.0,
+        "angular_velocity": [1.0, 2.0, 0.5],
+    }
+    scene = _air_scene(3, body, t_end=0.1)
+    from engine.rigid import inertia
+
+    summary = run(scene)
+    assert summary.status == "complete", summary.error
+    state = summary.state
+    idx = state.body_particles(0)
+    b = state.bodies[0]
+    r = state.x[idx] - b.centre
+    L_end = inertia(r, state.mass[idx]) @ b.omega
+    L_start = b.inertia @ np.array([1.0, 2.0, 0.5])
+    np.testing.assert_allclose(L_end, L_start, rtol=2e-3)
+
+
+@pytest.fixture(scope="module")
+def held_box():
+    scene = build_preset("floating_box", motion="fixed", initial_draft=1.5, t_end=10.0)
+    return run(scene, max_steps=200)
+
+
+def test_held_body_feels_archimedes(held_box):
+    assert held_box.status == "complete", held_box.error
+    fz = held_box.history["bodies/box/force"][-50:, 2].mean()
+    expected = 1000.0 * G * 0.4 * 0.2  # rho0 g V of the 0.4 m x 0.2 m box, fully submerged
+    assert abs(fz - expected) / expected < 0.03, f"Fz = {fz:.1f} N/m, rho0 g V = {expected:.1f} N/m"
+    # The surface pair sum agrees with the volume integral within 5%.
+    fs = held_box.history["bodies/box/force_surface"][-50:, 2].mean()
+    assert abs(fs - fz) / fz < 0.05
+
+
+def _bearing_box(uplift_capacity, friction=0.6, shear=0.0, steps=60):
+    scene = build_preset("floating_box", motion="fixed", initial_draft=1.5, density_ratio=0.5, t_end=10.0)
+    data = scene.model_dump()
+    data["bodies"][0]["motion"] = "bearing"
+    data["bodies"][0]["bearing"] = {
+        "friction": friction,
+        "shear_capacity": shear,
+        "uplift_capacity": uplift_capacity,
+    }
+    return run(load_scene(data), max_steps=steps)
+
+
+def test_bearing_with_huge_capacity_never_moves():
+    summary = _bearing_box(uplift_capacity=1e9, shear=1e9)
+    assert summary.status == "complete", summary.error
+    h = summary.history
+    assert h["bodies/box/released"].max() == 0.0
+    assert np.abs(h["bodies/box/displacement"]).max() == 0.0
+    assert summary.release_times == {"box": None}
+
+
+def test_bearing_without_capacity_lets_go_at_once_and_rises():
+    summary = _bearing_box(uplift_capacity=0.0)
+    h = summary.history
+    released = h["bodies/box/released"]
+    first = int(np.argmax(released > 0))
+    assert 1 <= first <= 2  # on the first step or the one after
+    assert h["bodies/box/displacement"][-1, 2] > 0.0  # a 0.5 rho0 box released under water rises
+
+
+def test_release_happens_when_the_recorded_force_first_breaks_the_criterion():
+    # Net uplift of this box is 0.5 rho0 g V = 392 N/m; with a capacity just below it the
+    # bearing gives way exactly when the recorded force first crosses the criterion.
+    bearing = Bearing(friction=0.6, shear_capacity=0.0, uplift_capacity=380.0)
+    summary = _bearing_box(uplift_capacity=380.0, steps=80)
+    h = summary.history
+    weight = 500.0 * G * 0.4 * 0.2
+    force = h["bodies/box/force"][:, [0, 2]]
+    broken = np.array([bearing_gives_way(f, weight, bearing) for f in force])
+    released = h["bodies/box/released"] > 0
+    assert broken.any(), "the force never reached the criterion"
+    assert int(np.argmax(released)) == int(np.argmax(broken))
+    assert not released[: int(np.argmax(broken))].any()

@@ -1,0 +1,68 @@
+"""Inflow keeps its reservoir full and at its level; outflow removes the water that reaches it."""
+
+import numpy as np
+import pytest
+
+from engine import build_preset, load_scene, run
+from engine.geometry import contains
+
+
+@pytest.fixture(scope="module")
+def early_washout():
+    # The first 0.3 s of the coarse 2D washout: the reservoir drains onto the dry bed
+    # downstream while injection refills it upstream.
+    scene = build_preset("bridge_washout", dx=0.5, girder="fixed", t_end=0.3)
+    start = run(scene, max_steps=0)
+    summary = run(scene)
+    return scene, start, summary
+
+
+def test_inflow_keeps_its_zone_full(early_washout):
+    scene, start, summary = early_washout
+    assert summary.status == "complete", summary.error
+    zone = next(e for e in scene.effects if e.kind == "inflow").zone
+
+    def in_zone(state):
+        return int(contains(zone, state.x[state.fluid], 2).sum())
+
+    assert abs(in_zone(summary.state) - in_zone(start.state)) <= 0.02 * in_zone(start.state)
+    assert summary.state.counters["injected"] > 0
+
+
+def test_inflow_holds_velocity_and_level(early_washout):
+    scene, _, summary = early_washout
+    state = summary.state
+    zone = next(e for e in scene.effects if e.kind == "inflow").zone
+    inside = state.fluid & contains(zone, state.x, 2)
+    np.testing.assert_allclose(state.u[inside, 0], 10.0, rtol=0.02)
+    level = summary.history["gauges/level"][:, 0]  # gauge "upstream", inside the reservoir
+    assert np.all(np.abs(level - 6.0) <= 2 * 0.5)
+
+
+def test_outflow_removes_water():
+    scene = build_preset("dam_break", tank_length=3.0, t_end=0.25, shifting=False)
+    data = scene.model_dump()
+    L = 0.146
+    data["effects"].append(
+        {"kind": "outflow", "zone": {"kind": "box", "lo": [2.5 * L, 0.0], "hi": [3.0 * L, 4.0 * L]}}
+    )
+    summary = run(load_scene(data))
+    assert summary.status == "complete", summary.error
+    removed = summary.state.counters.get("removed", 0)
+    n_fluid = summary.history["diagnostics/n_fluid"]
+    assert removed > 0
+    assert n_fluid[-1] == n_fluid[0] - removed
+    assert not contains(
+        data_zone := load_scene(data).effects[-1].zone, summary.state.x[summary.state.fluid], 2
+    ).any(), data_zone
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True, reason="the bore toe on the dry bed throws spray out of the domain near t = 1.9 s"
+)
+def test_coarse_washout_with_fixed_girder_runs_to_its_end():
+    summary = run(build_preset("bridge_washout", dx=0.5, girder="fixed"))
+    assert summary.status == "complete", summary.error
+    fx = summary.history["bodies/girder/force"][:, 0]
+    assert np.isfinite(fx).all() and fx.max() > 0
