@@ -20,6 +20,7 @@ DIAGNOSTIC_UNITS = {
     "front_x": "m",
     "wall_corrections": "1",
     "max_speed": "m/s",
+    "escaped": "1",
 }
 
 
@@ -83,4 +84,5 @@ class Recorder:
             "front_x": front,
             "wall_corrections": float(report.get("wall_corrections", 0)),
             "max_speed": float(np.sqrt(speed2.max())) if speed2.size else 0.0,
+            "escaped": float(state.counters.get("escaped", 0)),
         }

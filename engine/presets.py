@@ -309,10 +309,11 @@ def bridge_washout(
     slab: Annotated[float, Param("deck slab thickness", "m")] = 0.4,
     web: Annotated[float, Param("main girder web width", "m")] = 0.8,
     girder_density: Annotated[float, Param("density of the girder section", "kg/m^3")] = 2500.0,
-    pier_width: Annotated[float, Param("pier width along the flow", "m")] = 2.0,
     pier_cap: Annotated[
         float, Param("2D: height of the pier cap beam under the girder (water passes below)", "m")
     ] = 1.5,
+    pier_overhang: Annotated[float, Param("pier cap beyond the girder on each side", "m")] = 0.5,
+    pier_thickness: Annotated[float, Param("3D: thickness of each end pier along the span", "m")] = 1.0,
     friction: Annotated[float, Param("bearing friction coefficient", "1")] = 0.6,
     shear_capacity: Annotated[
         float, Param("bearing shear capacity beyond friction", "N/m (2D), N (3D)")
@@ -325,17 +326,20 @@ def bridge_washout(
 
     As in the seed study: the reservoir (x < reservoir_length) is held at the inflow
     velocity and refilled upstream; the last 8 m are a sink so nothing reflects back.
-    In 3D the pier is a wall pier from the ground to the soffit; a 2D section is taken
-    between piers, where the girder rests on a pier cap beam of height `pier_cap`
-    that the water passes under (a full-height pier would close the whole channel)."""
+    The girder's main girders rest on a pier cap as wide as the deck (plus
+    `pier_overhang`). In 3D there are two wall piers, one at each end of the span,
+    from the ground to the soffit; a 2D section is taken between them, where the cap
+    beam of height `pier_cap` is all there is and the water passes under it (a
+    full-height pier would close the whole channel)."""
     if girder not in ("fixed", "free", "bearing"):
         raise SceneError(f"parameters.girder: {girder!r} is not one of fixed, free, bearing")
     t = wall_layers() * dx
-    top = soffit + girder_height + 2.0 * inflow_velocity**2 / (2 * 9.81) + 4.0  # room for spray
+    # Room for spray above the deck (less in 3D, where the side walls go up to the top).
+    top = soffit + girder_height + (2.0 if dim == 2 else 1.0) * inflow_velocity**2 / (2 * 9.81) + 4.0
     y = [0.0, span] if dim == 3 else []
     section = girder_section(girder_front, soffit, girder_width, girder_height, slab, web)
     centre_x = girder_front + 0.5 * girder_width
-    pier = [centre_x - 0.5 * pier_width, soffit]  # the girder sits on it: no gap to trap water
+    pier_x = [girder_front - pier_overhang, girder_front + girder_width + pier_overhang]
 
     def box(x0, x1, z0, z1):
         return Box(lo=[x0] + y[:1] + [z0], hi=[x1] + y[1:] + [z1])
@@ -343,12 +347,16 @@ def bridge_washout(
     side = [0.5 * span] if dim == 3 else []
     y_lo = [a - t for a in y[:1]]
     y_hi = [b + t for b in y[1:]]
-    pier_base = 0.0 if dim == 3 else soffit - pier_cap
     walls = [
         Wall(name="ground", shape=Box(lo=[-t] + y_lo + [-t], hi=[length] + y_hi + [0.0])),
         Wall(name="back", shape=Box(lo=[-t] + y_lo + [0.0], hi=[0.0] + y_hi + [top])),
-        Wall(name="pier", shape=box(pier[0], pier[0] + pier_width, pier_base, pier[1])),
     ]
+    # The girder sits on the pier top (soffit): no gap to trap water between them.
+    if dim == 2:
+        walls.append(Wall(name="pier", shape=Box(lo=[pier_x[0], soffit - pier_cap], hi=[pier_x[1], soffit])))
+    else:
+        for name, y0, y1 in (("pier_a", 0.0, pier_thickness), ("pier_b", span - pier_thickness, span)):
+            walls.append(Wall(name=name, shape=Box(lo=[pier_x[0], y0, 0.0], hi=[pier_x[1], y1, soffit])))
     if dim == 3:
         walls += [
             Wall(name="side_front", shape=Box(lo=[0.0, -t, 0.0], hi=[length, 0.0, top])),
@@ -361,7 +369,11 @@ def bridge_washout(
     return Scene(
         name="bridge_washout",
         dim=dim,
-        domain=Domain(lo=[-t] + [a - t for a in y[:1]] + [-t], hi=[length] + [b + t for b in y[1:]] + [top]),
+        domain=Domain(
+            lo=[-t] + [a - t for a in y[:1]] + [-t],
+            hi=[length] + [b + t for b in y[1:]] + [top],
+            open_top=True,
+        ),
         t_end=3.0,
         blocks=[
             FluidBlock(

@@ -238,9 +238,13 @@ class Probe(_Model):
 
 
 class Domain(_Model):
+    """The box particles must stay in (m). With `open_top`, water thrown above the top
+    (spray) leaves the run and is counted in `diagnostics/escaped` instead of stopping it."""
+
     lo: list[float]
     hi: list[float]
     periodic: list[bool] | None = None
+    open_top: bool = False
 
     @model_validator(mode="after")
     def _ordered(self) -> "Domain":

@@ -22,9 +22,9 @@ import numpy as np
 from .context import StepContext
 from .effects import EffectImpl
 from .errors import SimulationError
-from .geometry import contains, push_outside
+from .geometry import BODY, WALL, contains, push_outside
 from .kernels import Kernel
-from .neighbours import Periodicity, find_pairs
+from .neighbours import PairList, Periodicity, find_pairs
 from .operators import (
     divergence,
     kernel_sum,
@@ -39,6 +39,19 @@ from .scene import Scene
 from .state import ParticleState
 
 Stage = tuple[str, Callable[[StepContext], None]]
+
+
+def _all_pairs(state: ParticleState, pairs: PairList) -> PairList:
+    return pairs
+
+
+def _without_body_wall_pairs(state: ParticleState, pairs: PairList) -> PairList:
+    """Bodies and walls do not interact through the water's operators: a girder resting
+    on its pier would otherwise be held up by a 'pressure' as if it were water, which
+    would be counted as fluid force. Their contact is the rigid-body stage's constraint."""
+    body, wall = state.kind == BODY, state.kind == WALL
+    keep = ~((body[pairs.i] & wall[pairs.j]) | (wall[pairs.i] & body[pairs.j]))
+    return PairList(i=pairs.i[keep], j=pairs.j[keep], r_vec=pairs.r_vec[keep], r=pairs.r[keep], n=pairs.n)
 
 
 class Stepper:
@@ -75,6 +88,7 @@ class Stepper:
         self.walls = [w.shape for w in scene.walls]
         self.stage_seconds: dict[str, float] = {}
         self._pressure_sources = [e for e in effects if hasattr(e, "prescribed_pressure")]
+        self._pair_filter = _without_body_wall_pairs if scene.bodies else _all_pairs
         self._first_dt: float | None = None
         self.stages: list[Stage] = (
             [
@@ -96,6 +110,7 @@ class Stepper:
             "symmetric": self._symmetric_pressure_acceleration,
         }[num.pressure_gradient]
         self.clamp_negative = num.clamp_negative_pressure
+        self.open_top = scene.domain.open_top
         self.surface_threshold = num.free_surface_threshold
 
     # --- time step -------------------------------------------------------------
@@ -147,7 +162,7 @@ class Stepper:
 
     def _neighbours(self, ctx: StepContext) -> None:
         state = ctx.state
-        pairs = find_pairs(state.x, self.kernel.support, self.periodicity)
+        pairs = self._pair_filter(state, find_pairs(state.x, self.kernel.support, self.periodicity))
         ctx.pk = pair_kernel(pairs, self.kernel)
         ctx.lap_coefficients = laplacian_coefficients(ctx.pk, state.volume)
 
@@ -290,6 +305,11 @@ class Stepper:
                 "try a smaller dt or cfl or a smaller dx"
             )
         lo, hi = self.periodicity.lo, self.periodicity.hi
+        if self.open_top:
+            spray = state.fluid & (state.x[:, -1] > hi[-1])
+            if spray.any():
+                state.keep(~spray)
+                state.counters["escaped"] = state.counters.get("escaped", 0) + int(spray.sum())
         outside = np.any((state.x < lo) | (state.x > hi), axis=1)
         if outside.any():
             k = int(np.flatnonzero(outside)[0])

@@ -1,10 +1,13 @@
 """Particle shifting against clustering (Skillen et al. 2013, CMAME 265, eq. 22; Lind et al. 2012).
 
-    dr_i = -D grad(sigma_i),  D = A h |u|max dt,   u_i += (grad u)_i . dr_i
+    dr_i = -D grad(sigma_i),  D = A h |u|max dt
 
-with sigma the kernel sum. The velocity is carried to the shifted position by a
-first-order Taylor expansion (Lind et al. 2012, J. Comput. Phys. 231, eq. 13), so
-that shifting moves particles, not momentum. Free-surface particles are not
+with sigma the kernel sum. Lind et al. (2012, J. Comput. Phys. 231, eq. 13) also
+carry the velocity to the shifted position, u_i += (grad u)_i . dr_i; that
+correction is left out here: next to spray, where the velocity gradient between
+sparse particles is huge, it threw particles out at several times the flow speed
+(the 2D bridge washout reached 100 m/s from a 10 m/s inflow with it, 25 m/s
+without). Free-surface particles are not
 shifted (their kernel-sum gradient points out of the water, not to a gap), and
 each shift is capped at a fraction of dx so that it never moves water through a wall.
 """
@@ -15,7 +18,7 @@ import math
 
 import numpy as np
 
-from ..operators import gradient, kernel_sum_gradient
+from ..operators import kernel_sum_gradient
 from ..scene import Shifting
 
 
@@ -44,12 +47,6 @@ class ShiftingEffect:
         length = np.sqrt(np.sum(shift**2, axis=1))
         too_long = length > cap
         shift[too_long] *= (cap / length[too_long])[:, None]
-        moved = np.flatnonzero(np.any(shift != 0.0, axis=1))
-        correction = ctx.gradient_correction()[moved]
-        for axis in range(self.dim):
-            grad_u = gradient(ctx.pk, state.u[:, axis], state.volume)[moved]
-            grad_u = np.einsum("kab,kb->ka", correction, grad_u)
-            state.u[moved, axis] += np.einsum("ka,ka->k", grad_u, shift[moved])
         state.x += shift
 
     def dt_limit(self, state) -> float:

@@ -55,14 +55,3 @@ def test_outflow_removes_water():
     assert not contains(
         data_zone := load_scene(data).effects[-1].zone, summary.state.x[summary.state.fluid], 2
     ).any(), data_zone
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True, reason="the bore toe on the dry bed throws spray out of the domain near t = 1.9 s"
-)
-def test_coarse_washout_with_fixed_girder_runs_to_its_end():
-    summary = run(build_preset("bridge_washout", dx=0.5, girder="fixed"))
-    assert summary.status == "complete", summary.error
-    fx = summary.history["bodies/girder/force"][:, 0]
-    assert np.isfinite(fx).all() and fx.max() > 0

@@ -1,0 +1,61 @@
+"""The bridge-washout preset end to end (coarse 2D, dx = 0.5 m), and a water entry.
+
+What is checked is what the product promises a user: the run reaches its end, the
+streamwise force on a fixed girder is positive and finite after impact, a girder on
+bearings is released and carried downstream without entering the pier, and a
+cylinder entering water slows down without blowing up.
+"""
+
+import numpy as np
+import pytest
+
+from engine import build_preset, run
+from engine.geometry import contains
+
+
+@pytest.fixture(scope="module")
+def fixed():
+    return run(build_preset("bridge_washout", dx=0.5, girder="fixed"))
+
+
+@pytest.fixture(scope="module")
+def bearing():
+    scene = build_preset("bridge_washout", dx=0.5, girder="bearing")
+    return scene, run(scene)
+
+
+def test_fixed_girder_feels_a_positive_streamwise_force(fixed):
+    assert fixed.status == "complete", fixed.error
+    fx = fixed.history["bodies/girder/force"][:, 0]
+    assert np.isfinite(fx).all()
+    before = fx[fixed.history["time"] < 1.0]
+    assert np.abs(before).max() < 1.0  # no force before the bore arrives (N/m)
+    hit = np.flatnonzero(fx > 1e4)
+    assert hit.size, "the bore never reached the girder"
+    after = fx[hit[0] :]
+    assert after.mean() > 0
+    assert after.max() < 2e6  # bounded: rho0 U^2 times the girder height is 2.5e5 N/m
+    np.testing.assert_array_equal(fixed.history["bodies/girder/displacement"], 0.0)
+
+
+def test_bearing_gives_way_and_girder_moves_downstream_outside_the_pier(bearing):
+    scene, summary = bearing
+    assert summary.status == "complete", summary.error
+    assert summary.release_times["girder"] is not None
+    h = summary.history
+    released = h["bodies/girder/released"]
+    assert released[0] == 0 and released[-1] == 1
+    assert h["bodies/girder/displacement"][-1, 0] > 0.5
+    state = summary.state
+    girder = state.body_particles(0)
+    for wall in scene.walls:
+        assert not contains(wall.shape, state.x[girder], 2).any(), wall.name
+
+
+def test_water_entry_is_stable_and_the_cylinder_slows():
+    summary = run(build_preset("water_entry", t_end=0.15))
+    assert summary.status == "complete", summary.error
+    h = summary.history
+    speed = np.linalg.norm(h["bodies/cylinder/velocity"], axis=1)
+    assert speed[-1] < speed[0]
+    assert h["diagnostics/max_speed"].max() < 4 * 2.955
