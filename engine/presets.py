@@ -214,6 +214,25 @@ def poiseuille(
     )
 
 
+def _body_in_still_tank(
+    name: str, dx: float, tank_width: float, depth: float, top: float, t_end: float, body: Body, gauges
+) -> Scene:
+    """A 2D tank of still water, open at the top, with one body in it."""
+    t = wall_layers() * dx
+    return Scene(
+        name=name,
+        dim=2,
+        domain=Domain(lo=[-t, -t], hi=[tank_width + t, top]),
+        t_end=t_end,
+        blocks=[FluidBlock(name="water", shape=Box(lo=[0.0, 0.0], hi=[tank_width, depth]))],
+        walls=tank_walls([0.0, 0.0], [tank_width, top], t),
+        bodies=[body],
+        effects=_water_effects() + [{"kind": "shifting"}],
+        numerics=Numerics(dx=dx),
+        gauges=gauges,
+    )
+
+
 def floating_box(
     dx: Annotated[float, Param("particle spacing", "m")] = 0.02,
     density_ratio: Annotated[float, Param("box density over water density", "1")] = 0.5,
@@ -225,28 +244,17 @@ def floating_box(
     motion: Annotated[str, Param("free, or fixed to measure the force on a held box")] = "free",
 ) -> Scene:
     """A 2D box in a still tank: density 0.5 rho0 floats half submerged, 2 rho0 sinks (Archimedes)."""
-    t = wall_layers() * dx
-    top = depth + 3.0 * box_height
     x0 = 0.5 * (tank_width - box_width)
     z0 = depth - initial_draft * box_height
-    return Scene(
-        name="floating_box",
-        dim=2,
-        domain=Domain(lo=[-t, -t], hi=[tank_width + t, top]),
-        t_end=3.0,
-        blocks=[FluidBlock(name="water", shape=Box(lo=[0.0, 0.0], hi=[tank_width, depth]))],
-        walls=tank_walls([0.0, 0.0], [tank_width, top], t),
-        bodies=[
-            Body(
-                name="box",
-                shape=Box(lo=[x0, z0], hi=[x0 + box_width, z0 + box_height]),
-                density=1000.0 * density_ratio,
-                motion=motion,
-            )
-        ],
-        effects=_water_effects() + [{"kind": "shifting"}],
-        numerics=Numerics(dx=dx),
-        gauges=[Gauge(name="left", x=[0.1 * tank_width]), Gauge(name="right", x=[0.9 * tank_width])],
+    box = Body(
+        name="box",
+        shape=Box(lo=[x0, z0], hi=[x0 + box_width, z0 + box_height]),
+        density=1000.0 * density_ratio,
+        motion=motion,
+    )
+    gauges = [Gauge(name="left", x=[0.1 * tank_width]), Gauge(name="right", x=[0.9 * tank_width])]
+    return _body_in_still_tank(
+        "floating_box", dx, tank_width, depth, depth + 3.0 * box_height, 3.0, box, gauges
     )
 
 
@@ -259,28 +267,17 @@ def water_entry(
     depth: Annotated[float, Param("still water depth", "m")] = 0.5,
 ) -> Scene:
     """A cylinder entering still water (Greenhow & Lin 1983 set-up): D = 0.11 m, 500 kg/m^3, 2.955 m/s."""
-    t = wall_layers() * dx
-    top = depth + 4.0 * diameter
     centre = [0.5 * tank_width, depth + 0.5 * diameter + dx]
-    return Scene(
-        name="water_entry",
-        dim=2,
-        domain=Domain(lo=[-t, -t], hi=[tank_width + t, top]),
-        t_end=0.3,
-        blocks=[FluidBlock(name="water", shape=Box(lo=[0.0, 0.0], hi=[tank_width, depth]))],
-        walls=tank_walls([0.0, 0.0], [tank_width, top], t),
-        bodies=[
-            Body(
-                name="cylinder",
-                shape=Circle(centre=centre, radius=0.5 * diameter),
-                density=density,
-                motion="free",
-                velocity=[0.0, -entry_speed],
-            )
-        ],
-        effects=_water_effects() + [{"kind": "shifting"}],
-        numerics=Numerics(dx=dx),
-        gauges=[Gauge(name="beside", x=[centre[0] + diameter])],
+    cylinder = Body(
+        name="cylinder",
+        shape=Circle(centre=centre, radius=0.5 * diameter),
+        density=density,
+        motion="free",
+        velocity=[0.0, -entry_speed],
+    )
+    gauges = [Gauge(name="beside", x=[centre[0] + diameter])]
+    return _body_in_still_tank(
+        "water_entry", dx, tank_width, depth, depth + 4.0 * diameter, 0.3, cylinder, gauges
     )
 
 
