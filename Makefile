@@ -25,6 +25,7 @@ test-all: install
 
 bench: install
 	$(BIN)/python benchmarks/step_cost.py
+	$(BIN)/python benchmarks/washout.py
 
 lint: install
 	$(BIN)/ruff check engine service tests benchmarks
