@@ -155,3 +155,30 @@ def test_release_happens_when_the_recorded_force_first_breaks_the_criterion():
     assert broken.any(), "the force never reached the criterion"
     assert int(np.argmax(released)) == int(np.argmax(broken))
     assert not released[: int(np.argmax(broken))].any()
+
+
+def test_half_density_box_placed_at_half_draft_stays_there():
+    # Archimedes for a free body: a 0.5 rho0 box floats with half its height submerged.
+    # Started there it must stay within 5% of its height of that draft. (Started away
+    # from it, its heave does not die out yet: see docs/validation.md.)
+    summary = run(build_preset("floating_box", density_ratio=0.5, initial_draft=0.5, t_end=1.5))
+    assert summary.status == "complete", summary.error
+    draft = 0.5 - summary.history["bodies/box/displacement"][:, 2] / 0.2
+    assert np.abs(draft - 0.5).max() < 0.05, f"draft ranged {draft.min():.3f}-{draft.max():.3f}"
+    assert np.abs(summary.history["bodies/box/rotation"][:, 1]).max() < 0.05
+
+
+def test_body_histories_follow_the_store_contract(tmp_path):
+    import xarray as xr
+
+    run(build_preset("floating_box", t_end=0.01), out=tmp_path)
+    store = tmp_path / "results.zarr"
+    root = xr.open_zarr(store, consolidated=False)
+    body = xr.open_zarr(store, group="bodies/box", consolidated=False)
+    n = root.sizes["time"]
+    for name in ("displacement", "rotation", "velocity", "force", "moment"):
+        assert body[name].dims == ("time", "component"), name
+        assert body[name].shape == (n, 3), name
+        assert body[name].attrs["units"], name
+    assert body["released"].dims == ("time",)
+    assert list(root["component"].values) == [0, 1, 2]
