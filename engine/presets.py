@@ -155,7 +155,10 @@ def dam_break(
     return Scene(
         name="dam_break",
         dim=dim,
-        domain=Domain(lo=[a - t for a in lo], hi=[b + t for b in tank_hi[:-1]] + [tank_hi[-1]]),
+        # The run-up on the far wall can be thrown above the tank: such spray leaves.
+        domain=Domain(
+            lo=[a - t for a in lo], hi=[b + t for b in tank_hi[:-1]] + [tank_hi[-1]], open_top=True
+        ),
         t_end=3.1 / math.sqrt(2.0 * 9.81 / L),
         blocks=[FluidBlock(name="column", shape=Box(lo=lo, hi=column_hi))],
         walls=tank_walls(lo, tank_hi, t),

@@ -55,3 +55,25 @@ def test_outflow_removes_water():
     assert not contains(
         data_zone := load_scene(data).effects[-1].zone, summary.state.x[summary.state.fluid], 2
     ).any(), data_zone
+
+
+def _dam_break_gauge(sink: bool):
+    L = 0.146
+    data = build_preset("dam_break", tank_length=4.0, t_end=1.0).model_dump()
+    data["gauges"] = [{"name": "at_2L", "x": [2.0 * L]}]
+    if sink:
+        zone = {"kind": "box", "lo": [3.5 * L, 0.0], "hi": [4.0 * L, 4.0 * L]}
+        data["effects"].append({"kind": "outflow", "zone": zone})
+    summary = run(load_scene(data))
+    assert summary.status == "complete", summary.error
+    return summary.history["time"], summary.history["gauges/level"][:, 0]
+
+
+def test_outflow_sends_no_wave_back_upstream():
+    # In a closed tank the surge reflects off the far wall and returns past x = 2L as a
+    # bore near t = 0.8 s; with a sink in the last L/2 the level there only falls.
+    t, closed = _dam_break_gauge(sink=False)
+    t_sink, open_end = _dam_break_gauge(sink=True)
+    late, late_sink = t > 0.7, t_sink > 0.7
+    assert closed[late].max() > 2.0 * closed[t <= 0.7][-1]  # the reflection is there without the sink
+    assert open_end[late_sink].max() <= open_end[t_sink <= 0.7][-1] + 0.005  # and not with it
