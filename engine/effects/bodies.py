@@ -136,7 +136,7 @@ class RigidBodies:
         r = state.x[idx] - body.centre
         T, omega, _ = project_rigid(r, v, m)
         omega = np.atleast_1d(omega)
-        T = self._stop_at_walls(state, body, idx, T, omega, dt)
+        T, omega = self._stop_at_walls(state, body, idx, T, omega, dt)
         body.velocity = T
         body.omega = omega
         body.centre = body.centre + dt * T
@@ -149,22 +149,34 @@ class RigidBodies:
             body.omega = np.linalg.solve(inertia(state.x[idx] - body.centre, m), momentum)
         state.u[idx] = T + cross(body.omega, state.x[idx] - body.centre)
 
-    def _stop_at_walls(self, state, body: BodyState, idx, T, omega, dt) -> np.ndarray:
+    def _stop_at_walls(self, state, body: BodyState, idx, T, omega, dt):
         """Inelastic, frictionless contact: if the step would carry body particles into a
-        wall, remove the body's velocity component along that wall's normal into it."""
-        R = rotation_matrix(advance_orientation(body.orientation, omega, dt), self.dim)
-        predicted = body.centre + dt * T + state.body_offset[idx] @ R.T
+        wall, apply at the deepest of them the impulse j that stops its motion into the
+        wall, j = -(v_c . n) / (1/M + (r x n) . I^-1 (r x n)), to both T and omega."""
+        m = state.mass[idx]
         for shape in self.walls:
+            R = rotation_matrix(advance_orientation(body.orientation, omega, dt), self.dim)
+            predicted = body.centre + dt * T + state.body_offset[idx] @ R.T
             inside = contains(shape, predicted, self.dim)
             if not inside.any():
                 continue
             moved, normal = push_outside(shape, predicted[inside], self.dim, 0.0)
             depth = np.einsum("kd,kd->k", moved - predicted[inside], moved - predicted[inside])
-            n = normal[int(np.argmax(depth))]
-            into = float(T @ n)
-            if into < 0.0:
-                T = T - into * n
-        return T
+            deepest = int(np.argmax(depth))
+            n = normal[deepest]
+            k = idx[np.flatnonzero(inside)[deepest]]
+            r = (state.x[k] - body.centre)[None, :]
+            v_contact = T + cross(omega, r)[0]
+            into = float(v_contact @ n)
+            if into >= 0.0:
+                continue
+            I = inertia(state.x[idx] - body.centre, m)
+            arm = moment_of(r, n[None, :])  # r x n
+            turn = np.linalg.solve(I, arm)
+            j = -into / (1.0 / body.mass + float(arm @ turn))
+            T = T + (j / body.mass) * n
+            omega = omega + j * turn
+        return T, omega
 
     def _keep_out_of_walls(self, state, body: BodyState, idx) -> None:
         """Translate a body back out of any wall it entered and stop its motion into it."""

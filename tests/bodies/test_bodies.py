@@ -138,7 +138,7 @@ def test_bearing_without_capacity_lets_go_at_once_and_rises():
     h = summary.history
     released = h["bodies/box/released"]
     first = int(np.argmax(released > 0))
-    assert 1 <= first <= 2  # on the first step or the one after
+    assert first in (1, 2)  # on the first step or the one after
     assert h["bodies/box/displacement"][-1, 2] > 0.0  # a 0.5 rho0 box released under water rises
 
 
@@ -182,3 +182,15 @@ def test_body_histories_follow_the_store_contract(tmp_path):
         assert body[name].attrs["units"], name
     assert body["released"].dims == ("time",)
     assert list(root["component"].values) == [0, 1, 2]
+
+
+def test_heavy_box_sinks_to_the_floor_and_rests_there():
+    summary = run(build_preset("floating_box", density_ratio=2.0, initial_draft=0.25, t_end=1.2))
+    assert summary.status == "complete", summary.error
+    h = summary.history
+    bottom = 0.5 - 0.25 * 0.2 + h["bodies/box/displacement"][:, 2]
+    dx = 0.02
+    assert abs(bottom[-1]) < dx, f"bottom ends {bottom[-1]:.4f} m above the floor"
+    assert bottom.min() > -dx  # never through it
+    assert np.abs(h["bodies/box/rotation"][:, 1]).max() < 0.05
+    assert np.linalg.norm(h["bodies/box/velocity"][-1]) < 0.05
