@@ -51,8 +51,9 @@ def build_effects(scene: Scene) -> list[EffectImpl]:
     """The effect implementations a scene calls for, in the order it lists them."""
     num = scene.numerics
     h = num.h_factor * num.dx
+    g = next((config.g for config in scene.effects if config.kind == "gravity"), 0.0)
     effects = [
-        REGISTRY[config.kind](config, dim=scene.dim, h=h, cfl=num.cfl, dx=num.dx, rho0=scene.fluid.rho0)
+        REGISTRY[config.kind](config, dim=scene.dim, h=h, cfl=num.cfl, dx=num.dx, rho0=scene.fluid.rho0, g=g)
         for config in scene.effects
     ]
     if scene.bodies:

@@ -13,7 +13,9 @@ class BodyForceEffect:
     stage = "predict"
     name = "body_force"
 
-    def __init__(self, config: BodyForce, dim: int, h: float, cfl: float, dx: float, rho0: float) -> None:
+    def __init__(
+        self, config: BodyForce, dim: int, h: float, cfl: float, dx: float, rho0: float, g: float
+    ) -> None:
         self.acceleration = np.asarray(config.acceleration, dtype=float)
         self.h = h
 

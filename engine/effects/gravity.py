@@ -13,7 +13,9 @@ class GravityEffect:
     stage = "predict"
     name = "gravity"
 
-    def __init__(self, config: Gravity, dim: int, h: float, cfl: float, dx: float, rho0: float) -> None:
+    def __init__(
+        self, config: Gravity, dim: int, h: float, cfl: float, dx: float, rho0: float, g: float
+    ) -> None:
         self.g = config.g
         self.h = h
         self.cfl = cfl

@@ -35,7 +35,9 @@ class InflowEffect:
     name = "inflow"
     resizes = True
 
-    def __init__(self, config: Inflow, dim: int, h: float, cfl: float, dx: float, rho0: float) -> None:
+    def __init__(
+        self, config: Inflow, dim: int, h: float, cfl: float, dx: float, rho0: float, g: float
+    ) -> None:
         self.zone = config.zone
         self.velocity = np.asarray(config.velocity, dtype=float)
         self.inject = config.inject
@@ -53,7 +55,7 @@ class InflowEffect:
             self.column = np.stack([np.zeros(levels.size), levels], axis=1)
         self.x_face = lo[0]
         self.level = top
-        self.g = 9.81
+        self.g = g  # the scene's gravity (0 without it): the reservoir is hydrostatic
         inlet_lo = lo.copy()
         inlet_lo[0] = lo[0] - 2.5 * h
         inlet_hi = hi.copy()

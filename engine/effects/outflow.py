@@ -13,7 +13,9 @@ class OutflowEffect:
     name = "outflow"
     resizes = True
 
-    def __init__(self, config: Outflow, dim: int, h: float, cfl: float, dx: float, rho0: float) -> None:
+    def __init__(
+        self, config: Outflow, dim: int, h: float, cfl: float, dx: float, rho0: float, g: float
+    ) -> None:
         self.zone = config.zone
         self.dim = dim
 

@@ -26,7 +26,9 @@ class ShiftingEffect:
     stage = "after_move"
     name = "shifting"
 
-    def __init__(self, config: Shifting, dim: int, h: float, cfl: float, dx: float, rho0: float) -> None:
+    def __init__(
+        self, config: Shifting, dim: int, h: float, cfl: float, dx: float, rho0: float, g: float
+    ) -> None:
         self.coefficient = config.coefficient
         self.max_fraction = config.max_fraction_of_dx
         self.h = h

@@ -18,7 +18,9 @@ class ViscosityEffect:
     stage = "predict"
     name = "viscosity"
 
-    def __init__(self, config: Viscosity, dim: int, h: float, cfl: float, dx: float, rho0: float) -> None:
+    def __init__(
+        self, config: Viscosity, dim: int, h: float, cfl: float, dx: float, rho0: float, g: float
+    ) -> None:
         self.nu = config.nu
         self.h = h
 
