@@ -68,7 +68,6 @@ def assemble_ppe(
     rho0: float,
     dt: float,
     alpha: float,
-    air_weight: np.ndarray | None = None,
     density_rows: np.ndarray | None = None,
     prescribed: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> PPESystem:
@@ -89,8 +88,6 @@ def assemble_ppe(
         value = np.where(held[index], held_value[index], 0.0)
     free_pair = ~(dirichlet[li] | dirichlet[lj])
     diag = np.bincount(li, c, minlength=m) + np.bincount(lj, c, minlength=m)
-    air = np.zeros(m) if air_weight is None else air_weight[index]
-    diag = diag + air
 
     # Every connected set of unknowns needs a Dirichlet neighbour, else pin one of it.
     graph = sp.coo_matrix((np.ones(free_pair.sum()), (li[free_pair], lj[free_pair])), shape=(m, m))
@@ -100,7 +97,6 @@ def assemble_ppe(
     anchored = np.zeros(n_comp, dtype=bool)
     anchored[label[toucher]] = True
     anchored[label[dirichlet]] = True  # a Dirichlet row's own component needs no pin
-    anchored[label[air > 0.0]] = True  # so does one that touches air (p = 0 there)
     floating = np.flatnonzero(~anchored)
     pinned = 0
     if floating.size:

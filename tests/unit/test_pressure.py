@@ -201,7 +201,7 @@ def test_hierarchy_rebuilt_when_size_changes():
 # --- a closed periodic box: pure Neumann problem ------------------------------
 
 
-def _periodic_system(air_weight=None):
+def _periodic_system():
     L = 20 * DX
     x = lattice(np.zeros(2), np.array([L, L]), DX)
     per = Periodicity(lo=np.zeros(2), hi=np.array([L, L]), periodic=np.array([True, True]))
@@ -223,7 +223,6 @@ def _periodic_system(air_weight=None):
         RHO0,
         DT,
         0.0,
-        air_weight=air_weight,
     )
     return x, pk, c, div, system
 
@@ -247,19 +246,6 @@ def test_periodic_box_pins_exactly_one_row_and_solves():
         b_full = b_full - b_full.mean()
         residual = -laplacian(pk, c, p) - b_full
         assert np.abs(residual).max() <= 1e-7 * np.abs(b_full).max()
-
-
-def test_periodic_box_touching_air_is_not_pinned():
-    n = 400
-    air = np.zeros(n)
-    air[5] = 1.0e3
-    _x, _pk_, _c, _div, system = _periodic_system(air_weight=air)
-    assert system.pinned == 0
-    assert not system.dirichlet.any()
-    p, report = PressureSolver(rtol=1e-10).solve(system)
-    assert report.converged
-    direct = spsolve(system.matrix.tocsc(), system.rhs)
-    assert np.linalg.norm(p - direct) <= 1e-5 * np.linalg.norm(direct)
 
 
 def test_two_floating_components_get_one_pin_each():
