@@ -17,6 +17,7 @@ class StepContext:
     moving: np.ndarray  # particles advanced by the fluid step (fluid now; bodies later)
     pk: PairKernel | None = None
     lap_coefficients: np.ndarray | None = None
+    pair_hydrostatic: np.ndarray | None = None  # rho0 g.(x_i - x_j) per pair, Pa
     u_star: np.ndarray | None = None
     u_start: np.ndarray | None = None  # velocities at the start of the step
     report: dict = field(default_factory=dict)

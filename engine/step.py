@@ -165,6 +165,9 @@ class Stepper:
         pairs = self._pair_filter(state, find_pairs(state.x, self.kernel.support, self.periodicity))
         ctx.pk = pair_kernel(pairs, self.kernel)
         ctx.lap_coefficients = laplacian_coefficients(ctx.pk, state.volume)
+        # rho0 g.(x_i - x_j) per pair: the wall ghosts' pressure offset, used by the
+        # pressure solve and again by the pressure gradient.
+        ctx.pair_hydrostatic = self.rho0 * (pairs.r_vec @ self.wall_acceleration)
 
     def _density(self, ctx: StepContext) -> None:
         state = ctx.state
@@ -182,7 +185,7 @@ class Stepper:
         p_w = p_other + rho0 g.(x_w - x_other) (pressure.py)."""
         state, pk = ctx.state, ctx.pk
         wall = state.wall
-        hydro = self.rho0 * (pk.pairs.r_vec @ self.wall_acceleration)  # rho0 g.(x_i - x_j)
+        hydro = ctx.pair_hydrostatic
         p_i = np.where(wall[pk.i], state.p[pk.j] + hydro, state.p[pk.i])
         p_j = np.where(wall[pk.j], state.p[pk.i] - hydro, state.p[pk.j])
         return p_i, p_j
@@ -194,7 +197,7 @@ class Stepper:
         wall = state.wall
         unknown = ~wall
         # Known wall part of the Laplacian, B_i = sum_w c_iw rho0 g.(x_w - x_i).
-        hydro = ctx.lap_coefficients * self.rho0 * (pk.pairs.r_vec @ self.wall_acceleration)
+        hydro = ctx.lap_coefficients * ctx.pair_hydrostatic
         on_i = np.where(wall[pk.j] & unknown[pk.i], -hydro, 0.0)
         on_j = np.where(wall[pk.i] & unknown[pk.j], hydro, 0.0)
         boundary = np.bincount(pk.i, on_i, minlength=pk.n) + np.bincount(pk.j, on_j, minlength=pk.n)
