@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test test-all bench lint clean
+.PHONY: install demo demo-dam-break serve test test-all bench lint clean
 
 install: $(STAMP)
 
@@ -14,8 +14,14 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: install
+	$(BIN)/python -m service.demo --out results/demo_service
+
+demo-dam-break: install
 	$(BIN)/isph run dam_break --out results/demo_dam_break
 	$(BIN)/python -m engine.compare_front results/demo_dam_break
+
+serve: install
+	$(BIN)/isph serve
 
 test: install
 	$(BIN)/pytest -q

@@ -92,11 +92,26 @@ class _TqdmProgress:
             self.bar.close()
 
 
+def cmd_estimate(args) -> int:
+    from .estimate import estimate
+
+    scene = _scene_from_args(args)
+    cost = estimate(scene)
+    if args.json:
+        print(json.dumps(cost.as_dict(), indent=2))
+    else:
+        print(f"estimate: {cost.describe()}")
+    return 0
+
+
 def cmd_run(args) -> int:
+    from .estimate import estimate
     from .run import run
 
     scene = _scene_from_args(args)
     out = Path(args.out)
+    if not args.quiet:
+        print(f"estimate: {estimate(scene).describe()}", file=sys.stderr)
     progress = None if args.quiet else _TqdmProgress(scene.t_end)
     try:
         summary = run(scene, out=out, progress=progress)
@@ -111,6 +126,46 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_serve(args) -> int:
+    try:
+        from service.app import serve
+        from service.settings import Settings
+    except ImportError as exc:
+        print(
+            f"error: the service needs its extras: pip install 'isph-washout[service]' ({exc})",
+            file=sys.stderr,
+        )
+        return 2
+    overrides = {
+        key: value
+        for key, value in (
+            ("host", args.host),
+            ("port", args.port),
+            ("data_dir", args.data_dir),
+            ("workers", args.workers),
+        )
+        if value is not None
+    }
+    try:
+        settings = Settings(**overrides)
+    except ValueError as exc:
+        from .scene import format_validation_error
+
+        print(f"error: {format_validation_error(exc)}", file=sys.stderr)
+        return 2
+    serve(settings)
+    return 0
+
+
+def cmd_token(args) -> int:
+    from service.auth import new_token
+
+    token, line = new_token(args.owner)
+    print(f"token (give it to {args.owner}; it is not stored): {token}")
+    print(f"line for the tokens file (ISPH_TOKENS_FILE): {line}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="isph", description="Stabilized ISPH bridge-washout simulator")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -118,6 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
     for name, func, help_text in (
         ("run", cmd_run, "run a preset or a scene file"),
         ("scene", cmd_scene, "print the resolved scene as JSON (for --scene)"),
+        ("estimate", cmd_estimate, "particles, steps, wall time and memory a run would take"),
     ):
         p = sub.add_parser(name, help=help_text)
         p.add_argument("preset", nargs="?", help="preset name (see `isph presets`)")
@@ -132,7 +188,18 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "run":
             p.add_argument("--out", required=True, help="output directory for results.zarr")
             p.add_argument("--quiet", action="store_true", help="no progress bar")
+        if name == "estimate":
+            p.add_argument("--json", action="store_true", help="print the estimate as JSON")
         p.set_defaults(func=func)
+    serve = sub.add_parser("serve", help="start the HTTP job service (settings also from ISPH_* variables)")
+    serve.add_argument("--host", help="address to listen on (default 127.0.0.1)")
+    serve.add_argument("--port", type=int, help="port (default 8000)")
+    serve.add_argument("--data-dir", help="where jobs.sqlite3 and the job folders live (default isph-data)")
+    serve.add_argument("--workers", type=int, help="jobs run at once (default: one per core)")
+    serve.set_defaults(func=cmd_serve)
+    token = sub.add_parser("token", help="make a bearer token and its hashed line for a tokens file")
+    token.add_argument("owner", help="who the token is for")
+    token.set_defaults(func=cmd_token)
     return parser
 
 

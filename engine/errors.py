@@ -3,3 +3,13 @@
 
 class SimulationError(RuntimeError):
     """A run that cannot go on: the message says what, where and what to change."""
+
+
+class RunStopped(Exception):
+    """Raised by a progress callback to stop a run cleanly between two steps.
+
+    The run closes its store (status ``failed``, with the message as its error),
+    keeping every history row written so far, and returns a summary with status
+    ``stopped``. Used by the job service to cancel a job or to stop when its
+    parent service has gone.
+    """

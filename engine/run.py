@@ -12,7 +12,7 @@ import numpy as np
 from .diagnostics import DIAGNOSTIC_UNITS, Recorder
 from .effects import build_effects
 from .effects.bodies import init_bodies
-from .errors import SimulationError
+from .errors import RunStopped, SimulationError
 from .geometry import FLUID, WALL, build_particles, lattice
 from .kernels import Kernel
 from .results import ResultsWriter, Series
@@ -24,7 +24,7 @@ from .step import Stepper
 
 @dataclass
 class RunSummary:
-    status: str  # "complete" or "failed"
+    status: str  # "complete", "failed" or "stopped" (a progress callback raised RunStopped)
     error: str | None
     steps: int
     t: float
@@ -165,13 +165,17 @@ def run(
     out: str | Path | None = None,
     progress: ProgressCallback | None = None,
     max_steps: int | None = None,
+    flush_seconds: float = 5.0,
 ) -> RunSummary:
     """Run a scene to its t_end (or `max_steps`).
 
     With `out`, histories go to `out/results.zarr` as the run goes; without it they
     are returned in `RunSummary.history`. Invalid scenes raise SceneError before any
     work; a run that cannot go on ends with status "failed" and its error, keeping
-    every history row written so far.
+    every history row written so far. `progress` is called after every step with
+    t, t_end, step and wall_seconds; it may raise RunStopped to end the run cleanly
+    (status "stopped"; the store says "failed" with the reason). Buffered history rows
+    reach the store at least every `flush_seconds` of wall time.
     """
     scene = scene if isinstance(scene, Scene) else load_scene(scene)
     _refuse_unavailable(scene)
@@ -191,6 +195,7 @@ def run(
             scene.dim,
             series,
             _coordinates(scene),
+            flush_seconds=flush_seconds,
         )
     else:
         writer = _MemoryWriter(series)
@@ -235,13 +240,15 @@ def run(
                 )
     except SimulationError as exc:
         status, error = "failed", str(exc)
+    except RunStopped as exc:
+        status, error = "stopped", f"{exc} (stopped at step {state.step}, t = {state.t:.6g} s)"
     except KeyboardInterrupt:
         writer.close("failed", f"interrupted by the user at t = {state.t:.6g} s")
         raise
     wall = time.perf_counter() - start
     stage_seconds = dict(stepper.stage_seconds)
     writer.close(
-        status,
+        "failed" if status == "stopped" else status,
         error,
         stage_seconds=stage_seconds,
         wall_seconds=wall,

@@ -1,0 +1,127 @@
+"""What a scene will cost before it runs: particles, steps, wall seconds, peak memory.
+
+Particles are counted exactly (the scene's particles are built, which is cheap next to
+the run). Steps come from the engine's own time-step rule applied to the initial state
+with a velocity scale U = |u_inflow| + sqrt(2 g H) (free fall over the water's height H)
+or the initial flow's largest speed, whichever is larger; a fixed dt gives them exactly.
+Wall seconds are steps * (c0 + c1 N), memory is m0 + m1 N, with constants per dimension
+measured on this engine (see COST_FIGURES; the accuracy-cost study refines them).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from .effects import build_effects
+from .geometry import FLUID, WALL, build_particles
+from .scene import Scene, load_scene
+from .state import initial_state
+from .step import Stepper
+
+
+@dataclass(frozen=True)
+class CostFigures:
+    """Cost constants of one dimension: wall = steps (step_seconds + particle_step_seconds N),
+    memory = base_bytes + particle_bytes N."""
+
+    step_seconds: float
+    particle_step_seconds: float
+    base_bytes: float
+    particle_bytes: float
+
+
+# Measured on the development machine (2 cores) with benchmarks/step_cost.py and
+# benchmarks/washout.py: 2D about 1e-5 s per particle-step at 10k-160k particles,
+# 3D about 3.5e-5 s; peak resident memory about 110 MB of libraries plus the figure
+# per particle (pairs, sparse PPE matrix and its multigrid hierarchy dominate).
+COST_FIGURES = {
+    2: CostFigures(step_seconds=5e-3, particle_step_seconds=1.2e-5, base_bytes=120e6, particle_bytes=20e3),
+    3: CostFigures(step_seconds=2e-2, particle_step_seconds=5e-5, base_bytes=150e6, particle_bytes=30e3),
+}
+
+
+@dataclass(frozen=True)
+class Estimate:
+    n_particles: int
+    n_fluid: int
+    n_wall: int
+    n_body: int
+    dt: float
+    steps: int
+    t_end: float
+    wall_seconds: float
+    memory_bytes: float
+    velocity_scale: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+    def describe(self) -> str:
+        return (
+            f"{self.n_particles} particles ({self.n_fluid} fluid, {self.n_wall} wall, {self.n_body} body), "
+            f"about {self.steps} steps of {self.dt:.3g} s to t = {self.t_end:g} s, "
+            f"about {_duration(self.wall_seconds)} and {self.memory_bytes / 1e6:.0f} MB"
+        )
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+def velocity_scale(scene: Scene, z_fluid: np.ndarray) -> float:
+    """U = |u_inflow| + sqrt(2 g H), or the initial flow's peak speed if larger (m/s)."""
+    g = next((e.g for e in scene.effects if e.kind == "gravity"), 0.0)
+    height = float(z_fluid.max() - z_fluid.min()) if z_fluid.size else 0.0
+    speeds = [float(np.linalg.norm(e.velocity)) for e in scene.effects if e.kind == "inflow"]
+    inflow = max(speeds, default=0.0)
+    scale = inflow + math.sqrt(2.0 * abs(g) * height)
+    if scene.initial_flow is not None:
+        scale = max(scale, float(scene.initial_flow.U))
+    for item in list(scene.blocks) + list(scene.bodies):
+        if item.velocity is not None:
+            scale = max(scale, float(np.linalg.norm(item.velocity)))
+    return scale
+
+
+def estimate(scene: Scene | dict) -> Estimate:
+    """The cost of running `scene` to its t_end (see the module docstring)."""
+    scene = scene if isinstance(scene, Scene) else load_scene(scene)
+    particles = build_particles(scene)
+    body_density = np.array([b.density for b in scene.bodies], dtype=float)
+    state = initial_state(particles, scene.numerics.dx, scene.fluid.rho0, body_density)
+    z_fluid = state.x[state.kind == FLUID, -1]
+    scale = velocity_scale(scene, z_fluid)
+    num = scene.numerics
+    if num.dt is not None:
+        dt = num.dt
+    else:
+        stepper = Stepper(scene, build_effects(scene))
+        limits = [num.cfl * stepper.kernel.h / scale if scale > 0 else math.inf]
+        limits += [effect.dt_limit(state) for effect in stepper.effects]
+        if num.dt_max is not None:
+            limits.append(num.dt_max)
+        dt = min(limits)
+        if not math.isfinite(dt):
+            dt = num.cfl * stepper.kernel.h
+    steps = max(1, math.ceil(scene.t_end / dt - 1e-9))
+    figures = COST_FIGURES[scene.dim]
+    n = state.n
+    return Estimate(
+        n_particles=n,
+        n_fluid=int((state.kind == FLUID).sum()),
+        n_wall=int((state.kind == WALL).sum()),
+        n_body=int(n - (state.kind == FLUID).sum() - (state.kind == WALL).sum()),
+        dt=float(dt),
+        steps=int(steps),
+        t_end=float(scene.t_end),
+        wall_seconds=float(steps * (figures.step_seconds + figures.particle_step_seconds * n)),
+        memory_bytes=float(figures.base_bytes + figures.particle_bytes * n),
+        velocity_scale=float(scale),
+    )

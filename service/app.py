@@ -1,0 +1,130 @@
+"""The FastAPI app, made by `create_app(settings)`; `serve()` runs it with uvicorn."""
+
+from __future__ import annotations
+
+import ipaddress
+import logging
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI
+
+from engine import __version__
+
+from . import errors
+from .auth import load_tokens
+from .errors import Problem, problem_response
+from .routes import Services, router
+from .settings import Settings
+from .store import JobStore
+from .worker import LocalExecutor
+
+log = logging.getLogger("isph.service")
+
+
+class BodySizeLimit:
+    """ASGI middleware: a request body above `limit` bytes gets a 413 before the app
+    parses it (by Content-Length, or by counting a chunked body as it arrives)."""
+
+    def __init__(self, app, limit: int) -> None:
+        self.app = app
+        self.limit = limit
+
+    def _too_large(self):
+        return problem_response(
+            Problem(
+                title="Content too large",
+                status=413,
+                detail=f"request body: larger than this service's limit of {self.limit} bytes",
+                limit="max_request_bytes",
+                limit_value=self.limit,
+            )
+        )
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http" or scope["method"] not in ("POST", "PUT", "PATCH"):
+            return await self.app(scope, receive, send)
+        headers = dict(scope.get("headers") or [])
+        length = headers.get(b"content-length")
+        if length is not None and length.isdigit() and int(length) > self.limit:
+            return await self._too_large()(scope, receive, send)
+        chunks, size, more = [], 0, True
+        while more:
+            message = await receive()
+            if message["type"] != "http.request":  # the client went away
+                return await self.app(scope, _once(message, receive), send)
+            chunk = message.get("body", b"")
+            size += len(chunk)
+            if size > self.limit:
+                return await self._too_large()(scope, receive, send)
+            chunks.append(chunk)
+            more = message.get("more_body", False)
+        whole = {"type": "http.request", "body": b"".join(chunks), "more_body": False}
+        return await self.app(scope, _once(whole, receive), send)
+
+
+def _once(message: dict, receive):
+    """A receive callable that gives `message` first, then defers to `receive`."""
+    pending = [message]
+
+    async def replay():
+        return pending.pop() if pending else await receive()
+
+    return replay
+
+
+def create_app(settings: Settings | None = None, start_executor: bool = True) -> FastAPI:
+    """The service. With `start_executor` (and settings.workers > 0) a dispatcher runs
+    accepted jobs in worker processes while the app lives."""
+    settings = settings or Settings()
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    store = JobStore(settings.database)
+    tokens = load_tokens(settings.tokens, settings.tokens_file)
+    executor = LocalExecutor(settings, store) if start_executor and settings.workers > 0 else None
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI):
+        if executor is not None:
+            executor.start()
+        yield
+        if executor is not None:
+            executor.stop()
+
+    app = FastAPI(
+        title="isph-washout job service",
+        version=__version__,
+        description=(
+            "Queue tsunami bridge-washout simulations, follow their progress and read the girder's "
+            "force and displacement histories from each job's Zarr store. Job states follow OGC API - "
+            "Processes 1.0. Errors are JSON problem details naming the field and the reason."
+        ),
+        lifespan=lifespan,
+    )
+    app.state.services = Services(settings=settings, store=store, tokens=tokens, executor=executor)
+    errors.install(app)
+    app.include_router(router)
+    app.add_middleware(BodySizeLimit, limit=settings.max_request_bytes)
+    return app
+
+
+def is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def serve(settings: Settings) -> None:
+    """Run the service with uvicorn (blocking). Refuses a non-loopback address without tokens."""
+    import uvicorn
+
+    tokens = load_tokens(settings.tokens, settings.tokens_file)
+    if tokens.open and not is_loopback(settings.host):
+        raise SystemExit(
+            f"error: no bearer tokens are configured, so the service only listens on loopback, not on "
+            f"{settings.host}; set ISPH_TOKENS or ISPH_TOKENS_FILE (see `isph token`)"
+        )
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
+    app = create_app(settings)
+    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info")

@@ -1,0 +1,112 @@
+"""Every error is a JSON body (RFC 9457 problem details) naming the field and the reason."""
+
+from __future__ import annotations
+
+import logging
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel, Field
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+log = logging.getLogger("isph.service")
+
+TITLES = {
+    400: "Bad request",
+    401: "Unauthorized",
+    404: "Not found",
+    405: "Method not allowed",
+    409: "Conflict",
+    413: "Content too large",
+    422: "Unprocessable content",
+    429: "Too many requests",
+    500: "Internal server error",
+}
+
+
+class Problem(BaseModel):
+    """An error: `detail` says what went wrong; `field` and `limit` name the culprit."""
+
+    type: str = "about:blank"
+    title: str
+    status: int
+    detail: str
+    field: str | None = Field(None, description="the request field at fault, as a dotted path")
+    limit: str | None = Field(None, description="the service limit that refused the request")
+    limit_value: float | None = None
+
+
+class ApiError(Exception):
+    def __init__(
+        self,
+        status: int,
+        detail: str,
+        field: str | None = None,
+        limit: str | None = None,
+        limit_value: float | None = None,
+        headers: dict | None = None,
+    ) -> None:
+        super().__init__(detail)
+        self.problem = Problem(
+            title=TITLES.get(status, "Error"),
+            status=status,
+            detail=detail,
+            field=field,
+            limit=limit,
+            limit_value=limit_value,
+        )
+        self.headers = headers
+
+
+def problem_response(problem: Problem, headers: dict | None = None) -> JSONResponse:
+    return JSONResponse(problem.model_dump(exclude_none=True), status_code=problem.status, headers=headers)
+
+
+def error_responses(*codes: int) -> dict:
+    """OpenAPI `responses` entries for the given status codes."""
+    return {code: {"model": Problem, "description": TITLES.get(code, "Error")} for code in codes}
+
+
+def split_field(message: str) -> tuple[str | None, str]:
+    """'numerics.dx: must be > 0' -> ('numerics.dx', 'must be > 0')."""
+    head, sep, rest = message.partition(": ")
+    if sep and head and " " not in head.strip():
+        return head.strip(), rest
+    return None, message
+
+
+def install(app: FastAPI) -> None:
+    @app.exception_handler(ApiError)
+    async def _api_error(request: Request, exc: ApiError):
+        return problem_response(exc.problem, exc.headers)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation(request: Request, exc: RequestValidationError):
+        errors = exc.errors()
+        first = errors[0] if errors else {"loc": (), "msg": "invalid request"}
+        loc = [str(p) for p in first.get("loc", ())]
+        if loc and loc[0] == "body":
+            loc = loc[1:]
+        field = ".".join(loc) or None
+        status = 400 if first.get("type") == "json_invalid" else 422
+        reason = str(first.get("msg", "invalid")).removeprefix("Value error, ")
+        detail = f"{field}: {reason}" if field else reason
+        if len(errors) > 1:
+            detail += f" (and {len(errors) - 1} more)"
+        return problem_response(Problem(title=TITLES[status], status=status, detail=detail, field=field))
+
+    @app.exception_handler(StarletteHTTPException)
+    async def _http(request: Request, exc: StarletteHTTPException):
+        detail = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
+        return problem_response(
+            Problem(title=TITLES.get(exc.status_code, "Error"), status=exc.status_code, detail=detail),
+            getattr(exc, "headers", None),
+        )
+
+    @app.exception_handler(Exception)
+    async def _unexpected(request: Request, exc: Exception):
+        log.exception("unhandled error on %s %s", request.method, request.url.path)
+        return problem_response(
+            Problem(title=TITLES[500], status=500, detail=f"internal error: {type(exc).__name__}")
+        )

@@ -1,0 +1,134 @@
+"""Histories read from a job's results.zarr, as JSON-ready dicts or CSV text.
+
+Readers cut every array to the rows whose `time` has been written (the writer
+appends `time` last), so a store can be read while its job still runs.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+import tempfile
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from engine.results import COMPONENT_LABELS, open_store
+
+QUANTITIES = ("displacement", "rotation", "velocity", "force", "force_surface", "moment", "released")
+
+
+class ResultsNotFound(LookupError):
+    """No store yet, or no such body/quantity in it; the message says which."""
+
+
+def _open(job_dir: Path):
+    try:
+        return open_store(job_dir / "results.zarr")
+    except FileNotFoundError:
+        raise ResultsNotFound("this job has no results yet (its store is made when it starts)") from None
+
+
+def _window(time: np.ndarray, t_start: float | None, t_end: float | None) -> np.ndarray:
+    keep = np.ones(time.shape, dtype=bool)
+    if t_start is not None:
+        keep &= time >= t_start
+    if t_end is not None:
+        keep &= time <= t_end
+    return keep
+
+
+def _clean(values: np.ndarray) -> list:
+    """Nested lists with NaN and Inf as None (JSON has neither)."""
+    return [
+        _clean(v) if isinstance(v, np.ndarray) else (float(v) if math.isfinite(v) else None) for v in values
+    ]
+
+
+def body_names(job_dir: Path) -> list[str]:
+    root = _open(job_dir)
+    if "bodies" not in root:
+        return []
+    return sorted(name for name, _ in root["bodies"].groups())
+
+
+def body_history(
+    job_dir: Path, body: str, quantity: str, t_start: float | None = None, t_end: float | None = None
+) -> dict:
+    """{time, values, units, components, status} of one body's quantity."""
+    root = _open(job_dir)
+    names = body_names(job_dir)
+    if body not in names:
+        listed = ", ".join(names) if names else "none"
+        raise ResultsNotFound(f"body: no body named {body!r} in this job (bodies: {listed})")
+    n = root["time"].shape[0]
+    time = np.asarray(root["time"][:n])
+    array = root[f"bodies/{body}/{quantity}"]
+    values = np.asarray(array[:n])
+    keep = _window(time, t_start, t_end)
+    out = {
+        "body": body,
+        "quantity": quantity,
+        "units": array.attrs.get("units", ""),
+        "time_units": "s",
+        "status": root.attrs.get("status"),
+        "time": _clean(time[keep]),
+    }
+    if values.ndim == 2:
+        out["components"] = COMPONENT_LABELS[: values.shape[1]]
+    out["values"] = _clean(values[keep])
+    return out
+
+
+def diagnostics(job_dir: Path, t_start: float | None = None, t_end: float | None = None) -> dict:
+    root = _open(job_dir)
+    n = root["time"].shape[0]
+    time = np.asarray(root["time"][:n])
+    keep = _window(time, t_start, t_end)
+    group = root["diagnostics"]
+    series = {}
+    for name, array in sorted(group.arrays()):
+        series[name] = {"units": array.attrs.get("units", ""), "values": _clean(np.asarray(array[:n])[keep])}
+    return {"status": root.attrs.get("status"), "time": _clean(time[keep]), "series": series}
+
+
+def to_csv(header: list[str], columns: list[list]) -> str:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(header)
+    for row in zip(*columns):
+        writer.writerow(["" if v is None else repr(v) for v in row])
+    return buffer.getvalue()
+
+
+def body_csv(history: dict) -> str:
+    values = history["values"]
+    if "components" in history:
+        labels = history["components"]
+        columns = [[row[k] for row in values] for k in range(len(labels))]
+        header = ["time"] + [f"{history['quantity']}_{c}" for c in labels]
+    else:
+        columns, header = [values], ["time", history["quantity"]]
+    return to_csv(header, [history["time"]] + columns)
+
+
+def diagnostics_csv(data: dict) -> str:
+    names = list(data["series"])
+    return to_csv(["time"] + names, [data["time"]] + [data["series"][k]["values"] for k in names])
+
+
+def zip_store(job_dir: Path) -> Path:
+    """The whole results.zarr zipped into a temporary file (the caller deletes it)."""
+    store = job_dir / "results.zarr"
+    if not (store / "zarr.json").exists():
+        raise ResultsNotFound("this job has no results yet (its store is made when it starts)")
+    handle, name = tempfile.mkstemp(suffix=".zip", prefix="isph-store-")
+    os.close(handle)
+    with zipfile.ZipFile(name, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for path in sorted(store.rglob("*")):
+            if path.is_file():
+                archive.write(path, Path("results.zarr") / path.relative_to(store))
+    return Path(name)

@@ -1,0 +1,455 @@
+"""The HTTP endpoints. Handlers are plain functions over the app's `Services`."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Depends, Header, Query, Request
+from fastapi.responses import FileResponse, PlainTextResponse, Response, StreamingResponse
+from starlette.background import BackgroundTask
+
+from engine import __version__
+from engine.presets import PRESETS, preset_parameters
+
+from . import results
+from .auth import TokenTable
+from .errors import ApiError, error_responses
+from .schemas import (
+    BodyHistory,
+    BodyList,
+    Diagnostics,
+    EstimateResponse,
+    Health,
+    JobInfo,
+    JobList,
+    JobRequest,
+    Link,
+    ParameterInfo,
+    PresetInfo,
+    PresetList,
+    PresetSummary,
+    Status,
+    iso,
+)
+from .store import IdempotencyConflict, Job, JobStore
+from .submit import build_scene, check_limits, request_digest
+
+
+@dataclass
+class Services:
+    settings: object
+    store: JobStore
+    tokens: TokenTable
+    executor: object | None
+
+
+def services(request: Request) -> Services:
+    return request.app.state.services
+
+
+def owner(
+    request: Request,
+    authorization: Annotated[str | None, Header(description="`Bearer TOKEN`")] = None,
+) -> str:
+    """The owner of the request's bearer token (401 if it has none or a wrong one)."""
+    tokens = services(request).tokens
+    token = None
+    if authorization is not None:
+        scheme, _, value = authorization.partition(" ")
+        if scheme.lower() == "bearer":
+            token = value.strip()
+    who = tokens.owner_of(token)
+    if who is None:
+        raise ApiError(
+            401,
+            "authorization: a valid bearer token is required (header `Authorization: Bearer TOKEN`)",
+            field="authorization",
+            headers={"WWW-Authenticate": 'Bearer realm="isph"'},
+        )
+    return who
+
+
+Owner = Annotated[str, Depends(owner)]
+Svc = Annotated[Services, Depends(services)]
+AUTH = (401,)
+router = APIRouter()
+
+_TYPE_NAMES = {float: "number", int: "integer", bool: "boolean", str: "string"}
+
+
+# --- helpers --------------------------------------------------------------------
+
+
+def job_info(job: Job, base: str = "") -> JobInfo:
+    href = f"{base}/jobs/{job.id}"
+    links = [
+        Link(href=href, rel="self", title="this job"),
+        Link(href=f"{href}/events", rel="monitor", type="text/event-stream", title="progress events"),
+        Link(href=f"{href}/results/diagnostics", rel="results", title="diagnostics"),
+        Link(href=f"{href}/results/store.zip", rel="results", type="application/zip", title="results store"),
+    ]
+    for body in (job.scene or {}).get("bodies", []):
+        links.append(
+            Link(
+                href=f"{href}/results/bodies/{body['name']}?quantity=force",
+                rel="results",
+                title=f"force on {body['name']}",
+            )
+        )
+    return JobInfo(
+        id=job.id,
+        jobID=job.id,
+        processID=job.preset or "scene",
+        status=job.status,
+        message=job.message,
+        progress=int(round(job.progress)),
+        created=iso(job.created),
+        started=iso(job.started),
+        finished=iso(job.finished),
+        updated=iso(job.updated),
+        sim_time=job.sim_time,
+        t_end=job.t_end,
+        step=job.step,
+        parameters=job.parameters,
+        estimate=job.estimate,
+        summary=job.summary,
+        links=links,
+    )
+
+
+def find_job(svc: Services, job_id: str, who: str) -> Job:
+    job = svc.store.get(job_id, owner=who)
+    if job is None:
+        raise ApiError(404, f"job_id: no job {job_id!r}", field="job_id")
+    return job
+
+
+def _results_error(exc: results.ResultsNotFound) -> ApiError:
+    text = str(exc)
+    return ApiError(404, text, field="body" if text.startswith("body:") else None)
+
+
+def _window(t_start: float | None, t_end: float | None) -> None:
+    if t_start is not None and t_end is not None and t_end < t_start:
+        raise ApiError(422, f"t_end: {t_end} s is before t_start = {t_start} s", field="t_end")
+
+
+TimeStart = Annotated[float | None, Query(description="first time to return, s", allow_inf_nan=False)]
+TimeEnd = Annotated[float | None, Query(description="last time to return, s", allow_inf_nan=False)]
+Format = Annotated[Literal["json", "csv"], Query(description="json or csv")]
+CSV = {"content": {"text/csv": {"schema": {"type": "string"}}}, "description": "CSV, when format=csv"}
+
+
+# --- jobs -----------------------------------------------------------------------
+
+
+@router.post(
+    "/jobs",
+    status_code=201,
+    response_model=JobInfo,
+    responses={200: {"model": JobInfo, "description": "an idempotent replay: the job made before"}}
+    | error_responses(400, 409, 413, 422, 429, *AUTH),
+    summary="Submit a job (a preset with parameters, or a scene)",
+)
+def submit_job(
+    body: JobRequest,
+    request: Request,
+    response: Response,
+    svc: Svc,
+    who: Owner,
+    idempotency_key: Annotated[
+        str | None, Header(max_length=200, description="retrying with the same key returns the same job")
+    ] = None,
+) -> JobInfo:
+    digest = request_digest(body)
+    if idempotency_key is not None:
+        job = _replay(svc, who, idempotency_key, digest, response)
+        if job is not None:
+            return job_info(job)
+    scene = build_scene(body)
+    cost = check_limits(scene, svc.settings)
+    if svc.store.count_active(who) >= svc.settings.max_queued_per_token:
+        raise ApiError(
+            429,
+            f"jobs: this token already has {svc.settings.max_queued_per_token} jobs queued or running, "
+            "the service's limit; wait for one to finish or dismiss one",
+            limit="max_queued_per_token",
+            limit_value=svc.settings.max_queued_per_token,
+            headers={"Retry-After": "30"},
+        )
+    try:
+        job, created = svc.store.create(
+            who,
+            scene.model_dump(mode="json"),
+            scene.t_end,
+            digest,
+            preset=body.preset,
+            parameters=body.parameters if body.preset is not None else None,
+            estimate=cost.as_dict(),
+            idempotency_key=idempotency_key,
+        )
+    except IdempotencyConflict:
+        raise _conflict() from None
+    if not created:
+        response.status_code = 200
+    response.headers["Location"] = f"/jobs/{job.id}"
+    return job_info(job)
+
+
+def _conflict() -> ApiError:
+    return ApiError(
+        409,
+        "idempotency-key: this key was used before for a different request; use a new key",
+        field="idempotency-key",
+    )
+
+
+def _replay(svc: Services, who: str, key: str, digest: str, response: Response) -> Job | None:
+    job = svc.store.by_idempotency_key(who, key)
+    if job is None:
+        return None
+    if job.request_digest != digest:
+        raise _conflict()
+    response.status_code = 200
+    response.headers["Location"] = f"/jobs/{job.id}"
+    return job
+
+
+@router.get("/jobs", response_model=JobList, responses=error_responses(422, *AUTH), summary="List your jobs")
+def list_jobs(
+    svc: Svc,
+    who: Owner,
+    status: Annotated[list[Status] | None, Query(description="only jobs in these states")] = None,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
+) -> JobList:
+    jobs, total = svc.store.list(who, status=status, limit=limit, offset=offset)
+    query = "".join(f"&status={s}" for s in status or [])
+    links = [Link(href=f"/jobs?limit={limit}&offset={offset}{query}", rel="self")]
+    if offset + limit < total:
+        links.append(Link(href=f"/jobs?limit={limit}&offset={offset + limit}{query}", rel="next"))
+    if offset > 0:
+        links.append(Link(href=f"/jobs?limit={limit}&offset={max(0, offset - limit)}{query}", rel="prev"))
+    return JobList(jobs=[job_info(j) for j in jobs], total=total, limit=limit, offset=offset, links=links)
+
+
+@router.get("/jobs/{job_id}", response_model=JobInfo, responses=error_responses(404, *AUTH))
+def get_job(job_id: str, svc: Svc, who: Owner) -> JobInfo:
+    return job_info(find_job(svc, job_id, who))
+
+
+@router.delete(
+    "/jobs/{job_id}",
+    response_model=JobInfo,
+    responses=error_responses(404, *AUTH),
+    summary="Dismiss a job: a queued one never runs; a running one stops within seconds, keeping its rows",
+)
+def dismiss_job(job_id: str, svc: Svc, who: Owner) -> JobInfo:
+    job = find_job(svc, job_id, who)
+    if job.status != "dismissed":
+        where = f" at t = {job.sim_time:.4g} s" if job.status == "running" else ""
+        svc.store.dismiss(job.id, f"dismissed by its owner while {job.status}{where}")
+    return job_info(find_job(svc, job_id, who))
+
+
+@router.get(
+    "/jobs/{job_id}/events",
+    responses={200: {"content": {"text/event-stream": {"schema": {"type": "string"}}}}}
+    | error_responses(404, *AUTH),
+    response_class=StreamingResponse,
+    summary="Server-sent events: the job's state whenever it changes, until it ends",
+)
+async def job_events(job_id: str, request: Request, svc: Svc, who: Owner):
+    find_job(svc, job_id, who)
+
+    async def stream():
+        last = None
+        while True:
+            job = await asyncio.to_thread(svc.store.get, job_id, who)
+            if job is None:
+                return
+            info = job_info(job).model_dump(mode="json")
+            key = (info["status"], info["progress"], info["message"])
+            if key != last:
+                last = key
+                event = "end" if not job.active else "progress"
+                yield f"event: {event}\ndata: {json.dumps(info)}\n\n"
+            if not job.active or await request.is_disconnected():
+                return
+            await asyncio.sleep(0.5)
+
+    return StreamingResponse(stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"})
+
+
+# --- results --------------------------------------------------------------------
+
+
+def _job_dir(svc: Services, job_id: str, who: str) -> Path:
+    return svc.settings.job_dir(find_job(svc, job_id, who).id)
+
+
+@router.get("/jobs/{job_id}/results/bodies", response_model=BodyList, responses=error_responses(404, *AUTH))
+def list_bodies(job_id: str, svc: Svc, who: Owner) -> BodyList:
+    try:
+        return BodyList(bodies=results.body_names(_job_dir(svc, job_id, who)))
+    except results.ResultsNotFound as exc:
+        raise _results_error(exc) from None
+
+
+@router.get(
+    "/jobs/{job_id}/results/bodies/{name}",
+    response_model=BodyHistory,
+    responses={200: CSV} | error_responses(404, 422, *AUTH),
+    summary="A body's history (read from the job's store, also while it runs)",
+)
+def body_history(
+    job_id: str,
+    name: str,
+    svc: Svc,
+    who: Owner,
+    quantity: Annotated[Literal[results.QUANTITIES], Query()] = "force",  # type: ignore[valid-type]
+    format: Format = "json",
+    t_start: TimeStart = None,
+    t_end: TimeEnd = None,
+):
+    _window(t_start, t_end)
+    try:
+        history = results.body_history(_job_dir(svc, job_id, who), name, quantity, t_start, t_end)
+    except results.ResultsNotFound as exc:
+        raise _results_error(exc) from None
+    if format == "csv":
+        return PlainTextResponse(results.body_csv(history), media_type="text/csv")
+    return history
+
+
+@router.get(
+    "/jobs/{job_id}/results/diagnostics",
+    response_model=Diagnostics,
+    responses={200: CSV} | error_responses(404, 422, *AUTH),
+)
+def get_diagnostics(
+    job_id: str,
+    svc: Svc,
+    who: Owner,
+    format: Format = "json",
+    t_start: TimeStart = None,
+    t_end: TimeEnd = None,
+):
+    _window(t_start, t_end)
+    try:
+        data = results.diagnostics(_job_dir(svc, job_id, who), t_start, t_end)
+    except results.ResultsNotFound as exc:
+        raise _results_error(exc) from None
+    if format == "csv":
+        return PlainTextResponse(results.diagnostics_csv(data), media_type="text/csv")
+    return data
+
+
+@router.get(
+    "/jobs/{job_id}/results/store.zip",
+    response_class=FileResponse,
+    responses={200: {"content": {"application/zip": {"schema": {"type": "string", "format": "binary"}}}}}
+    | error_responses(404, *AUTH),
+    summary="The job's whole Zarr store, zipped",
+)
+def store_zip(job_id: str, svc: Svc, who: Owner):
+    try:
+        path = results.zip_store(_job_dir(svc, job_id, who))
+    except results.ResultsNotFound as exc:
+        raise _results_error(exc) from None
+    return FileResponse(
+        path,
+        media_type="application/zip",
+        filename=f"{job_id}-results.zarr.zip",
+        background=BackgroundTask(path.unlink, missing_ok=True),
+    )
+
+
+# --- presets, estimate, health ------------------------------------------------------
+
+
+def _description(name: str) -> str:
+    return ((PRESETS[name].__doc__ or "").strip().splitlines() or [""])[0]
+
+
+@router.get("/presets", response_model=PresetList)
+def list_presets() -> PresetList:
+    return PresetList(
+        presets=[
+            PresetSummary(
+                name=n, description=_description(n), links=[Link(href=f"/presets/{n}", rel="describedby")]
+            )
+            for n in PRESETS
+        ]
+    )
+
+
+@router.get("/presets/{name}", response_model=PresetInfo, responses=error_responses(404))
+def get_preset(name: str) -> PresetInfo:
+    if name not in PRESETS:
+        raise ApiError(404, f"name: unknown preset {name!r}; choose from {', '.join(PRESETS)}", field="name")
+    params = [
+        ParameterInfo(
+            name=s.name, type=_TYPE_NAMES[s.type], default=s.default, units=s.units, description=s.description
+        )
+        for s in preset_parameters(name)
+    ]
+    schema = {
+        "type": "object",
+        "additionalProperties": False,
+        "properties": {
+            p.name: {
+                "type": [p.type, "null"] if p.default is None else p.type,
+                "default": p.default,
+                "description": f"{p.description} [{p.units}]" if p.units else p.description,
+            }
+            for p in params
+        },
+    }
+    return PresetInfo(name=name, description=_description(name), parameters=params, parameters_schema=schema)
+
+
+@router.post(
+    "/estimate",
+    response_model=EstimateResponse,
+    responses=error_responses(400, 413, 422),
+    summary="Particles, steps, wall time and memory a job would take, from the engine's cost figures",
+)
+def post_estimate(body: JobRequest, svc: Svc) -> EstimateResponse:
+    from engine.estimate import estimate
+
+    scene = build_scene(body)
+    limits = {"max_particles": svc.settings.max_particles, "max_t_end": svc.settings.max_t_end}
+    refusal = None
+    try:
+        cost = check_limits(scene, svc.settings)
+    except ApiError as exc:
+        hopeless = exc.problem.limit == "max_particles" and "up to" in exc.problem.detail
+        if exc.problem.limit is None or hopeless:  # invalid, or too big to even count
+            raise
+        refusal = exc.problem.detail
+        cost = estimate(scene)
+    return EstimateResponse(**cost.as_dict(), within_limits=refusal is None, limits=limits, refusal=refusal)
+
+
+@router.get("/health", response_model=Health)
+def health(svc: Svc) -> Health:
+    _, queued = svc.store.list(None, status=["accepted"], limit=1)
+    _, running = svc.store.list(None, status=["running"], limit=1)
+    executor = svc.executor
+    alive = executor is not None and executor.alive
+    workers = svc.settings.workers
+    return Health(
+        status="ok" if alive or workers == 0 else "degraded",
+        version=__version__,
+        workers=workers,
+        busy_workers=executor.busy() if executor is not None else 0,
+        dispatcher_alive=alive,
+        queued=queued,
+        running=running,
+        tokens_required=not svc.tokens.open,
+    )

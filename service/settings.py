@@ -1,0 +1,47 @@
+"""Service settings, from environment variables prefixed ISPH_ (or keyword arguments)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+def _cores() -> int:
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+
+
+class Settings(BaseSettings):
+    """Everything the service is configured by. `ISPH_DATA_DIR=/srv/isph` etc."""
+
+    model_config = SettingsConfigDict(env_prefix="ISPH_", extra="forbid", frozen=True)
+
+    host: str = Field("127.0.0.1", description="address to listen on")
+    port: int = Field(8000, ge=0, le=65535)
+    data_dir: Path = Field(Path("isph-data"), description="jobs.sqlite3 and one folder per job")
+    workers: int = Field(
+        default_factory=_cores, ge=0, description="jobs run at once, one process each (0: queue only)"
+    )
+    tokens: str | None = Field(
+        None,
+        description="comma-separated bearer tokens, each 'owner:token' or a bare token; "
+        "'owner:sha256:HEX' gives the SHA-256 of the token instead of the token",
+    )
+    tokens_file: Path | None = Field(None, description="a file of tokens, one entry per line as in `tokens`")
+    max_particles: int = Field(300_000, ge=1, description="particles per job")
+    max_t_end: float = Field(60.0, gt=0, description="simulated seconds per job")
+    max_queued_per_token: int = Field(20, ge=1, description="accepted + running jobs per token")
+    max_request_bytes: int = Field(1_000_000, ge=1024, description="request body size")
+    heartbeat_seconds: float = Field(1.0, gt=0, description="how often a running job reports")
+    heartbeat_timeout: float = Field(30.0, gt=0, description="a running job silent this long is failed")
+    cancel_grace_seconds: float = Field(5.0, gt=0, description="time a cancelled job has to stop cleanly")
+    poll_seconds: float = Field(0.2, gt=0, description="how often the dispatcher looks at the queue")
+
+    @property
+    def database(self) -> Path:
+        return self.data_dir / "jobs.sqlite3"
+
+    def job_dir(self, job_id: str) -> Path:
+        return self.data_dir / "jobs" / job_id

@@ -1,0 +1,295 @@
+"""The durable job store: one SQLite file (WAL) shared by the API and the job processes.
+
+Every change of state is one conditional UPDATE (`... WHERE status = 'running'`), so
+the API, the dispatcher and a job's own process can race without one overwriting
+another's decision: a dismissed job stays dismissed when its process later reports.
+Each call opens its own connection, which makes the store safe to use from threads
+and from child processes alike.
+"""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import time
+import uuid
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+
+STATUSES = ("accepted", "running", "successful", "failed", "dismissed")
+ACTIVE = ("accepted", "running")
+
+_SCHEMA = """
+CREATE TABLE IF NOT EXISTS jobs (
+    id TEXT PRIMARY KEY,
+    owner TEXT NOT NULL,
+    status TEXT NOT NULL,
+    preset TEXT,
+    parameters TEXT,
+    scene TEXT NOT NULL,
+    request_digest TEXT NOT NULL,
+    idempotency_key TEXT,
+    estimate TEXT,
+    t_end REAL NOT NULL,
+    created REAL NOT NULL,
+    updated REAL NOT NULL,
+    started REAL,
+    finished REAL,
+    heartbeat REAL,
+    progress REAL NOT NULL DEFAULT 0,
+    sim_time REAL NOT NULL DEFAULT 0,
+    step INTEGER NOT NULL DEFAULT 0,
+    message TEXT NOT NULL DEFAULT '',
+    pid INTEGER,
+    summary TEXT
+);
+CREATE UNIQUE INDEX IF NOT EXISTS jobs_idempotency ON jobs (owner, idempotency_key)
+    WHERE idempotency_key IS NOT NULL;
+CREATE INDEX IF NOT EXISTS jobs_owner_status ON jobs (owner, status, created);
+"""
+
+
+@dataclass(frozen=True)
+class Job:
+    id: str
+    owner: str
+    status: str
+    preset: str | None
+    parameters: dict | None
+    scene: dict
+    request_digest: str
+    idempotency_key: str | None
+    estimate: dict | None
+    t_end: float
+    created: float
+    updated: float
+    started: float | None
+    finished: float | None
+    heartbeat: float | None
+    progress: float
+    sim_time: float
+    step: int
+    message: str
+    pid: int | None
+    summary: dict | None
+
+    @property
+    def active(self) -> bool:
+        return self.status in ACTIVE
+
+    @classmethod
+    def from_row(cls, row: sqlite3.Row) -> Job:
+        data = dict(row)
+        for key in ("parameters", "scene", "estimate", "summary"):
+            data[key] = json.loads(data[key]) if data[key] is not None else None
+        return cls(**data)
+
+
+class IdempotencyConflict(Exception):
+    """An Idempotency-Key reused with a different request."""
+
+    def __init__(self, job: Job) -> None:
+        super().__init__(job.id)
+        self.job = job
+
+
+class JobStore:
+    def __init__(self, path: str | Path, timeout: float = 30.0) -> None:
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.timeout = timeout
+        with self._connect() as db:
+            db.execute("PRAGMA journal_mode=WAL")
+            db.executescript(_SCHEMA)
+
+    @contextmanager
+    def _connect(self):
+        db = sqlite3.connect(self.path, timeout=self.timeout, isolation_level=None)
+        db.row_factory = sqlite3.Row
+        db.execute("PRAGMA busy_timeout = %d" % int(self.timeout * 1000))
+        db.execute("PRAGMA synchronous = NORMAL")
+        try:
+            yield db
+        finally:
+            db.close()
+
+    # --- reading ---------------------------------------------------------------
+
+    def get(self, job_id: str, owner: str | None = None) -> Job | None:
+        """The job, or None if it does not exist or belongs to another owner."""
+        with self._connect() as db:
+            row = db.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
+        if row is None or (owner is not None and row["owner"] != owner):
+            return None
+        return Job.from_row(row)
+
+    def list(
+        self, owner: str | None, status: list[str] | None = None, limit: int = 50, offset: int = 0
+    ) -> tuple[list[Job], int]:
+        """A page of jobs (newest first) and the number matching in all."""
+        where, args = [], []
+        if owner is not None:
+            where.append("owner = ?")
+            args.append(owner)
+        if status:
+            where.append("status IN (%s)" % ",".join("?" * len(status)))
+            args += status
+        clause = ("WHERE " + " AND ".join(where)) if where else ""
+        with self._connect() as db:
+            total = db.execute(f"SELECT COUNT(*) FROM jobs {clause}", args).fetchone()[0]
+            rows = db.execute(
+                f"SELECT * FROM jobs {clause} ORDER BY created DESC, id LIMIT ? OFFSET ?",
+                args + [limit, offset],
+            ).fetchall()
+        return [Job.from_row(r) for r in rows], int(total)
+
+    def by_idempotency_key(self, owner: str, key: str) -> Job | None:
+        with self._connect() as db:
+            row = db.execute(
+                "SELECT * FROM jobs WHERE owner = ? AND idempotency_key = ?", (owner, key)
+            ).fetchone()
+        return Job.from_row(row) if row is not None else None
+
+    def count_active(self, owner: str) -> int:
+        with self._connect() as db:
+            return int(
+                db.execute(
+                    "SELECT COUNT(*) FROM jobs WHERE owner = ? AND status IN ('accepted', 'running')",
+                    (owner,),
+                ).fetchone()[0]
+            )
+
+    def running(self) -> list[Job]:
+        with self._connect() as db:
+            rows = db.execute("SELECT * FROM jobs WHERE status = 'running'").fetchall()
+        return [Job.from_row(r) for r in rows]
+
+    # --- writing ---------------------------------------------------------------
+
+    def create(
+        self,
+        owner: str,
+        scene: dict,
+        t_end: float,
+        request_digest: str,
+        preset: str | None = None,
+        parameters: dict | None = None,
+        estimate: dict | None = None,
+        idempotency_key: str | None = None,
+    ) -> tuple[Job, bool]:
+        """A new accepted job, or (with a known Idempotency-Key) the existing one.
+
+        Returns (job, created). Raises IdempotencyConflict if the key was used for a
+        different request."""
+        now = time.time()
+        job_id = uuid.uuid4().hex
+        with self._connect() as db:
+            db.execute("BEGIN IMMEDIATE")
+            try:
+                if idempotency_key is not None:
+                    row = db.execute(
+                        "SELECT * FROM jobs WHERE owner = ? AND idempotency_key = ?", (owner, idempotency_key)
+                    ).fetchone()
+                    if row is not None:
+                        db.execute("COMMIT")
+                        job = Job.from_row(row)
+                        if job.request_digest != request_digest:
+                            raise IdempotencyConflict(job)
+                        return job, False
+                db.execute(
+                    "INSERT INTO jobs (id, owner, status, preset, parameters, scene, request_digest, "
+                    "idempotency_key, estimate, t_end, created, updated, message) "
+                    "VALUES (?, ?, 'accepted', ?, ?, ?, ?, ?, ?, ?, ?, ?, 'queued')",
+                    (
+                        job_id,
+                        owner,
+                        preset,
+                        json.dumps(parameters) if parameters is not None else None,
+                        json.dumps(scene),
+                        request_digest,
+                        idempotency_key,
+                        json.dumps(estimate) if estimate is not None else None,
+                        t_end,
+                        now,
+                        now,
+                    ),
+                )
+                db.execute("COMMIT")
+            except IdempotencyConflict:
+                raise
+            except BaseException:
+                db.execute("ROLLBACK")
+                raise
+        return self.get(job_id), True
+
+    def claim_next(self) -> Job | None:
+        """Mark the oldest accepted job running and return it (None if the queue is empty)."""
+        now = time.time()
+        with self._connect() as db:
+            row = db.execute(
+                "UPDATE jobs SET status = 'running', started = ?, updated = ?, heartbeat = ?, "
+                "message = 'starting' WHERE id = (SELECT id FROM jobs WHERE status = 'accepted' "
+                "ORDER BY created, id LIMIT 1) AND status = 'accepted' RETURNING *",
+                (now, now, now),
+            ).fetchone()
+        return Job.from_row(row) if row is not None else None
+
+    def _update_if(self, job_id: str, statuses: tuple[str, ...], **fields) -> bool:
+        fields["updated"] = time.time()
+        assignments = ", ".join(f"{k} = ?" for k in fields)
+        marks = ",".join("?" * len(statuses))
+        values = [json.dumps(v) if isinstance(v, dict) else v for v in fields.values()]
+        with self._connect() as db:
+            cursor = db.execute(
+                f"UPDATE jobs SET {assignments} WHERE id = ? AND status IN ({marks})",
+                values + [job_id, *statuses],
+            )
+            return cursor.rowcount == 1
+
+    def set_pid(self, job_id: str, pid: int) -> bool:
+        return self._update_if(job_id, ("running",), pid=pid)
+
+    def report(self, job_id: str, progress: float, sim_time: float, step: int, message: str) -> bool:
+        """Progress and heartbeat from a running job; False once it is no longer running."""
+        now = time.time()
+        return self._update_if(
+            job_id,
+            ("running",),
+            progress=progress,
+            sim_time=sim_time,
+            step=step,
+            message=message,
+            heartbeat=now,
+        )
+
+    def finish(
+        self,
+        job_id: str,
+        status: str,
+        message: str,
+        summary: dict | None = None,
+        sim_time: float | None = None,
+        step: int | None = None,
+    ) -> bool:
+        """A running job ends successful or failed (a no-op if it was dismissed meanwhile)."""
+        assert status in ("successful", "failed")
+        fields = {"status": status, "message": message, "finished": time.time(), "pid": None}
+        if sim_time is not None:
+            fields.update(sim_time=sim_time, step=step or 0)
+        if status == "successful":
+            fields["progress"] = 100.0
+        if summary is not None:
+            fields["summary"] = summary
+        return self._update_if(job_id, ("running",), **fields)
+
+    def dismiss(self, job_id: str, message: str) -> bool:
+        """accepted or running -> dismissed; a finished job is dismissed too, keeping its results."""
+        fields = {"status": "dismissed", "message": message}
+        if self._update_if(job_id, ACTIVE, finished=time.time(), **fields):
+            return True
+        return self._update_if(job_id, ("successful", "failed"), **fields)
+
+    def clear_pid(self, job_id: str) -> None:
+        with self._connect() as db:
+            db.execute("UPDATE jobs SET pid = NULL WHERE id = ?", (job_id,))

@@ -1,0 +1,92 @@
+"""From a job request to a validated scene, its estimate and the limits it must meet."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+
+from engine.estimate import Estimate, estimate
+from engine.presets import PRESETS, build_preset
+from engine.scene import Scene, SceneError, load_scene
+
+from .errors import ApiError, split_field
+from .schemas import JobRequest
+
+
+@dataclass(frozen=True)
+class Resolved:
+    scene: Scene
+    estimate: Estimate
+
+
+def request_digest(request: JobRequest) -> str:
+    canonical = json.dumps(request.model_dump(), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(canonical.encode()).hexdigest()
+
+
+def build_scene(request: JobRequest) -> Scene:
+    """The scene a request describes; an invalid one is a 422 naming the field."""
+    try:
+        if request.preset is not None:
+            if request.preset not in PRESETS:
+                raise ApiError(
+                    422,
+                    f"preset: unknown preset {request.preset!r}; choose from {', '.join(PRESETS)}",
+                    field="preset",
+                )
+            return build_preset(request.preset, **request.parameters)
+        return load_scene(request.scene)
+    except SceneError as exc:
+        field, _ = split_field(str(exc))
+        if field is not None and request.scene is not None:
+            field = f"scene.{field}"
+        raise ApiError(422, str(exc), field=field) from None
+
+
+def _lattice_bound(scene: Scene) -> float:
+    """An upper bound on the particle count: the domain's volume over dx**dim, with
+    room for the wall layers outside it. Computed before building anything, so that a
+    tiny dx is refused without first allocating billions of particles."""
+    extent = [hi - lo for lo, hi in zip(scene.domain.lo, scene.domain.hi)]
+    pad = 8 * scene.numerics.dx
+    return math.prod((e + 2 * pad) / scene.numerics.dx for e in extent)
+
+
+def check_limits(scene: Scene, settings) -> Estimate:
+    """The scene's estimate, once it passes every per-job limit (422 otherwise)."""
+    if scene.t_end > settings.max_t_end:
+        raise ApiError(
+            422,
+            f"t_end: {scene.t_end:g} s is above this service's limit of {settings.max_t_end:g} s simulated",
+            field="t_end",
+            limit="max_t_end",
+            limit_value=settings.max_t_end,
+        )
+    too_many = (
+        "particles: the scene has {n} particles, above this service's limit of {limit}; use a larger dx"
+    )
+    bound = _lattice_bound(scene)
+    if bound > 50 * settings.max_particles:
+        raise ApiError(
+            422,
+            too_many.format(n=f"up to {bound:.3g}", limit=settings.max_particles),
+            field="dx",
+            limit="max_particles",
+            limit_value=settings.max_particles,
+        )
+    try:
+        cost = estimate(scene)
+    except SceneError as exc:
+        field, _ = split_field(str(exc))
+        raise ApiError(422, str(exc), field=field) from None
+    if cost.n_particles > settings.max_particles:
+        raise ApiError(
+            422,
+            too_many.format(n=cost.n_particles, limit=settings.max_particles),
+            field="dx",
+            limit="max_particles",
+            limit_value=settings.max_particles,
+        )
+    return cost

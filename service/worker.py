@@ -1,0 +1,280 @@
+"""Jobs run in their own child processes, started and watched by a dispatcher thread.
+
+The child (`run_job`) runs the engine with the job's scene, writes `results.zarr` in
+the job's folder, and reports progress to the job store; a heartbeat thread in the
+child keeps the job's heartbeat fresh during long steps and notices when the job was
+dismissed or the service that started it has gone, and then stops the run between two
+steps (the store keeps every row written). The dispatcher (`LocalExecutor`) starts
+accepted jobs up to the pool size, terminates dismissed ones (SIGTERM, then SIGKILL
+after a grace period), and fails jobs whose process died or whose heartbeat stopped,
+with a message that says so.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import os
+import signal
+import threading
+import time
+import traceback
+from pathlib import Path
+
+from .store import Job, JobStore
+
+log = logging.getLogger("isph.service")
+
+
+# --- the child process -----------------------------------------------------------
+
+
+class _StopFlag:
+    def __init__(self) -> None:
+        self.reason: str | None = None
+
+    def set(self, reason: str) -> None:
+        if self.reason is None:
+            self.reason = reason
+
+
+def _heartbeat(store: JobStore, job_id: str, parent_pid: int, interval: float, flag: _StopFlag, done) -> None:
+    while not done.wait(interval):
+        if os.getppid() != parent_pid:
+            flag.set("the service that ran this job stopped")
+        job = store.get(job_id)
+        if job is None or job.status != "running":
+            flag.set("the job was dismissed")
+            return
+        store.report(job_id, job.progress, job.sim_time, job.step, job.message)
+
+
+def run_job(job_id: str, database: str, job_dir: str, heartbeat_seconds: float, parent_pid: int) -> None:
+    """Entry point of a job's child process."""
+    from engine import load_scene, run
+    from engine.errors import RunStopped
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service stops its jobs itself
+    flag = _StopFlag()
+    signal.signal(signal.SIGTERM, lambda signum, frame: flag.set("the job was cancelled"))
+    store = JobStore(database)
+    out = Path(job_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    logging.basicConfig(filename=out / "job.log", level=logging.INFO, format="%(asctime)s %(message)s")
+    job = store.get(job_id)
+    if job is None or job.status != "running":
+        return
+    done = threading.Event()
+    beat = threading.Thread(
+        target=_heartbeat, args=(store, job_id, parent_pid, heartbeat_seconds, flag, done), daemon=True
+    )
+    beat.start()
+    last_report = 0.0
+
+    def progress(info: dict) -> None:
+        nonlocal last_report
+        if flag.reason is not None:
+            raise RunStopped(flag.reason)
+        now = time.monotonic()
+        if now - last_report >= heartbeat_seconds:
+            last_report = now
+            percent = 100.0 * min(1.0, info["t"] / info["t_end"]) if info["t_end"] > 0 else 0.0
+            message = f"step {info['step']}, t = {info['t']:.4g} of {info['t_end']:.4g} s"
+            if not store.report(job_id, min(percent, 99.9), info["t"], info["step"], message):
+                raise RunStopped("the job was dismissed")
+
+    try:
+        store.report(job_id, 0.0, 0.0, 0, "building particles")
+        summary = run(load_scene(job.scene), out=out, progress=progress, flush_seconds=1.0)
+        facts = summary.as_dict()
+        reached = {"sim_time": summary.t, "step": summary.steps}
+        if summary.status == "complete":
+            store.finish(
+                job_id,
+                "successful",
+                f"complete: {summary.steps} steps to t = {summary.t:.4g} s in {summary.wall_seconds:.1f} s",
+                facts,
+                **reached,
+            )
+        elif summary.status == "failed":
+            store.finish(job_id, "failed", f"the simulation failed: {summary.error}", facts, **reached)
+        else:  # stopped: dismissed (the store says so already) or the service went away
+            store.finish(job_id, "failed", f"{summary.error}; histories so far are kept", facts, **reached)
+    except BaseException as exc:  # noqa: BLE001 - a job process must always leave a final state
+        logging.error("job %s crashed:\n%s", job_id, traceback.format_exc())
+        store.finish(job_id, "failed", f"internal error in the job process: {type(exc).__name__}: {exc}")
+    finally:
+        done.set()
+
+
+# --- the dispatcher in the service process --------------------------------------
+
+
+def describe_exit(code: int | None) -> str:
+    if code is None:
+        return "still running"
+    if code < 0:
+        try:
+            name = signal.Signals(-code).name
+        except ValueError:
+            name = f"signal {-code}"
+        hint = " (killed, perhaps by the out-of-memory killer)" if -code == signal.SIGKILL else ""
+        return f"killed by {name}{hint}"
+    return f"exit code {code}"
+
+
+def mark_store_failed(job_dir: Path, error: str) -> None:
+    """Set a results store left 'running' by a dead process to 'failed' (its rows stay)."""
+    path = job_dir / "results.zarr"
+    if not (path / "zarr.json").exists():
+        return
+    try:
+        import zarr
+
+        root = zarr.open_group(store=str(path), mode="r+")
+        if root.attrs.get("status") == "running":
+            root.attrs.update({"status": "failed", "error": error})
+    except Exception:  # noqa: BLE001 - the job's state in the database is what matters
+        log.exception("could not mark %s failed", path)
+
+
+class LocalExecutor:
+    """Runs accepted jobs in child processes, at most `settings.workers` at once."""
+
+    def __init__(self, settings, store: JobStore) -> None:
+        self.settings = settings
+        self.store = store
+        self.context = multiprocessing.get_context("spawn")
+        self.procs: dict[str, multiprocessing.process.BaseProcess] = {}
+        self.terminated_at: dict[str, float] = {}
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._lock = threading.Lock()
+
+    # lifecycle
+    def start(self) -> None:
+        self._thread = threading.Thread(target=self._loop, name="isph-dispatcher", daemon=True)
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Stop the dispatcher and the running jobs (they end 'failed', keeping their rows)."""
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(timeout=10)
+        with self._lock:
+            for proc in self.procs.values():
+                if proc.is_alive():
+                    proc.terminate()
+            deadline = time.monotonic() + self.settings.cancel_grace_seconds
+            for proc in self.procs.values():
+                proc.join(timeout=max(0.0, deadline - time.monotonic()))
+                if proc.is_alive():
+                    proc.kill()
+                    proc.join(timeout=5)
+            self._reap()
+
+    @property
+    def alive(self) -> bool:
+        return self._thread is not None and self._thread.is_alive()
+
+    def busy(self) -> int:
+        return sum(1 for p in self.procs.values() if p.is_alive())
+
+    # the loop
+    def _loop(self) -> None:
+        while not self._stop.is_set():
+            try:
+                with self._lock:
+                    self._reap()
+                    self._cancel_dismissed()
+                    self._watch_heartbeats()
+                    self._start_accepted()
+            except Exception:  # noqa: BLE001 - the dispatcher must survive a bad moment
+                log.exception("dispatcher iteration failed")
+            self._stop.wait(self.settings.poll_seconds)
+
+    def _reap(self) -> None:
+        for job_id, proc in list(self.procs.items()):
+            if proc.is_alive():
+                continue
+            proc.join()
+            del self.procs[job_id]
+            self.terminated_at.pop(job_id, None)
+            job = self.store.get(job_id)
+            if job is not None and job.status == "running":
+                message = (
+                    f"the job's worker process ended unexpectedly ({describe_exit(proc.exitcode)}) "
+                    f"at t = {job.sim_time:.4g} s; the histories written until then are kept"
+                )
+                self.store.finish(job_id, "failed", message)
+                mark_store_failed(self.settings.job_dir(job_id), message)
+            elif job is not None and job.status == "dismissed":
+                self.store.clear_pid(job_id)
+                mark_store_failed(self.settings.job_dir(job_id), job.message)
+
+    def _cancel_dismissed(self) -> None:
+        for job_id, proc in self.procs.items():
+            job = self.store.get(job_id)
+            if job is None or job.status != "dismissed" or not proc.is_alive():
+                continue
+            if job_id not in self.terminated_at:
+                self.terminated_at[job_id] = time.monotonic()
+                proc.terminate()  # the job stops between two steps and closes its store
+            elif time.monotonic() - self.terminated_at[job_id] > self.settings.cancel_grace_seconds:
+                proc.kill()
+
+    def _watch_heartbeats(self) -> None:
+        now = time.time()
+        for job in self.store.running():
+            stale = job.heartbeat is None or now - job.heartbeat > self.settings.heartbeat_timeout
+            proc = self.procs.get(job.id)
+            if proc is not None:
+                if stale and proc.is_alive():
+                    log.warning("job %s stopped responding; killing its process", job.id)
+                    proc.kill()  # reaped as failed at the next turn
+                continue
+            # running in the store but not ours: its service stopped or crashed
+            if stale or not pid_alive(job.pid):
+                message = (
+                    "no live worker: the service stopped while this job ran "
+                    f"(last report at t = {job.sim_time:.4g} s); the histories written until then are kept"
+                )
+                self.store.finish(job.id, "failed", message)
+                mark_store_failed(self.settings.job_dir(job.id), message)
+
+    def _start_accepted(self) -> None:
+        while self.busy() < self.settings.workers and not self._stop.is_set():
+            job = self.store.claim_next()
+            if job is None:
+                return
+            self._spawn(job)
+
+    def _spawn(self, job: Job) -> None:
+        job_dir = self.settings.job_dir(job.id)
+        proc = self.context.Process(
+            target=run_job,
+            args=(job.id, str(self.store.path), str(job_dir), self.settings.heartbeat_seconds, os.getpid()),
+            name=f"isph-job-{job.id[:8]}",
+            daemon=True,
+        )
+        proc.start()
+        self.procs[job.id] = proc
+        self.store.set_pid(job.id, proc.pid)
+        log.info("job %s started in process %d", job.id, proc.pid)
+
+
+def pid_alive(pid: int | None) -> bool:
+    """True if the process exists and is not a zombie (an exited child nobody reaped)."""
+    if not pid:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return True  # no /proc: trust kill(0)
+    return stat.rsplit(")", 1)[-1].split()[0] != "Z"

@@ -1,0 +1,181 @@
+"""Tokens, limits and bad input: each refusal is a documented status with a JSON body
+naming the field (and the limit) and the reason."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+from service_helpers import ALICE, BOB, SHORT_JOB, client_for
+
+from service.auth import digest, load_tokens
+
+
+def _tokens() -> str:
+    return f"alice:{ALICE},bob:sha256:{digest(BOB)}"  # one plain, one given only by its hash
+
+
+def test_tokens_are_required_and_jobs_are_private(make_settings):
+    settings = make_settings(workers=0, tokens=_tokens())
+    with client_for(settings) as anonymous:
+        refused = anonymous.post("/jobs", json=SHORT_JOB)
+        assert refused.status_code == 401 and refused.json()["field"] == "authorization"
+        assert refused.headers["www-authenticate"].startswith("Bearer")
+        assert (
+            anonymous.get("/jobs", headers={"Authorization": "Bearer wrong-token-000000000"}).status_code
+            == 401
+        )
+        assert anonymous.get("/health").json()["tokens_required"] is True
+    with client_for(settings, ALICE) as alice, client_for(settings, BOB) as bob:
+        job_id = alice.post("/jobs", json=SHORT_JOB).json()["id"]
+        assert alice.get(f"/jobs/{job_id}").status_code == 200
+        for method, path in (
+            ("GET", f"/jobs/{job_id}"),
+            ("DELETE", f"/jobs/{job_id}"),
+            ("GET", f"/jobs/{job_id}/results/diagnostics"),
+            ("GET", f"/jobs/{job_id}/events"),
+        ):
+            answer = bob.request(method, path)
+            assert answer.status_code == 404, (method, path, answer.text)
+        assert bob.get("/jobs").json()["total"] == 0
+        assert alice.get(f"/jobs/{job_id}").json()["status"] == "accepted"  # Bob's DELETE did nothing
+
+
+def test_token_table_compares_digests():
+    table = load_tokens(f"alice:{ALICE}", None)
+    assert table.owner_of(ALICE) == "alice" and table.owner_of(BOB) is None and table.owner_of(None) is None
+    assert ALICE not in repr(table)  # kept hashed
+    with pytest.raises(ValueError, match="at least 16 characters"):
+        load_tokens("alice:short", None)
+
+
+def test_open_service_refuses_a_public_address(tmp_path):
+    result = subprocess.run(
+        [sys.executable, "-m", "engine.cli", "serve", "--host", "0.0.0.0", "--data-dir", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={"PATH": "/usr/bin:/bin", "HOME": str(tmp_path)},
+    )
+    assert result.returncode != 0
+    assert "only listens on loopback" in result.stderr and "ISPH_TOKENS" in result.stderr
+
+
+def test_limit_on_particles(make_settings):
+    with client_for(make_settings(workers=0, max_particles=1500)) as client:
+        answer = client.post("/jobs", json=SHORT_JOB)
+        body = answer.json()
+        assert answer.status_code == 422 and body["limit"] == "max_particles" and body["limit_value"] == 1500
+        assert "use a larger dx" in body["detail"]
+        tiny = {"preset": "bridge_washout", "parameters": {"dx": 1e-4}}
+        huge = client.post("/jobs", json=tiny)  # refused before a single particle is built
+        assert huge.status_code == 422 and huge.json()["limit"] == "max_particles"
+        estimate = client.post("/estimate", json=SHORT_JOB).json()
+        assert estimate["within_limits"] is False and "1500" in estimate["refusal"]
+
+
+def test_limit_on_simulated_time(make_settings):
+    with client_for(make_settings(workers=0, max_t_end=0.2)) as client:
+        answer = client.post("/jobs", json=SHORT_JOB)
+        assert answer.status_code == 422
+        assert answer.json()["limit"] == "max_t_end" and answer.json()["field"] == "t_end"
+
+
+def test_limit_on_queued_jobs_per_token(make_settings):
+    settings = make_settings(workers=0, max_queued_per_token=2, tokens=_tokens())
+    with client_for(settings, ALICE) as alice, client_for(settings, BOB) as bob:
+        assert [alice.post("/jobs", json=SHORT_JOB).status_code for _ in range(2)] == [201, 201]
+        third = alice.post("/jobs", json=SHORT_JOB)
+        assert third.status_code == 429 and third.json()["limit"] == "max_queued_per_token"
+        assert "retry-after" in third.headers
+        assert bob.post("/jobs", json=SHORT_JOB).status_code == 201  # the limit is per token
+        first = alice.get("/jobs").json()["jobs"][0]["id"]
+        alice.delete(f"/jobs/{first}")
+        assert alice.post("/jobs", json=SHORT_JOB).status_code == 201  # room again
+
+
+def test_limit_on_request_size(make_settings):
+    with client_for(make_settings(workers=0, max_request_bytes=4096)) as client:
+        big = {"preset": "dam_break", "parameters": {"padding": "x" * 5000}}
+        answer = client.post("/jobs", json=big)
+        assert answer.status_code == 413 and answer.json()["limit"] == "max_request_bytes"
+
+        def chunks():  # no Content-Length: counted as it arrives
+            yield b'{"preset": "dam_break", "parameters": {"p": "'
+            for _ in range(10):
+                yield b"y" * 1000
+            yield b'"}}'
+
+        streamed = client.post("/jobs", content=chunks(), headers={"content-type": "application/json"})
+        assert streamed.status_code == 413
+
+
+@pytest.mark.parametrize(
+    ("request_body", "status", "field", "words"),
+    [
+        ({"preset": "no_such_preset"}, 422, "preset", "unknown preset"),
+        ({"preset": "dam_break", "parameters": {"colour": 3}}, 422, "parameters.colour", "unknown parameter"),
+        ({"preset": "dam_break", "parameters": {"dx": -1}}, 422, "parameters.dx", "must be > 0"),
+        ({"preset": "dam_break", "parameters": {"dx": "fine"}}, 422, "parameters.dx", "not a valid float"),
+        ({"preset": "dam_break", "scene": {}}, 422, None, "not both"),
+        ({}, 422, None, "either"),
+        ({"scene": {"dim": 2}}, 422, "scene.domain", "Field required"),
+        ({"preset": "dam_break", "extra": 1}, 422, "extra", "Extra inputs"),
+    ],
+)
+def test_bad_job_requests_name_the_field(make_settings, request_body, status, field, words):
+    with client_for(make_settings(workers=0)) as client:
+        answer = client.post("/jobs", json=request_body)
+        body = answer.json()
+        assert answer.status_code == status, body
+        assert body.get("field") == field and words in body["detail"], body
+        assert body["status"] == status and body["title"]
+        assert client.get("/jobs").json()["total"] == 0
+
+
+def test_malformed_json_and_unknown_things(make_settings):
+    with client_for(make_settings(workers=0)) as client:
+        malformed = client.post("/jobs", content=b'{"preset": ', headers={"content-type": "application/json"})
+        assert malformed.status_code == 400 and "JSON" in malformed.json()["detail"]
+        missing = client.get("/jobs/0123456789abcdef")
+        assert missing.status_code == 404 and missing.json()["field"] == "job_id"
+        assert client.delete("/jobs/nope").status_code == 404
+        job_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
+        base = f"/jobs/{job_id}/results/bodies/girder"
+        not_yet = client.get(base)
+        assert not_yet.status_code == 404 and "no results yet" in not_yet.json()["detail"]
+        wrong_quantity = client.get(base, params={"quantity": "temperature"})
+        assert wrong_quantity.status_code == 422 and wrong_quantity.json()["field"] == "query.quantity"
+        backwards = client.get(base, params={"t_start": 2, "t_end": 1})
+        assert backwards.status_code == 422 and backwards.json()["field"] == "t_end"
+        assert client.get("/presets/nope").status_code == 404
+        assert client.get("/no/such/path").json()["status"] == 404
+
+
+def test_unknown_body_in_a_finished_job(make_settings):
+    from service_helpers import finished, wait_for
+
+    with client_for(make_settings()) as client:
+        job_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
+        wait_for(client, job_id, finished)
+        answer = client.get(f"/jobs/{job_id}/results/bodies/deck")
+        assert answer.status_code == 404 and answer.json()["field"] == "body"
+        assert "girder" in answer.json()["detail"]
+        assert client.get(f"/jobs/{job_id}/results/bodies").json() == {"bodies": ["girder"]}
+
+
+def test_presets_and_estimate(make_settings):
+    with client_for(make_settings(workers=0)) as client:
+        names = [p["name"] for p in client.get("/presets").json()["presets"]]
+        assert "bridge_washout" in names and "dam_break" in names
+        preset = client.get("/presets/bridge_washout").json()
+        params = {p["name"]: p for p in preset["parameters"]}
+        assert params["inflow_velocity"]["default"] == 10.0 and params["inflow_velocity"]["units"] == "m/s"
+        assert params["girder"]["type"] == "string"
+        assert preset["parameters_schema"]["additionalProperties"] is False
+        assert set(preset["parameters_schema"]["properties"]) == set(params)
+        estimate = client.post("/estimate", json=SHORT_JOB).json()
+        assert estimate["within_limits"] and estimate["n_particles"] > 1000 and estimate["steps"] > 10
+        assert estimate["wall_seconds"] > 0 and estimate["memory_bytes"] > 1e8
+        assert client.get("/health").json()["status"] == "ok"  # queue-only counts as healthy

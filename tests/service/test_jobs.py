@@ -1,0 +1,192 @@
+"""Jobs end to end through the HTTP API, run by real worker processes on a real SQLite file."""
+
+from __future__ import annotations
+
+import io
+import os
+import signal
+import time
+import zipfile
+
+import numpy as np
+import pytest
+import xarray as xr
+from service_helpers import LONG_JOB, SHORT_JOB, client_for, finished, running_with_rows, wait_for
+
+from engine import build_preset, run
+from service.store import JobStore
+from service.worker import pid_alive
+
+
+def test_submit_run_succeed_histories_match_the_engine(make_settings):
+    settings = make_settings()
+    with client_for(settings) as client:
+        answer = client.post("/jobs", json=SHORT_JOB)
+        assert answer.status_code == 201, answer.text
+        job = answer.json()
+        assert answer.headers["location"] == f"/jobs/{job['id']}"
+        assert job["status"] == "accepted" and job["estimate"]["n_particles"] > 1000
+        done = wait_for(client, job["id"], finished, what="the end")
+        assert done["status"] == "successful", done["message"]
+        assert done["progress"] == 100 and done["sim_time"] == pytest.approx(0.3)
+        assert done["started"] is not None and done["finished"] >= done["started"]
+
+        force = client.get(f"/jobs/{job['id']}/results/bodies/girder", params={"quantity": "force"}).json()
+        assert force["units"] == "N/m in 2D, N in 3D" and force["components"] == ["x", "y", "z"]
+        assert force["status"] == "complete"
+        diag = client.get(f"/jobs/{job['id']}/results/diagnostics").json()
+        assert set(diag["series"]) >= {"dt", "ppe_iterations", "density_error", "kinetic_energy"}
+
+    # The API serves exactly what the job's store holds ...
+    store = settings.job_dir(job["id"]) / "results.zarr"
+    stored = xr.open_zarr(store, group="bodies/girder", consolidated=False)
+    np.testing.assert_array_equal(np.array(force["values"]), stored.force.values)
+    # ... and the job's run is the engine's own run of the same scene.
+    direct = run(build_preset("bridge_washout", **SHORT_JOB["parameters"]))
+    np.testing.assert_allclose(np.array(force["time"]), direct.history["time"], rtol=1e-12)
+    np.testing.assert_allclose(
+        np.array(force["values"]), direct.history["bodies/girder/force"], rtol=1e-9, atol=1e-6
+    )
+
+
+def test_csv_time_window_and_store_zip(make_settings):
+    with client_for(make_settings()) as client:
+        job_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
+        assert wait_for(client, job_id, finished)["status"] == "successful"
+        base = f"/jobs/{job_id}/results/bodies/girder"
+        full = client.get(base, params={"quantity": "displacement"}).json()
+        window = client.get(base, params={"quantity": "displacement", "t_start": 0.1, "t_end": 0.2}).json()
+        assert all(0.1 <= t <= 0.2 for t in window["time"]) and 0 < len(window["time"]) < len(full["time"])
+
+        csv = client.get(base, params={"quantity": "released", "format": "csv"})
+        assert csv.headers["content-type"].startswith("text/csv")
+        lines = csv.text.strip().splitlines()
+        assert lines[0] == "time,released" and len(lines) == len(full["time"]) + 1
+
+        diag_csv = client.get(f"/jobs/{job_id}/results/diagnostics", params={"format": "csv"}).text
+        assert diag_csv.splitlines()[0].startswith("time,")
+
+        archive = client.get(f"/jobs/{job_id}/results/store.zip")
+        assert archive.status_code == 200 and archive.headers["content-type"] == "application/zip"
+        names = zipfile.ZipFile(io.BytesIO(archive.content)).namelist()
+        assert "results.zarr/zarr.json" in names and "results.zarr/bodies/girder/force/zarr.json" in names
+
+
+def test_histories_read_while_running_then_cancel(make_settings):
+    settings = make_settings()
+    with client_for(settings) as client:
+        job_id = client.post("/jobs", json=LONG_JOB).json()["id"]
+        job = running_with_rows(client, job_id)
+        live = client.get(f"/jobs/{job_id}/results/bodies/girder", params={"quantity": "force"}).json()
+        assert live["status"] == "running" and 0 < live["time"][-1] < 6.0
+        pid = JobStore(settings.database).get(job_id).pid
+        assert pid is not None and job["progress"] < 100
+
+        started = time.monotonic()
+        dismissed = client.delete(f"/jobs/{job_id}")
+        assert dismissed.status_code == 200 and dismissed.json()["status"] == "dismissed"
+
+        wait_for(client, job_id, lambda _job: not pid_alive(pid), timeout=10, what="its process gone")
+        assert time.monotonic() - started < 6.0
+        final = client.get(f"/jobs/{job_id}").json()
+        assert final["status"] == "dismissed" and "dismissed by its owner while running" in final["message"]
+        # what it wrote is kept, and the store says why it stopped
+        kept = client.get(f"/jobs/{job_id}/results/bodies/girder", params={"quantity": "force"}).json()
+        assert len(kept["time"]) >= len(live["time"]) and kept["status"] == "failed"
+
+
+def test_dismiss_a_queued_job_it_never_runs(make_settings):
+    with client_for(make_settings(workers=1)) as client:
+        first = client.post("/jobs", json=LONG_JOB).json()["id"]
+        second = client.post("/jobs", json=SHORT_JOB).json()["id"]
+        assert client.get(f"/jobs/{second}").json()["status"] == "accepted"
+        assert client.delete(f"/jobs/{second}").json()["status"] == "dismissed"
+        client.delete(f"/jobs/{first}")
+        time.sleep(1.0)
+        job = client.get(f"/jobs/{second}").json()
+        assert job["status"] == "dismissed" and job["started"] is None
+        assert client.get(f"/jobs/{second}/results/diagnostics").status_code == 404
+
+
+def test_killed_worker_leaves_the_job_failed_and_its_rows(make_settings):
+    settings = make_settings()
+    with client_for(settings) as client:
+        job_id = client.post("/jobs", json=LONG_JOB).json()["id"]
+        running_with_rows(client, job_id)
+        before = client.get(f"/jobs/{job_id}/results/diagnostics").json()
+        os.kill(JobStore(settings.database).get(job_id).pid, signal.SIGKILL)
+        job = wait_for(client, job_id, finished, timeout=20, what="failed")
+        assert job["status"] == "failed"
+        assert "worker process ended unexpectedly" in job["message"] and "SIGKILL" in job["message"]
+        after = client.get(f"/jobs/{job_id}/results/diagnostics").json()
+        assert len(after["time"]) >= len(before["time"]) > 1
+        assert after["status"] == "failed"
+        # the pool goes on: the next job runs
+        next_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
+        assert wait_for(client, next_id, finished)["status"] == "successful"
+
+
+def test_restart_fails_orphaned_running_jobs_and_runs_queued_ones(make_settings):
+    settings = make_settings(workers=0)  # queue only: nothing runs in the first life
+    with client_for(settings) as client:
+        queued = client.post("/jobs", json=SHORT_JOB).json()["id"]
+        orphan = client.post("/jobs", json=SHORT_JOB).json()["id"]
+    # The orphan was running in a service that died: its process is gone.
+    store = JobStore(settings.database)
+    with store._connect() as db:
+        db.execute(
+            "UPDATE jobs SET status = 'running', started = ?, heartbeat = ?, pid = ?, sim_time = 0.12 "
+            "WHERE id = ?",
+            (time.time() - 60, time.time() - 60, 2**22 + 17, orphan),
+        )
+    with client_for(make_settings(workers=1)) as client:
+        failed = wait_for(client, orphan, finished, timeout=10)
+        assert failed["status"] == "failed" and "no live worker" in failed["message"]
+        assert "t = 0.12 s" in failed["message"]
+        assert wait_for(client, queued, finished)["status"] == "successful"
+
+
+def test_idempotent_resubmission(make_settings):
+    with client_for(make_settings(workers=0)) as client:
+        key = {"Idempotency-Key": "washout-case-17"}
+        first = client.post("/jobs", json=SHORT_JOB, headers=key)
+        again = client.post("/jobs", json=SHORT_JOB, headers=key)
+        assert first.status_code == 201 and again.status_code == 200
+        assert again.json()["id"] == first.json()["id"]
+        assert again.headers["location"] == first.headers["location"]
+        assert client.get("/jobs").json()["total"] == 1
+        other = dict(SHORT_JOB, parameters=dict(SHORT_JOB["parameters"], t_end=0.4))
+        conflict = client.post("/jobs", json=other, headers=key)
+        assert conflict.status_code == 409 and conflict.json()["field"] == "idempotency-key"
+        assert client.post("/jobs", json=SHORT_JOB).json()["id"] != first.json()["id"]
+
+
+def test_list_filter_and_pagination(make_settings):
+    with client_for(make_settings(workers=0)) as client:
+        ids = [client.post("/jobs", json=SHORT_JOB).json()["id"] for _ in range(5)]
+        client.delete(f"/jobs/{ids[0]}")
+        page = client.get("/jobs", params={"limit": 2}).json()
+        assert page["total"] == 5 and len(page["jobs"]) == 2
+        assert [link["rel"] for link in page["links"]] == ["self", "next"]
+        rest = client.get("/jobs", params={"limit": 2, "offset": 4}).json()
+        assert len(rest["jobs"]) == 1 and "prev" in [link["rel"] for link in rest["links"]]
+        seen = {j["id"] for j in page["jobs"]} | {j["id"] for j in rest["jobs"]}
+        seen |= {j["id"] for j in client.get("/jobs", params={"limit": 2, "offset": 2}).json()["jobs"]}
+        assert seen == set(ids)
+        accepted = client.get("/jobs", params={"status": "accepted"}).json()
+        assert accepted["total"] == 4 and ids[0] not in {j["id"] for j in accepted["jobs"]}
+        both = client.get("/jobs", params=[("status", "accepted"), ("status", "dismissed")]).json()
+        assert both["total"] == 5
+
+
+def test_events_stream_until_the_job_ends(make_settings):
+    with client_for(make_settings()) as client:
+        job_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
+        events = []
+        with client.stream("GET", f"/jobs/{job_id}/events") as stream:
+            assert stream.headers["content-type"].startswith("text/event-stream")
+            for line in stream.iter_lines():
+                if line.startswith("event: "):
+                    events.append(line.removeprefix("event: "))
+        assert events[-1] == "end" and events.count("end") == 1 and len(events) >= 2
+        assert client.get(f"/jobs/{job_id}").json()["status"] == "successful"

@@ -1,0 +1,89 @@
+"""The service as users run it: `isph serve` in its own process, over real HTTP."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import httpx
+import pytest
+from service_helpers import LONG_JOB, SHORT_JOB
+
+from service.demo import free_port, wait_healthy
+from service.worker import pid_alive
+
+
+def _serve(data_dir, port, log):
+    env = dict(
+        os.environ,
+        ISPH_DATA_DIR=str(data_dir),
+        ISPH_PORT=str(port),
+        ISPH_WORKERS="1",
+        ISPH_HEARTBEAT_SECONDS="0.2",
+        ISPH_POLL_SECONDS="0.05",
+    )
+    return subprocess.Popen(
+        [sys.executable, "-m", "engine.cli", "serve"], env=env, stdout=log, stderr=subprocess.STDOUT
+    )
+
+
+def _wait(client, job_id, statuses, timeout=90.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        job = client.get(f"/jobs/{job_id}").json()
+        if job["status"] in statuses:
+            return job
+        time.sleep(0.2)
+    pytest.fail(f"job {job_id} never reached {statuses}: {job}")
+
+
+def _gone(pid, timeout=10.0):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if not pid_alive(pid):
+            return True
+        time.sleep(0.1)
+    return False
+
+
+def test_a_crashed_service_restarts_with_its_jobs(tmp_path):
+    data = tmp_path / "data"
+    port = free_port()
+    with open(tmp_path / "service.log", "w") as log:
+        first = _serve(data, port, log)
+        try:
+            with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30) as client:
+                wait_healthy(client, first)
+                long_id = client.post("/jobs", json=LONG_JOB).json()["id"]
+                queued_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
+                running = _wait(client, long_id, {"running"})
+                while client.get(f"/jobs/{long_id}").json()["step"] < 5:
+                    time.sleep(0.2)
+                assert client.get(f"/jobs/{queued_id}").json()["status"] == "accepted"
+                from service.store import JobStore
+
+                pid = JobStore(data / "jobs.sqlite3").get(long_id).pid
+                assert running["status"] == "running" and pid
+        finally:
+            first.send_signal(signal.SIGKILL)  # a crash: no shutdown handler runs
+            first.wait(timeout=10)
+        # The orphaned job process notices its service is gone and stops by itself.
+        assert _gone(pid), "the orphaned job process kept running"
+
+        second = _serve(data, port, log)
+        try:
+            with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30) as client:
+                wait_healthy(client, second)
+                crashed = client.get(f"/jobs/{long_id}").json()
+                assert crashed["status"] == "failed", crashed
+                assert "stopped" in crashed["message"] and "kept" in crashed["message"]
+                rows = client.get(f"/jobs/{long_id}/results/bodies/girder", params={"quantity": "force"})
+                assert rows.status_code == 200 and len(rows.json()["time"]) > 1
+                done = _wait(client, queued_id, {"successful", "failed"})
+                assert done["status"] == "successful", done
+        finally:
+            second.send_signal(signal.SIGINT)
+            assert second.wait(timeout=30) == 0
