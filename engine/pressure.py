@@ -173,9 +173,11 @@ class PressureSolver:
 
     def _build(self, matrix: sp.csr_matrix) -> None:
         if self.method == "smoothed_aggregation":
-            ml = pyamg.smoothed_aggregation_solver(matrix, symmetry="symmetric", max_coarse=200)
+            ml = pyamg.smoothed_aggregation_solver(
+                matrix, symmetry="symmetric", max_coarse=200, coarse_solver="splu"
+            )
         else:
-            ml = pyamg.ruge_stuben_solver(matrix, max_coarse=200)
+            ml = pyamg.ruge_stuben_solver(matrix, max_coarse=200, coarse_solver="splu")
         self._preconditioner = ml.aspreconditioner(cycle="V")
         self._size = matrix.shape[0]
         self._age = 0
