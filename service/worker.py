@@ -51,16 +51,10 @@ def _heartbeat(store: JobStore, job_id: str, parent_pid: int, interval: float, f
 
 def run_job(job_id: str, database: str, job_dir: str, heartbeat_seconds: float, parent_pid: int) -> None:
     """Entry point of a job's child process."""
-    from engine import load_scene, run
-    from engine.errors import RunStopped
-
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service stops its jobs itself
     flag = _StopFlag()
     signal.signal(signal.SIGTERM, lambda signum, frame: flag.set("the job was cancelled"))
     store = JobStore(database)
-    out = Path(job_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    logging.basicConfig(filename=out / "job.log", level=logging.INFO, format="%(asctime)s %(message)s")
     job = store.get(job_id)
     if job is None or job.status != "running":
         return
@@ -68,7 +62,14 @@ def run_job(job_id: str, database: str, job_dir: str, heartbeat_seconds: float, 
     beat = threading.Thread(
         target=_heartbeat, args=(store, job_id, parent_pid, heartbeat_seconds, flag, done), daemon=True
     )
-    beat.start()
+    beat.start()  # before the engine's imports, which take a while on a busy machine
+    out = Path(job_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    logging.basicConfig(filename=out / "job.log", level=logging.INFO, format="%(asctime)s %(message)s")
+
+    from engine import load_scene, run
+    from engine.errors import RunStopped
+
     last_report = 0.0
 
     def progress(info: dict) -> None:
@@ -147,6 +148,7 @@ class LocalExecutor:
         self.context = multiprocessing.get_context("spawn")
         self.procs: dict[str, multiprocessing.process.BaseProcess] = {}
         self.terminated_at: dict[str, float] = {}
+        self.kill_reasons: dict[str, str] = {}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
@@ -162,7 +164,15 @@ class LocalExecutor:
         if self._thread is not None:
             self._thread.join(timeout=10)
         with self._lock:
-            for proc in self.procs.values():
+            for job_id, proc in self.procs.items():
+                job = self.store.get(job_id)
+                if job is not None and job.status == "running":
+                    self.store.finish(
+                        job_id,
+                        "failed",
+                        f"the service was stopped while this job ran (at t = {job.sim_time:.4g} s); "
+                        "the histories written until then are kept",
+                    )
                 if proc.is_alive():
                     proc.terminate()
             deadline = time.monotonic() + self.settings.cancel_grace_seconds
@@ -200,12 +210,13 @@ class LocalExecutor:
             proc.join()
             del self.procs[job_id]
             self.terminated_at.pop(job_id, None)
+            reason = self.kill_reasons.pop(job_id, None)
             job = self.store.get(job_id)
             if job is not None and job.status == "running":
-                message = (
-                    f"the job's worker process ended unexpectedly ({describe_exit(proc.exitcode)}) "
-                    f"at t = {job.sim_time:.4g} s; the histories written until then are kept"
+                how = (
+                    reason or f"the job's worker process ended unexpectedly ({describe_exit(proc.exitcode)})"
                 )
+                message = f"{how} at t = {job.sim_time:.4g} s; the histories written until then are kept"
                 self.store.finish(job_id, "failed", message)
                 mark_store_failed(self.settings.job_dir(job_id), message)
             elif job is not None and job.status == "dismissed":
@@ -229,8 +240,13 @@ class LocalExecutor:
             stale = job.heartbeat is None or now - job.heartbeat > self.settings.heartbeat_timeout
             proc = self.procs.get(job.id)
             if proc is not None:
-                if stale and proc.is_alive():
+                if stale and proc.is_alive() and job.id not in self.kill_reasons:
+                    silent = now - (job.heartbeat or now)
                     log.warning("job %s stopped responding; killing its process", job.id)
+                    self.kill_reasons[job.id] = (
+                        f"the job's worker process stopped responding (no heartbeat for {silent:.0f} s) "
+                        "and was killed"
+                    )
                     proc.kill()  # reaped as failed at the next turn
                 continue
             # running in the store but not ours: its service stopped or crashed

@@ -190,3 +190,26 @@ def test_events_stream_until_the_job_ends(make_settings):
                     events.append(line.removeprefix("event: "))
         assert events[-1] == "end" and events.count("end") == 1 and len(events) >= 2
         assert client.get(f"/jobs/{job_id}").json()["status"] == "successful"
+
+
+def test_a_hung_worker_is_killed_and_its_job_failed(make_settings):
+    settings = make_settings(heartbeat_timeout=2.0)
+    with client_for(settings) as client:
+        job_id = client.post("/jobs", json=LONG_JOB).json()["id"]
+        running_with_rows(client, job_id)
+        pid = JobStore(settings.database).get(job_id).pid
+        os.kill(pid, signal.SIGSTOP)  # alive but silent, as a process stuck in a system call
+        job = wait_for(client, job_id, finished, timeout=20, what="failed")
+        assert job["status"] == "failed" and "stopped responding" in job["message"], job["message"]
+        assert not pid_alive(pid)
+
+
+def test_stopping_the_service_fails_its_running_job_with_a_reason(make_settings):
+    settings = make_settings()
+    with client_for(settings) as client:
+        job_id = client.post("/jobs", json=LONG_JOB).json()["id"]
+        running_with_rows(client, job_id)
+        pid = JobStore(settings.database).get(job_id).pid
+    job = JobStore(settings.database).get(job_id)
+    assert job.status == "failed" and "the service was stopped while this job ran" in job.message
+    assert not pid_alive(pid)
