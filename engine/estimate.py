@@ -17,7 +17,7 @@ import numpy as np
 
 from .effects import build_effects
 from .geometry import FLUID, WALL, build_particles
-from .scene import Scene, load_scene
+from .scene import Scene, SceneError, load_scene
 from .state import initial_state
 from .step import Stepper
 
@@ -110,6 +110,11 @@ def estimate(scene: Scene | dict) -> Estimate:
         dt = min(limits)
         if not math.isfinite(dt):
             dt = num.cfl * stepper.kernel.h
+    if not (math.isfinite(dt) and dt > 0) or scene.t_end / dt > 1e12:
+        raise SceneError(
+            f"numerics: the time-step rule gives dt = {dt:.3g} s (velocity scale {scale:.3g} m/s), "
+            f"so t_end = {scene.t_end:g} s cannot be reached; check the scene's speeds and forces"
+        )
     steps = max(1, math.ceil(scene.t_end / dt - 1e-9))
     figures = COST_FIGURES[scene.dim]
     n = state.n

@@ -503,6 +503,11 @@ def build_preset(name: str, **params: object) -> Scene:
         scene = builder(**own)
     except SceneError:
         raise
+    except ArithmeticError:
+        raise SceneError(
+            f"parameters: the values given are too large or too small to build preset {name!r} "
+            "(a computation from them overflowed)"
+        ) from None
     except Exception as exc:
         from .scene import format_validation_error
 

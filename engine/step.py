@@ -314,6 +314,16 @@ class Stepper:
                 state.keep(~spray)
                 state.counters["escaped"] = state.counters.get("escaped", 0) + int(spray.sum())
         outside = np.any((state.x < lo) | (state.x > hi), axis=1)
+        carried = outside & (state.kind == BODY)
+        if carried.any():
+            k = int(np.flatnonzero(carried)[0])
+            body = state.bodies[int(state.group[k])]
+            moved = np.round(body.centre - body.centre0, 3).tolist()
+            raise SimulationError(
+                f"body {body.name!r} reached the edge of the domain at {where} (a particle of it at "
+                f"{np.round(state.x[k], 3).tolist()} m; its centre moved {moved} m from the start): "
+                "the girder was carried out of the simulated region; lengthen the domain or end earlier"
+            )
         if outside.any():
             k = int(np.flatnonzero(outside)[0])
             raise SimulationError(

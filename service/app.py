@@ -99,11 +99,38 @@ def create_app(settings: Settings | None = None, start_executor: bool = True) ->
         ),
         lifespan=lifespan,
     )
+    app.openapi = lambda: _openapi(app)
     app.state.services = Services(settings=settings, store=store, tokens=tokens, executor=executor)
     errors.install(app)
     app.include_router(router)
     app.add_middleware(BodySizeLimit, limit=settings.max_request_bytes)
     return app
+
+
+def _openapi(app: FastAPI) -> dict:
+    """The OpenAPI schema, with every 422 documented as the problem details the service
+    actually sends (FastAPI documents its own validation-error shape by default)."""
+    if app.openapi_schema is None:
+        from fastapi.openapi.utils import get_openapi
+
+        schema = get_openapi(
+            title=app.title, version=app.version, description=app.description, routes=app.routes
+        )
+        problem = {"$ref": "#/components/schemas/Problem"}
+        for operations in schema["paths"].values():
+            for operation in operations.values():
+                answer = operation.get("responses", {}).get("422")
+                if answer is not None:
+                    answer["content"] = {"application/json": {"schema": problem}}
+                    answer["description"] = "Unprocessable content: the field at fault and the reason"
+        components = schema.setdefault("components", {}).setdefault("schemas", {})
+        components.setdefault(
+            "Problem", Problem.model_json_schema(ref_template="#/components/schemas/{model}")
+        )
+        for name in ("HTTPValidationError", "ValidationError"):
+            components.pop(name, None)
+        app.openapi_schema = schema
+    return app.openapi_schema
 
 
 def is_loopback(host: str) -> bool:

@@ -8,11 +8,15 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import os
 import tempfile
+import threading
 import zipfile
+from collections import OrderedDict
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 
@@ -132,3 +136,53 @@ def zip_store(job_dir: Path) -> Path:
             if path.is_file():
                 archive.write(path, Path("results.zarr") / path.relative_to(store))
     return Path(name)
+
+
+def store_version(job_dir: Path) -> tuple[int, int] | None:
+    """What changes whenever the store does: the mtimes of `time`'s metadata (rewritten at
+    every flush, as its shape grows) and of the root's (rewritten when the status changes)."""
+    store = job_dir / "results.zarr"
+    try:
+        return (store / "time" / "zarr.json").stat().st_mtime_ns, (store / "zarr.json").stat().st_mtime_ns
+    except FileNotFoundError:
+        return None
+
+
+class ResponseCache:
+    """Encoded responses of history queries, kept while their store is unchanged.
+
+    A running job's store changes about once a second (at each flush), while clients
+    poll it many times a second: each distinct query is read from Zarr and encoded
+    once per version of the store. Bounded (least recently used entries go first) and
+    safe to use from the request threads."""
+
+    def __init__(self, max_entries: int = 256) -> None:
+        self.max_entries = max_entries
+        self._entries: OrderedDict = OrderedDict()
+        self._lock = threading.Lock()
+        self.hits = 0
+        self.misses = 0
+
+    def get(self, job_dir: Path, query: tuple, make: Callable[[], bytes]) -> bytes:
+        version = store_version(job_dir)
+        if version is None:
+            raise ResultsNotFound("this job has no results yet (its store is made when it starts)")
+        key = (str(job_dir), query)
+        with self._lock:
+            entry = self._entries.get(key)
+            if entry is not None and entry[0] == version:
+                self._entries.move_to_end(key)
+                self.hits += 1
+                return entry[1]
+        payload = make()
+        with self._lock:
+            self.misses += 1
+            self._entries[key] = (version, payload)
+            self._entries.move_to_end(key)
+            while len(self._entries) > self.max_entries:
+                self._entries.popitem(last=False)
+        return payload
+
+
+def encode_json(data: dict) -> bytes:
+    return json.dumps(data, separators=(",", ":"), allow_nan=False).encode()

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import asyncio
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Literal
 
 from fastapi import APIRouter, Depends, Header, Query, Request
-from fastapi.responses import FileResponse, PlainTextResponse, Response, StreamingResponse
+from fastapi.responses import FileResponse, Response, StreamingResponse
 from starlette.background import BackgroundTask
 
 from engine import __version__
@@ -36,7 +36,7 @@ from .schemas import (
     iso,
 )
 from .store import IdempotencyConflict, Job, JobStore
-from .submit import build_scene, check_limits, request_digest
+from .submit import assess, build_scene, check_limits, request_digest
 
 
 @dataclass
@@ -45,6 +45,7 @@ class Services:
     store: JobStore
     tokens: TokenTable
     executor: object | None
+    responses: results.ResponseCache = field(default_factory=results.ResponseCache)
 
 
 def services(request: Request) -> Services:
@@ -141,6 +142,13 @@ def _window(t_start: float | None, t_end: float | None) -> None:
 TimeStart = Annotated[float | None, Query(description="first time to return, s", allow_inf_nan=False)]
 TimeEnd = Annotated[float | None, Query(description="last time to return, s", allow_inf_nan=False)]
 Format = Annotated[Literal["json", "csv"], Query(description="json or csv")]
+EVENT_SCHEMA = {
+    "type": "object",
+    "description": "one server-sent event: `progress` while the job is queued or runs, then one `end`; "
+    "`data` is the job (as GET /jobs/{job_id}) in JSON",
+    "properties": {"event": {"type": "string", "enum": ["progress", "end"]}, "data": {"type": "string"}},
+    "required": ["event", "data"],
+}
 CSV = {"content": {"text/csv": {"schema": {"type": "string"}}}, "description": "CSV, when format=csv"}
 
 
@@ -258,7 +266,7 @@ def dismiss_job(job_id: str, svc: Svc, who: Owner) -> JobInfo:
 
 @router.get(
     "/jobs/{job_id}/events",
-    responses={200: {"content": {"text/event-stream": {"schema": {"type": "string"}}}}}
+    responses={200: {"content": {"text/event-stream": {"schema": EVENT_SCHEMA}}}}
     | error_responses(404, *AUTH),
     response_class=StreamingResponse,
     summary="Server-sent events: the job's state whenever it changes, until it ends",
@@ -317,13 +325,22 @@ def body_history(
     t_end: TimeEnd = None,
 ):
     _window(t_start, t_end)
+    job_dir = _job_dir(svc, job_id, who)
+
+    def make() -> bytes:
+        history = results.body_history(job_dir, name, quantity, t_start, t_end)
+        return results.body_csv(history).encode() if format == "csv" else results.encode_json(history)
+
+    return _cached(svc, job_dir, ("body", name, quantity, format, t_start, t_end), make, format)
+
+
+def _cached(svc: Services, job_dir: Path, query: tuple, make, format: str) -> Response:
+    """A history response, encoded once per version of the job's store."""
     try:
-        history = results.body_history(_job_dir(svc, job_id, who), name, quantity, t_start, t_end)
+        payload = svc.responses.get(job_dir, query, make)
     except results.ResultsNotFound as exc:
         raise _results_error(exc) from None
-    if format == "csv":
-        return PlainTextResponse(results.body_csv(history), media_type="text/csv")
-    return history
+    return Response(payload, media_type="text/csv" if format == "csv" else "application/json")
 
 
 @router.get(
@@ -340,13 +357,13 @@ def get_diagnostics(
     t_end: TimeEnd = None,
 ):
     _window(t_start, t_end)
-    try:
-        data = results.diagnostics(_job_dir(svc, job_id, who), t_start, t_end)
-    except results.ResultsNotFound as exc:
-        raise _results_error(exc) from None
-    if format == "csv":
-        return PlainTextResponse(results.diagnostics_csv(data), media_type="text/csv")
-    return data
+    job_dir = _job_dir(svc, job_id, who)
+
+    def make() -> bytes:
+        data = results.diagnostics(job_dir, t_start, t_end)
+        return results.diagnostics_csv(data).encode() if format == "csv" else results.encode_json(data)
+
+    return _cached(svc, job_dir, ("diagnostics", format, t_start, t_end), make, format)
 
 
 @router.get(
@@ -420,20 +437,19 @@ def get_preset(name: str) -> PresetInfo:
     summary="Particles, steps, wall time and memory a job would take, from the engine's cost figures",
 )
 def post_estimate(body: JobRequest, svc: Svc) -> EstimateResponse:
-    from engine.estimate import estimate
-
     scene = build_scene(body)
-    limits = {"max_particles": svc.settings.max_particles, "max_t_end": svc.settings.max_t_end}
-    refusal = None
-    try:
-        cost = check_limits(scene, svc.settings)
-    except ApiError as exc:
-        hopeless = exc.problem.limit == "max_particles" and "up to" in exc.problem.detail
-        if exc.problem.limit is None or hopeless:  # invalid, or too big to even count
-            raise
-        refusal = exc.problem.detail
-        cost = estimate(scene)
-    return EstimateResponse(**cost.as_dict(), within_limits=refusal is None, limits=limits, refusal=refusal)
+    cost, refusal = assess(scene, svc.settings)
+    limits = {
+        "max_particles": svc.settings.max_particles,
+        "max_t_end": svc.settings.max_t_end,
+        "max_steps": svc.settings.max_steps,
+    }
+    return EstimateResponse(
+        **cost.as_dict(),
+        within_limits=refusal is None,
+        limits=limits,
+        refusal=refusal.problem.detail if refusal is not None else None,
+    )
 
 
 @router.get("/health", response_model=Health)

@@ -32,6 +32,7 @@ class Settings(BaseSettings):
     tokens_file: Path | None = Field(None, description="a file of tokens, one entry per line as in `tokens`")
     max_particles: int = Field(300_000, ge=1, description="particles per job")
     max_t_end: float = Field(60.0, gt=0, description="simulated seconds per job")
+    max_steps: int = Field(2_000_000, ge=1, description="estimated time steps per job")
     max_queued_per_token: int = Field(20, ge=1, description="accepted + running jobs per token")
     max_request_bytes: int = Field(1_000_000, ge=1024, description="request body size")
     heartbeat_seconds: float = Field(1.0, gt=0, description="how often a running job reports")

@@ -54,39 +54,55 @@ def _lattice_bound(scene: Scene) -> float:
     return math.prod((e + 2 * pad) / scene.numerics.dx for e in extent)
 
 
-def check_limits(scene: Scene, settings) -> Estimate:
-    """The scene's estimate, once it passes every per-job limit (422 otherwise)."""
-    if scene.t_end > settings.max_t_end:
-        raise ApiError(
-            422,
-            f"t_end: {scene.t_end:g} s is above this service's limit of {settings.max_t_end:g} s simulated",
-            field="t_end",
-            limit="max_t_end",
-            limit_value=settings.max_t_end,
-        )
-    too_many = (
-        "particles: the scene has {n} particles, above this service's limit of {limit}; use a larger dx"
+def _particle_refusal(n: str, settings) -> ApiError:
+    return ApiError(
+        422,
+        f"particles: the scene has {n} particles, above this service's limit of "
+        f"{settings.max_particles}; use a larger dx",
+        field="dx",
+        limit="max_particles",
+        limit_value=settings.max_particles,
     )
+
+
+def assess(scene: Scene, settings) -> tuple[Estimate, ApiError | None]:
+    """The scene's estimate and the per-job limit it breaks, if any.
+
+    Raises (422) for a scene that cannot even be estimated: one too big to count (the
+    lattice bound is checked before any particle is built) or one the engine refuses."""
     bound = _lattice_bound(scene)
     if bound > 50 * settings.max_particles:
-        raise ApiError(
-            422,
-            too_many.format(n=f"up to {bound:.3g}", limit=settings.max_particles),
-            field="dx",
-            limit="max_particles",
-            limit_value=settings.max_particles,
-        )
+        raise _particle_refusal(f"up to {bound:.3g}", settings)
     try:
         cost = estimate(scene)
     except SceneError as exc:
         field, _ = split_field(str(exc))
         raise ApiError(422, str(exc), field=field) from None
     if cost.n_particles > settings.max_particles:
-        raise ApiError(
+        return cost, _particle_refusal(str(cost.n_particles), settings)
+    if cost.steps > settings.max_steps:
+        return cost, ApiError(
             422,
-            too_many.format(n=cost.n_particles, limit=settings.max_particles),
-            field="dx",
-            limit="max_particles",
-            limit_value=settings.max_particles,
+            f"steps: the scene needs about {cost.steps} time steps of {cost.dt:.3g} s, above this "
+            f"service's limit of {settings.max_steps}; check its speeds and forces, or use a larger dx",
+            field="t_end",
+            limit="max_steps",
+            limit_value=settings.max_steps,
         )
+    if scene.t_end > settings.max_t_end:
+        return cost, ApiError(
+            422,
+            f"t_end: {scene.t_end:g} s is above this service's limit of {settings.max_t_end:g} s simulated",
+            field="t_end",
+            limit="max_t_end",
+            limit_value=settings.max_t_end,
+        )
+    return cost, None
+
+
+def check_limits(scene: Scene, settings) -> Estimate:
+    """The scene's estimate, once it passes every per-job limit (422 otherwise)."""
+    cost, refusal = assess(scene, settings)
+    if refusal is not None:
+        raise refusal
     return cost

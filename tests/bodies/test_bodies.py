@@ -194,3 +194,14 @@ def test_heavy_box_sinks_to_the_floor_and_rests_there():
     assert bottom.min() > -dx  # never through it
     assert np.abs(h["bodies/box/rotation"][:, 1]).max() < 0.05
     assert np.linalg.norm(h["bodies/box/velocity"][-1]) < 0.05
+
+
+def test_a_body_carried_out_of_the_domain_stops_the_run_naming_it():
+    scene = build_preset("floating_box", dx=0.05, t_end=0.5).model_dump()
+    scene["walls"] = [w for w in scene["walls"] if w["name"] != "right"]  # nothing holds it back
+    scene["blocks"][0]["shape"]["hi"] = [0.6, 0.3]
+    scene["bodies"][0]["velocity"] = [8.0, 0.0]
+    summary = run(load_scene(scene))
+    assert summary.status == "failed"
+    assert "body 'box' reached the edge of the domain" in summary.error
+    assert "lengthen the domain" in summary.error

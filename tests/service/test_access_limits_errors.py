@@ -179,3 +179,28 @@ def test_presets_and_estimate(make_settings):
         assert estimate["within_limits"] and estimate["n_particles"] > 1000 and estimate["steps"] > 10
         assert estimate["wall_seconds"] > 0 and estimate["memory_bytes"] > 1e8
         assert client.get("/health").json()["status"] == "ok"  # queue-only counts as healthy
+
+
+def test_estimate_refuses_what_it_cannot_count_and_reports_other_limits(make_settings):
+    with client_for(make_settings(workers=0, max_t_end=5.0, max_particles=20_000)) as client:
+        huge = client.post("/estimate", json={"preset": "taylor_green", "parameters": {"length": 1e6}})
+        assert huge.status_code == 422 and huge.json()["limit"] == "max_particles"
+        long = client.post("/estimate", json={"preset": "hydrostatic_tank", "parameters": {"t_end": 10.0}})
+        assert long.status_code == 200 and long.json()["within_limits"] is False
+        assert long.json()["refusal"].startswith("t_end:")
+        empty = client.post("/estimate", json={"preset": "hydrostatic_tank", "parameters": {"dx": 10.0}})
+        assert empty.status_code == 422 and "holds no particle" in empty.json()["detail"]
+
+
+def test_absurd_forces_are_refused_not_crashed_on(make_settings):
+    with client_for(make_settings(workers=0)) as client:
+        for request in (
+            {"preset": "poiseuille", "parameters": {"force": 1e200}},
+            {"preset": "water_entry", "parameters": {"entry_speed": -1e200}},
+            {"preset": "bridge_washout", "parameters": {"inflow_velocity": 1e200}},
+        ):
+            answer = client.post("/jobs", json=request)
+            assert answer.status_code == 422, (request, answer.text)
+            assert "Numerical result" not in answer.json()["detail"]
+        steps = client.post("/jobs", json={"preset": "poiseuille", "parameters": {"force": 1e12}})
+        assert steps.status_code == 422 and steps.json()["limit"] == "max_steps", steps.text
