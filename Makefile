@@ -32,6 +32,7 @@ test-all: install
 bench: install
 	$(BIN)/python benchmarks/step_cost.py
 	$(BIN)/python benchmarks/washout.py
+	$(BIN)/python benchmarks/service_load.py
 
 lint: install
 	$(BIN)/ruff check engine service tests benchmarks

@@ -153,13 +153,15 @@ class ResponseCache:
 
     A running job's store changes about once a second (at each flush), while clients
     poll it many times a second: each distinct query is read from Zarr and encoded
-    once per version of the store. Bounded (least recently used entries go first) and
-    safe to use from the request threads."""
+    once per version of the store, by one thread; requests that arrive while it does
+    get the previous version (stale by at most one flush). Bounded (least recently
+    used entries go first) and safe to use from the request threads."""
 
     def __init__(self, max_entries: int = 256) -> None:
         self.max_entries = max_entries
         self._entries: OrderedDict = OrderedDict()
         self._lock = threading.Lock()
+        self._building: dict = {}
         self.hits = 0
         self.misses = 0
 
@@ -174,13 +176,30 @@ class ResponseCache:
                 self._entries.move_to_end(key)
                 self.hits += 1
                 return entry[1]
-        payload = make()
-        with self._lock:
-            self.misses += 1
-            self._entries[key] = (version, payload)
-            self._entries.move_to_end(key)
-            while len(self._entries) > self.max_entries:
-                self._entries.popitem(last=False)
+            building = self._building.setdefault(key, threading.Lock())
+        # One thread reads and encodes a new version; meanwhile the others asking for the
+        # same query get the previous version if there is one (at most a flush old) or
+        # wait for the new one, instead of all reading the store at once.
+        if entry is not None and not building.acquire(blocking=False):
+            return entry[1]
+        if entry is None:
+            building.acquire()
+        try:
+            with self._lock:
+                entry = self._entries.get(key)
+                if entry is not None and entry[0] == version:
+                    self.hits += 1
+                    return entry[1]
+            payload = make()
+            with self._lock:
+                self.misses += 1
+                self._entries[key] = (version, payload)
+                self._entries.move_to_end(key)
+                while len(self._entries) > self.max_entries:
+                    old_key, _ = self._entries.popitem(last=False)
+                    self._building.pop(old_key, None)
+        finally:
+            building.release()
         return payload
 
 

@@ -24,6 +24,9 @@ class Settings(BaseSettings):
     workers: int = Field(
         default_factory=_cores, ge=0, description="jobs run at once, one process each (0: queue only)"
     )
+    job_nice: int = Field(
+        10, ge=0, le=19, description="niceness of job processes, so the API stays responsive while they run"
+    )
     tokens: str | None = Field(
         None,
         description="comma-separated bearer tokens, each 'owner:token' or a bare token; "

@@ -3,14 +3,17 @@
 Every change of state is one conditional UPDATE (`... WHERE status = 'running'`), so
 the API, the dispatcher and a job's own process can race without one overwriting
 another's decision: a dismissed job stays dismissed when its process later reports.
-Each call opens its own connection, which makes the store safe to use from threads
-and from child processes alike.
+Each thread keeps its own connection (sqlite3 connections must not be shared between
+threads), and each process makes its own store, so the store is safe to use from the
+API's request threads, the dispatcher and the job processes alike.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import sqlite3
+import threading
 import time
 import uuid
 from contextlib import contextmanager
@@ -99,20 +102,24 @@ class JobStore:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.timeout = timeout
+        self._local = threading.local()
         with self._connect() as db:
             db.execute("PRAGMA journal_mode=WAL")
             db.executescript(_SCHEMA)
 
     @contextmanager
     def _connect(self):
-        db = sqlite3.connect(self.path, timeout=self.timeout, isolation_level=None)
-        db.row_factory = sqlite3.Row
-        db.execute("PRAGMA busy_timeout = %d" % int(self.timeout * 1000))
-        db.execute("PRAGMA synchronous = NORMAL")
-        try:
-            yield db
-        finally:
-            db.close()
+        """This thread's connection (made on first use; a forked child makes its own)."""
+        db = getattr(self._local, "db", None)
+        if db is None or self._local.pid != os.getpid():
+            db = sqlite3.connect(
+                self.path, timeout=self.timeout, isolation_level=None, check_same_thread=True
+            )
+            db.row_factory = sqlite3.Row
+            db.execute("PRAGMA busy_timeout = %d" % int(self.timeout * 1000))
+            db.execute("PRAGMA synchronous = NORMAL")
+            self._local.db, self._local.pid = db, os.getpid()
+        yield db
 
     # --- reading ---------------------------------------------------------------
 

@@ -49,9 +49,12 @@ def _heartbeat(store: JobStore, job_id: str, parent_pid: int, interval: float, f
         store.report(job_id, job.progress, job.sim_time, job.step, job.message)
 
 
-def run_job(job_id: str, database: str, job_dir: str, heartbeat_seconds: float, parent_pid: int) -> None:
+def run_job(
+    job_id: str, database: str, job_dir: str, heartbeat_seconds: float, parent_pid: int, nice: int = 0
+) -> None:
     """Entry point of a job's child process."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service stops its jobs itself
+    os.nice(nice)  # simulations yield the CPU to the API that reports on them
     flag = _StopFlag()
     signal.signal(signal.SIGTERM, lambda signum, frame: flag.set("the job was cancelled"))
     store = JobStore(database)
@@ -269,7 +272,14 @@ class LocalExecutor:
         job_dir = self.settings.job_dir(job.id)
         proc = self.context.Process(
             target=run_job,
-            args=(job.id, str(self.store.path), str(job_dir), self.settings.heartbeat_seconds, os.getpid()),
+            args=(
+                job.id,
+                str(self.store.path),
+                str(job_dir),
+                self.settings.heartbeat_seconds,
+                os.getpid(),
+                self.settings.job_nice,
+            ),
             name=f"isph-job-{job.id[:8]}",
             daemon=True,
         )
