@@ -204,3 +204,17 @@ def test_absurd_forces_are_refused_not_crashed_on(make_settings):
             assert "Numerical result" not in answer.json()["detail"]
         steps = client.post("/jobs", json={"preset": "poiseuille", "parameters": {"force": 1e12}})
         assert steps.status_code == 422 and steps.json()["limit"] == "max_steps", steps.text
+
+
+def test_tokens_from_a_file_of_hashed_lines(make_settings, tmp_path):
+    from service.auth import new_token
+
+    token, line = new_token("carol")
+    assert token not in line and line.startswith("carol:sha256:")
+    path = tmp_path / "tokens"
+    path.write_text(f"# who may submit jobs\n{line}\n")
+    with client_for(make_settings(workers=0, tokens_file=path), token) as carol:
+        assert carol.post("/jobs", json=SHORT_JOB).status_code == 201
+        assert carol.get("/jobs").json()["jobs"][0]["status"] == "accepted"
+    with pytest.raises(ValueError, match="tokens_file"):
+        load_tokens(None, tmp_path / "missing")
