@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 import sys
 from pathlib import Path
 
+from .errors import ResumeError
 from .presets import PRESETS, build_preset, preset_parameters
 from .scene import SceneError, load_scene
 
@@ -104,24 +106,69 @@ def cmd_estimate(args) -> int:
     return 0
 
 
+class _StopOnSignal:
+    """SIGTERM or a first Ctrl-C stop the run cleanly between two steps (a checkpoint is
+    written if the scene keeps them); a second Ctrl-C interrupts at once."""
+
+    def __init__(self) -> None:
+        self.signal_name: str | None = None
+
+    def __enter__(self):
+        self._old = {sig: signal.signal(sig, self._handle) for sig in (signal.SIGTERM, signal.SIGINT)}
+        return self
+
+    def __exit__(self, *exc) -> None:
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler)
+
+    def _handle(self, signum, frame) -> None:
+        if self.signal_name is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.signal_name = signal.Signals(signum).name
+
+    def check(self) -> None:
+        if self.signal_name is not None:
+            from .errors import RunStopped
+
+            raise RunStopped(f"stopped by {self.signal_name}")
+
+
+def _resume_scene(args):
+    """The scene to resume: the one given (checked against the checkpoint) or the checkpoint's own."""
+    from .checkpoint import load
+
+    if args.preset is not None or args.scene is not None:
+        return _scene_from_args(args)
+    return load_scene(json.loads(load(Path(args.out)).scene_json))
+
+
 def cmd_run(args) -> int:
     from .estimate import estimate
     from .run import run
 
-    scene = _scene_from_args(args)
+    scene = _resume_scene(args) if args.resume else _scene_from_args(args)
     out = Path(args.out)
     if not args.quiet:
         print(f"estimate: {estimate(scene).describe()}", file=sys.stderr)
-    progress = None if args.quiet else _TqdmProgress(scene.t_end)
-    try:
-        summary = run(scene, out=out, progress=progress)
-    finally:
-        if progress is not None:
-            progress.close()
+    bar = None if args.quiet else _TqdmProgress(scene.t_end)
+    with _StopOnSignal() as stop:
+
+        def progress(info: dict) -> None:
+            stop.check()
+            if bar is not None:
+                bar(info)
+
+        try:
+            summary = run(scene, out=out, progress=progress, resume=args.resume)
+        finally:
+            if bar is not None:
+                bar.close()
     report = summary.as_dict()
     print(json.dumps(report, indent=2))
     if summary.status != "complete":
         print(f"error: {summary.error}", file=sys.stderr)
+        if summary.status == "stopped" and scene.output.checkpoint_interval is not None:
+            print(f"resume with: isph run --resume --out {out}", file=sys.stderr)
         return 1
     return 0
 
@@ -188,6 +235,11 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "run":
             p.add_argument("--out", required=True, help="output directory for results.zarr")
             p.add_argument("--quiet", action="store_true", help="no progress bar")
+            p.add_argument(
+                "--resume",
+                action="store_true",
+                help="continue from the checkpoint in --out (see checkpoint_interval)",
+            )
         if name == "estimate":
             p.add_argument("--json", action="store_true", help="print the estimate as JSON")
         p.set_defaults(func=func)
@@ -208,7 +260,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except SceneError as exc:
+    except (SceneError, ResumeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -36,6 +36,13 @@ class Recorder:
         self.gauge_xy = np.array([g.x for g in scene.gauges], dtype=float).reshape(-1, scene.dim - 1)
         self.probe_x = np.array([p.x for p in scene.probes], dtype=float).reshape(-1, scene.dim)
 
+    def export(self) -> dict:
+        """What a resumed run's recorder must share with this one (the floor of front_x)."""
+        return {"floor": self.floor}
+
+    def restore(self, saved: dict) -> None:
+        self.floor = float(saved["floor"])
+
     def levels(self, state: ParticleState) -> np.ndarray:
         """Surface elevation (m) at each gauge: highest fluid particle within h of the
         gauge's vertical line, plus dx/2; NaN where the gauge is dry."""

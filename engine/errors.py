@@ -13,3 +13,8 @@ class RunStopped(Exception):
     ``stopped``. Used by the job service to cancel a job or to stop when its
     parent service has gone.
     """
+
+
+class ResumeError(ValueError):
+    """A run that cannot be resumed (no checkpoint, another scene or engine, a damaged
+    file): the message says which, and nothing already written is touched."""

@@ -97,7 +97,8 @@ def estimate(scene: Scene | dict) -> Estimate:
     body_density = np.array([b.density for b in scene.bodies], dtype=float)
     state = initial_state(particles, scene.numerics.dx, scene.fluid.rho0, body_density)
     z_fluid = state.x[state.kind == FLUID, -1]
-    scale = velocity_scale(scene, z_fluid)
+    with np.errstate(over="ignore", invalid="ignore"):  # absurd speeds are refused below
+        scale = velocity_scale(scene, z_fluid)
     num = scene.numerics
     if num.dt is not None:
         dt = num.dt

@@ -167,6 +167,7 @@ class PressureSolver:
         self.rebuild_interval = rebuild_interval
         self.rebuild_growth = rebuild_growth
         self._preconditioner = None
+        self._built_from: sp.csr_matrix | None = None
         self._size = -1
         self._age = 0
         self._fresh_iterations = 0
@@ -179,8 +180,28 @@ class PressureSolver:
         else:
             ml = pyamg.ruge_stuben_solver(matrix, max_coarse=200, coarse_solver="splu")
         self._preconditioner = ml.aspreconditioner(cycle="V")
+        self._built_from = matrix  # kept (not copied: a new matrix is assembled each step) for export()
         self._size = matrix.shape[0]
         self._age = 0
+
+    def export(self) -> dict:
+        """What restore() needs to go on exactly as this solver would: the matrix the
+        hierarchy was built from (setup is deterministic) and the rebuild bookkeeping."""
+        out = {"age": self._age, "size": self._size, "fresh_iterations": self._fresh_iterations}
+        if self._built_from is not None:
+            matrix = self._built_from.tocsr()
+            out.update(
+                data=matrix.data, indices=matrix.indices, indptr=matrix.indptr, shape=np.array(matrix.shape)
+            )
+        return out
+
+    def restore(self, saved: dict) -> None:
+        if "data" in saved:
+            shape = tuple(int(n) for n in saved["shape"])
+            self._build(sp.csr_matrix((saved["data"], saved["indices"], saved["indptr"]), shape=shape))
+        self._age = int(saved["age"])
+        self._size = int(saved["size"])
+        self._fresh_iterations = int(saved["fresh_iterations"])
 
     def _cg(self, system: PPESystem, x0: np.ndarray) -> tuple[np.ndarray, int]:
         count = [0]

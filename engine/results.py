@@ -84,6 +84,34 @@ class ResultsWriter:
         self._last_flush = _time.monotonic()
         self.rows_written = 0
 
+    @classmethod
+    def reopen(cls, path: str | Path, series: list[Series], rows: int, flush_seconds: float = 5.0):
+        """Open an existing store to go on from its first `rows` rows (those after are cut:
+        they are about to be computed again)."""
+        self = cls.__new__(cls)
+        self.path = Path(path)
+        self.root = zarr.open_group(store=str(self.path), mode="r+", zarr_format=3)
+        self.series = [Series("time", (), (), "s")] + list(series)
+        self.arrays = {}
+        for s in self.series:
+            arr = self.root[s.path]
+            if arr.shape[0] < rows:
+                raise ValueError(
+                    f"{self.path}: {s.path} has {arr.shape[0]} rows, the checkpoint needs {rows}"
+                )
+            arr.resize((rows,) + s.row_shape)
+            self.arrays[s.path] = arr
+        attrs = dict(self.root.attrs)
+        attrs.pop("error", None)
+        attrs["status"] = "running"
+        self.root.attrs.put(attrs)
+        self.buffer = {s.path: [] for s in self.series}
+        self.flush_rows = 200
+        self.flush_seconds = flush_seconds
+        self._last_flush = _time.monotonic()
+        self.rows_written = rows
+        return self
+
     def append(self, row: dict[str, object]) -> None:
         """Add one row (a value for every series path, `time` included)."""
         for s in self.series:

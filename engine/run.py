@@ -9,15 +9,18 @@ from typing import Callable
 
 import numpy as np
 
+from . import checkpoint
+from .checkpoint import CHECKPOINT_NAME, Checkpoint, LoopPosition
 from .diagnostics import DIAGNOSTIC_UNITS, Recorder
 from .effects import build_effects
 from .effects.bodies import init_bodies
-from .errors import RunStopped, SimulationError
+from .errors import ResumeError, RunStopped, SimulationError
 from .geometry import FLUID, WALL, build_particles, lattice
 from .kernels import Kernel
 from .results import ResultsWriter, Series
 from .rigid import moment_to_xyz, rotation_vector, to_xyz
 from .scene import Scene, SceneError, load_scene
+from .snapshots import SnapshotWriter
 from .state import ParticleState, initial_state
 from .step import Stepper
 
@@ -37,6 +40,7 @@ class RunSummary:
     release_times: dict[str, float | None] = field(default_factory=dict)
     history: dict[str, np.ndarray] = field(default_factory=dict)
     state: ParticleState | None = None
+    resumed_from: float | None = None  # the checkpoint's time, for a resumed run
 
     @property
     def particle_steps_per_second(self) -> float:
@@ -56,6 +60,7 @@ class RunSummary:
             "release_times": self.release_times,
             "particle_steps_per_second": round(self.particle_steps_per_second, 1),
             "out": str(self.out) if self.out else None,
+            "resumed_from": self.resumed_from,
         }
 
 
@@ -148,16 +153,78 @@ def _coordinates(scene: Scene) -> dict:
     }
 
 
-def _refuse_unavailable(scene: Scene) -> None:
+def _refuse_without_output(scene: Scene, out_dir: Path | None) -> None:
     for name in ("snapshot_interval", "checkpoint_interval"):
-        if getattr(scene.output, name) is not None:
-            raise SceneError(
-                f"output.{name}: particle snapshots and checkpoints are not available in this "
-                "engine version; leave it unset"
-            )
+        if getattr(scene.output, name) is not None and out_dir is None:
+            raise SceneError(f"output.{name}: snapshots and checkpoints need an output directory (out=...)")
 
 
 ProgressCallback = Callable[[dict], None]
+
+
+@dataclass
+class _Outputs:
+    """Where a run writes, and when: histories, snapshots, checkpoints."""
+
+    writer: ResultsWriter | _MemoryWriter
+    snapshots: SnapshotWriter | None
+    out_dir: Path | None
+    scene_json: str
+    loop: LoopPosition
+
+
+def _due(t: float, at: float | None) -> bool:
+    return at is not None and t >= at - 1e-12
+
+
+def _advance(at: float, interval: float, t: float) -> float:
+    while at <= t + 1e-12:
+        at += interval
+    return at
+
+
+def _start(scene: Scene):
+    particles = build_particles(scene)
+    body_density = np.array([b.density for b in scene.bodies], dtype=float)
+    state = initial_state(particles, scene.numerics.dx, scene.fluid.rho0, body_density)
+    state.sigma_ref = lattice_kernel_sum(scene)
+    init_bodies(scene, state)
+    return state
+
+
+def _open_outputs(scene: Scene, out_dir: Path | None, flush_seconds: float, saved: Checkpoint | None):
+    series = _history_series(scene)
+    scene_json = scene.model_dump_json()
+    output = scene.output
+    if saved is not None:
+        loop = saved.loop
+        writer = ResultsWriter.reopen(out_dir / "results.zarr", series, loop.history_rows, flush_seconds)
+    else:
+        loop = LoopPosition(
+            next_record=output.history_interval or 0.0,
+            next_snapshot=0.0 if output.snapshot_interval else None,
+            next_checkpoint=output.checkpoint_interval,
+            history_rows=0,
+            snapshots=0,
+            wall_seconds=0.0,
+        )
+        if out_dir is not None:
+            (out_dir / CHECKPOINT_NAME).unlink(missing_ok=True)  # a fresh run never resumes an old one
+            writer = ResultsWriter(
+                out_dir / "results.zarr",
+                scene_json,
+                scene.dim,
+                series,
+                _coordinates(scene),
+                flush_seconds=flush_seconds,
+            )
+        else:
+            writer = _MemoryWriter(series)
+    snapshots = None
+    if output.snapshot_interval is not None:
+        keep = loop.snapshots if saved is not None else None
+        snapshots = SnapshotWriter(out_dir / "snapshots", keep=keep)
+    return _Outputs(writer, snapshots, out_dir, scene_json, loop)
 
 
 def run(
@@ -166,6 +233,7 @@ def run(
     progress: ProgressCallback | None = None,
     max_steps: int | None = None,
     flush_seconds: float = 5.0,
+    resume: bool = False,
 ) -> RunSummary:
     """Run a scene to its t_end (or `max_steps`).
 
@@ -176,32 +244,35 @@ def run(
     t, t_end, step and wall_seconds; it may raise RunStopped to end the run cleanly
     (status "stopped"; the store says "failed" with the reason). Buffered history rows
     reach the store at least every `flush_seconds` of wall time.
+
+    With `output.snapshot_interval`, particle snapshots go to `out/snapshots/` (HDF5 and
+    XDMF); with `output.checkpoint_interval`, the full state goes to `out/checkpoint.h5`
+    at that interval and at a clean stop. `resume=True` continues from that checkpoint,
+    so that the histories have no missing and no duplicated rows (ResumeError if it
+    cannot: no checkpoint, another scene, another engine layout, a damaged file).
     """
     scene = scene if isinstance(scene, Scene) else load_scene(scene)
-    _refuse_unavailable(scene)
-    particles = build_particles(scene)
-    body_density = np.array([b.density for b in scene.bodies], dtype=float)
-    state = initial_state(particles, scene.numerics.dx, scene.fluid.rho0, body_density)
-    state.sigma_ref = lattice_kernel_sum(scene)
-    init_bodies(scene, state)
+    out_dir = Path(out) if out is not None else None
+    if resume and out_dir is None:
+        raise ResumeError("resume: give the output directory of the run to resume (out=...)")
+    _refuse_without_output(scene, out_dir)
+    saved = None
+    if resume:
+        saved = checkpoint.load(out_dir, scene.model_dump_json())
+        state = saved.state
+    else:
+        state = _start(scene)
+    resumed_from = state.t if saved is not None else None
     stepper = Stepper(scene, build_effects(scene))
     recorder = Recorder(scene, state)
-    series = _history_series(scene)
-    out_dir = Path(out) if out is not None else None
-    if out_dir is not None:
-        writer = ResultsWriter(
-            out_dir / "results.zarr",
-            scene.model_dump_json(),
-            scene.dim,
-            series,
-            _coordinates(scene),
-            flush_seconds=flush_seconds,
-        )
-    else:
-        writer = _MemoryWriter(series)
-
-    interval = scene.output.history_interval
-    start = time.perf_counter()
+    if saved is not None:
+        stepper.restore(saved.stepper)
+        recorder.restore(saved.recorder)
+    outputs = _open_outputs(scene, out_dir, flush_seconds, saved)
+    writer, loop = outputs.writer, outputs.loop
+    stepper.stage_seconds = dict(loop.stage_seconds)
+    output = scene.output
+    start = time.perf_counter() - loop.wall_seconds
     status, error = "complete", None
     last_dt = 0.0
     last_report: dict = {}
@@ -214,8 +285,22 @@ def run(
         row.update(_body_row(state))
         writer.append(row)
 
-    record()
-    next_record = interval if interval is not None else 0.0
+    def save_checkpoint() -> None:
+        writer.flush()
+        loop.history_rows = writer.rows_written
+        loop.snapshots = outputs.snapshots.count if outputs.snapshots is not None else 0
+        loop.wall_seconds = time.perf_counter() - start
+        loop.stage_seconds = dict(stepper.stage_seconds)
+        checkpoint.save(
+            out_dir,
+            Checkpoint(state, stepper.export(), recorder.export(), loop, outputs.scene_json),
+        )
+
+    if saved is None:
+        record()
+        if _due(state.t, loop.next_snapshot):
+            outputs.snapshots.write(state)
+            loop.next_snapshot = _advance(loop.next_snapshot, output.snapshot_interval, state.t)
     try:
         while state.t < scene.t_end * (1.0 - 1e-12):
             if max_steps is not None and state.step >= max_steps:
@@ -224,11 +309,16 @@ def run(
             ctx = stepper.step(state, dt)
             last_dt, last_report = dt, ctx.report
             done = state.t >= scene.t_end * (1.0 - 1e-12)
-            if interval is None or state.t >= next_record - 1e-12 or done:
+            if output.history_interval is None or _due(state.t, loop.next_record) or done:
                 record()
-                if interval is not None:
-                    while next_record <= state.t + 1e-12:
-                        next_record += interval
+                if output.history_interval is not None:
+                    loop.next_record = _advance(loop.next_record, output.history_interval, state.t)
+            if _due(state.t, loop.next_snapshot) or (done and outputs.snapshots is not None):
+                outputs.snapshots.write(state)
+                loop.next_snapshot = _advance(loop.next_snapshot, output.snapshot_interval, state.t)
+            if _due(state.t, loop.next_checkpoint):
+                loop.next_checkpoint = _advance(loop.next_checkpoint, output.checkpoint_interval, state.t)
+                save_checkpoint()
             if progress is not None:
                 progress(
                     {
@@ -242,6 +332,8 @@ def run(
         status, error = "failed", str(exc)
     except RunStopped as exc:
         status, error = "stopped", f"{exc} (stopped at step {state.step}, t = {state.t:.6g} s)"
+        if output.checkpoint_interval is not None:
+            save_checkpoint()  # a clean stop: resume from exactly here
     except KeyboardInterrupt:
         writer.close("failed", f"interrupted by the user at t = {state.t:.6g} s")
         raise
@@ -270,4 +362,5 @@ def run(
         release_times={b.name: b.release_time for b in state.bodies if b.mode == "bearing"},
         history=writer.history() if isinstance(writer, _MemoryWriter) else {},
         state=state,
+        resumed_from=resumed_from,
     )

@@ -113,6 +113,17 @@ class Stepper:
         self.open_top = scene.domain.open_top
         self.surface_threshold = num.free_surface_threshold
 
+    # --- what a checkpoint keeps -------------------------------------------------
+
+    def export(self) -> dict:
+        """The stepper's own state (the first dt of the collapse guard, the pressure
+        solver's hierarchy), for a checkpoint."""
+        return {"first_dt": self._first_dt, "solver": self.solver.export()}
+
+    def restore(self, saved: dict) -> None:
+        self._first_dt = saved["first_dt"]
+        self.solver.restore(saved["solver"])
+
     # --- time step -------------------------------------------------------------
 
     def choose_dt(self, state: ParticleState, t_end: float) -> float:
