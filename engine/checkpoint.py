@@ -113,6 +113,17 @@ def save(directory: Path, checkpoint: Checkpoint) -> Path:
     return final
 
 
+def saved_time(directory: Path) -> float | None:
+    """The simulated time of the checkpoint in `directory`, or None if there is none
+    that can be read."""
+    path = Path(directory) / CHECKPOINT_NAME
+    try:
+        with h5py.File(path, "r") as f:
+            return float(f.attrs["t"])
+    except (OSError, KeyError):
+        return None
+
+
 def load(directory: Path, scene_json: str | None = None) -> Checkpoint:
     """Read `directory/checkpoint.h5`; with `scene_json`, refuse a checkpoint of another scene."""
     path = Path(directory) / CHECKPOINT_NAME

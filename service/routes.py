@@ -36,7 +36,7 @@ from .schemas import (
     iso,
 )
 from .store import IdempotencyConflict, Job, JobStore
-from .submit import assess, build_scene, check_limits, request_digest
+from .submit import assess, build_scene, check_limits, request_digest, with_checkpoints
 
 
 @dataclass
@@ -115,6 +115,8 @@ def job_info(job: Job, base: str = "") -> JobInfo:
         sim_time=job.sim_time,
         t_end=job.t_end,
         step=job.step,
+        resumes=job.resumes,
+        resumed_from=job.resumed_from,
         parameters=job.parameters,
         estimate=job.estimate,
         summary=job.summary,
@@ -178,7 +180,7 @@ def submit_job(
         job = _replay(svc, who, idempotency_key, digest, response)
         if job is not None:
             return job_info(job)
-    scene = build_scene(body)
+    scene = with_checkpoints(build_scene(body), svc.settings)
     cost = check_limits(scene, svc.settings)
     if svc.store.count_active(who) >= svc.settings.max_queued_per_token:
         raise ApiError(

@@ -68,6 +68,8 @@ class JobInfo(BaseModel):
     sim_time: float = Field(description="simulated time reached, s")
     t_end: float = Field(description="s")
     step: int
+    resumes: int = Field(0, description="times the job resumed from its checkpoint after losing its worker")
+    resumed_from: float | None = Field(None, description="simulated time of the last resume, s")
     parameters: dict[str, ParameterValue] | None = None
     estimate: EstimateInfo | None = None
     summary: dict[str, Any] | None = Field(None, description="the engine's run summary, once finished")

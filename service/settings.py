@@ -41,6 +41,15 @@ class Settings(BaseSettings):
     heartbeat_seconds: float = Field(1.0, gt=0, description="how often a running job reports")
     heartbeat_timeout: float = Field(30.0, gt=0, description="a running job silent this long is failed")
     cancel_grace_seconds: float = Field(5.0, gt=0, description="time a cancelled job has to stop cleanly")
+    checkpoint_fraction: float = Field(
+        0.05,
+        gt=0,
+        le=1,
+        description="checkpoint interval of a job that sets none, as a fraction of its t_end",
+    )
+    max_resumes: int = Field(
+        3, ge=0, description="times a job whose worker died is resumed before it is failed"
+    )
     poll_seconds: float = Field(0.2, gt=0, description="how often the dispatcher looks at the queue")
 
     @property

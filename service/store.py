@@ -45,12 +45,17 @@ CREATE TABLE IF NOT EXISTS jobs (
     step INTEGER NOT NULL DEFAULT 0,
     message TEXT NOT NULL DEFAULT '',
     pid INTEGER,
-    summary TEXT
+    summary TEXT,
+    resumes INTEGER NOT NULL DEFAULT 0,
+    resumed_from REAL
 );
 CREATE UNIQUE INDEX IF NOT EXISTS jobs_idempotency ON jobs (owner, idempotency_key)
     WHERE idempotency_key IS NOT NULL;
 CREATE INDEX IF NOT EXISTS jobs_owner_status ON jobs (owner, status, created);
 """
+
+# Columns added after the first release, with their definitions: added to older files.
+_ADDED_COLUMNS = {"resumes": "INTEGER NOT NULL DEFAULT 0", "resumed_from": "REAL"}
 
 
 @dataclass(frozen=True)
@@ -76,6 +81,8 @@ class Job:
     message: str
     pid: int | None
     summary: dict | None
+    resumes: int = 0
+    resumed_from: float | None = None
 
     @property
     def active(self) -> bool:
@@ -106,6 +113,10 @@ class JobStore:
         with self._connect() as db:
             db.execute("PRAGMA journal_mode=WAL")
             db.executescript(_SCHEMA)
+            present = {row["name"] for row in db.execute("PRAGMA table_info(jobs)")}
+            for column, definition in _ADDED_COLUMNS.items():
+                if column not in present:
+                    db.execute(f"ALTER TABLE jobs ADD COLUMN {column} {definition}")
 
     @contextmanager
     def _connect(self):
@@ -289,6 +300,27 @@ class JobStore:
         if summary is not None:
             fields["summary"] = summary
         return self._update_if(job_id, ("running",), **fields)
+
+    def mark_resuming(self, job_id: str, t: float) -> bool:
+        return self._update_if(
+            job_id,
+            ("running",),
+            resumed_from=t,
+            sim_time=t,
+            message=f"resuming from its checkpoint at t = {t:.4g} s",
+        )
+
+    def requeue(self, job_id: str, message: str, resume_from: float, count: bool = True) -> bool:
+        """A running job whose worker went away goes back to the queue, to resume from
+        its checkpoint at `resume_from` s (a no-op if it is no longer running). `count`:
+        the loss counts towards the job's resume limit."""
+        with self._connect() as db:
+            cursor = db.execute(
+                "UPDATE jobs SET status = 'accepted', message = ?, resumes = resumes + ?, "
+                "resumed_from = ?, pid = NULL, updated = ? WHERE id = ? AND status = 'running'",
+                (message, 1 if count else 0, resume_from, time.time(), job_id),
+            )
+            return cursor.rowcount == 1
 
     def dismiss(self, job_id: str, message: str) -> bool:
         """accepted or running -> dismissed; a finished job is dismissed too, keeping its results."""

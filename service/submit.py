@@ -106,3 +106,14 @@ def check_limits(scene: Scene, settings) -> Estimate:
     if refusal is not None:
         raise refusal
     return cost
+
+
+def with_checkpoints(scene: Scene, settings) -> Scene:
+    """The scene, with a checkpoint interval if it has none, so that a job whose worker
+    dies resumes instead of starting again (settings.checkpoint_fraction of its t_end)."""
+    if scene.output.checkpoint_interval is not None:
+        return scene
+    output = scene.output.model_copy(
+        update={"checkpoint_interval": scene.t_end * settings.checkpoint_fraction}
+    )
+    return scene.model_copy(update={"output": output})

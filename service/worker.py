@@ -38,13 +38,16 @@ class _StopFlag:
             self.reason = reason
 
 
+SERVICE_GONE = "the service that ran this job stopped"
+
+
 def _heartbeat(store: JobStore, job_id: str, parent_pid: int, interval: float, flag: _StopFlag, done) -> None:
     while not done.wait(interval):
         if os.getppid() != parent_pid:
-            flag.set("the service that ran this job stopped")
+            flag.set(SERVICE_GONE)
         job = store.get(job_id)
         if job is None or job.status != "running":
-            flag.set("the job was dismissed")
+            flag.set("the job was dismissed" if job is None or job.status == "dismissed" else "re-queued")
             return
         store.report(job_id, job.progress, job.sim_time, job.step, job.message)
 
@@ -71,6 +74,7 @@ def run_job(
     logging.basicConfig(filename=out / "job.log", level=logging.INFO, format="%(asctime)s %(message)s")
 
     from engine import load_scene, run
+    from engine.checkpoint import saved_time
     from engine.errors import RunStopped
 
     last_report = 0.0
@@ -88,27 +92,42 @@ def run_job(
                 raise RunStopped("the job was dismissed")
 
     try:
-        store.report(job_id, 0.0, 0.0, 0, "building particles")
-        summary = run(load_scene(job.scene), out=out, progress=progress, flush_seconds=1.0)
-        facts = summary.as_dict()
-        reached = {"sim_time": summary.t, "step": summary.steps}
-        if summary.status == "complete":
-            store.finish(
-                job_id,
-                "successful",
-                f"complete: {summary.steps} steps to t = {summary.t:.4g} s in {summary.wall_seconds:.1f} s",
-                facts,
-                **reached,
-            )
-        elif summary.status == "failed":
-            store.finish(job_id, "failed", f"the simulation failed: {summary.error}", facts, **reached)
-        else:  # stopped: dismissed (the store says so already) or the service went away
-            store.finish(job_id, "failed", f"{summary.error}; histories so far are kept", facts, **reached)
+        resume_at = saved_time(out) if job.resumed_from is not None else None
+        if resume_at is not None:
+            store.mark_resuming(job_id, resume_at)
+        else:
+            store.report(job_id, 0.0, 0.0, 0, "building particles")
+        summary = run(
+            load_scene(job.scene), out=out, progress=progress, flush_seconds=1.0, resume=resume_at is not None
+        )
+        _report_end(store, job_id, summary, saved_time(out))
     except BaseException as exc:  # noqa: BLE001 - a job process must always leave a final state
         logging.error("job %s crashed:\n%s", job_id, traceback.format_exc())
         store.finish(job_id, "failed", f"internal error in the job process: {type(exc).__name__}: {exc}")
     finally:
         done.set()
+
+
+def _report_end(store: JobStore, job_id: str, summary, checkpoint_time: float | None) -> None:
+    facts = summary.as_dict()
+    reached = {"sim_time": summary.t, "step": summary.steps}
+    if summary.status == "complete":
+        resumed = (
+            f", resumed from t = {summary.resumed_from:.4g} s" if summary.resumed_from is not None else ""
+        )
+        message = f"complete: {summary.steps} steps to t = {summary.t:.4g} s in {summary.wall_seconds:.1f} s"
+        store.finish(job_id, "successful", message + resumed, facts, **reached)
+    elif summary.status == "failed":
+        store.finish(job_id, "failed", f"the simulation failed: {summary.error}", facts, **reached)
+    elif summary.error.startswith(SERVICE_GONE) and checkpoint_time is not None:
+        store.requeue(
+            job_id,
+            f"re-queued: {SERVICE_GONE} at t = {summary.t:.4g} s; it resumes from its checkpoint at "
+            f"t = {checkpoint_time:.4g} s when the service runs again",
+            checkpoint_time,
+        )
+    else:  # dismissed or re-queued (the store says so already), or stopped for good
+        store.finish(job_id, "failed", f"{summary.error}; histories so far are kept", facts, **reached)
 
 
 # --- the dispatcher in the service process --------------------------------------
@@ -170,11 +189,15 @@ class LocalExecutor:
             for job_id, proc in self.procs.items():
                 job = self.store.get(job_id)
                 if job is not None and job.status == "running":
-                    self.store.finish(
+                    # Back to the queue first: the job stops cleanly, writing a checkpoint
+                    # at the step it stops, and resumes from it when the service is back.
+                    self.store.requeue(
                         job_id,
-                        "failed",
-                        f"the service was stopped while this job ran (at t = {job.sim_time:.4g} s); "
-                        "the histories written until then are kept",
+                        "re-queued: the service was stopped while this job ran "
+                        f"(at t = {job.sim_time:.4g} s); it resumes from its checkpoint when the service "
+                        "runs again",
+                        job.sim_time,
+                        count=False,  # a planned stop is not a failure of the job
                     )
                 if proc.is_alive():
                     proc.terminate()
@@ -216,13 +239,9 @@ class LocalExecutor:
             reason = self.kill_reasons.pop(job_id, None)
             job = self.store.get(job_id)
             if job is not None and job.status == "running":
-                how = (
-                    reason or f"the job's worker process ended unexpectedly ({describe_exit(proc.exitcode)})"
-                )
-                message = f"{how} at t = {job.sim_time:.4g} s; the histories written until then are kept"
-                self.store.finish(job_id, "failed", message)
-                mark_store_failed(self.settings.job_dir(job_id), message)
-            elif job is not None and job.status == "dismissed":
+                died = describe_exit(proc.exitcode)
+                self._recover(job, reason or f"the job's worker process ended unexpectedly ({died})")
+            elif job is not None and job.status in ("dismissed", "accepted"):
                 self.store.clear_pid(job_id)
                 mark_store_failed(self.settings.job_dir(job_id), job.message)
 
@@ -254,12 +273,25 @@ class LocalExecutor:
                 continue
             # running in the store but not ours: its service stopped or crashed
             if stale or not pid_alive(job.pid):
-                message = (
-                    "no live worker: the service stopped while this job ran "
-                    f"(last report at t = {job.sim_time:.4g} s); the histories written until then are kept"
-                )
-                self.store.finish(job.id, "failed", message)
-                mark_store_failed(self.settings.job_dir(job.id), message)
+                self._recover(job, "no live worker: the service stopped while this job ran")
+
+    def _recover(self, job: Job, how: str) -> None:
+        """A running job lost its worker: back to the queue to resume from its checkpoint,
+        or failed (no checkpoint, or it has been resumed too often) keeping its rows."""
+        from engine.checkpoint import saved_time
+
+        job_dir = self.settings.job_dir(job.id)
+        at = saved_time(job_dir)
+        where = f"at t = {job.sim_time:.4g} s"
+        if at is not None and job.resumes < self.settings.max_resumes:
+            message = f"re-queued after {how} {where}; it resumes from its checkpoint at t = {at:.4g} s"
+            if self.store.requeue(job.id, message, at):
+                log.warning("job %s: %s", job.id, message)
+                return
+        why = "it has no checkpoint to resume from" if at is None else f"it was resumed {job.resumes} times"
+        message = f"{how} {where}; {why}; the histories written until then are kept"
+        if self.store.finish(job.id, "failed", message):
+            mark_store_failed(job_dir, message)
 
     def _start_accepted(self) -> None:
         while self.busy() < self.settings.workers and not self._stop.is_set():

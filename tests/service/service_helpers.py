@@ -13,8 +13,9 @@ from service.settings import Settings
 
 # A coarse 2D washout with bearings: about 50 steps, a couple of seconds in a worker.
 SHORT_JOB = {"preset": "bridge_washout", "parameters": {"dx": 0.5, "girder": "bearing", "t_end": 0.3}}
-# The same scene run long enough (about 25 s) to be caught while running.
-LONG_JOB = {"preset": "bridge_washout", "parameters": {"dx": 0.5, "girder": "bearing", "t_end": 6.0}}
+# The same scene run long enough (about 15 s alone) to be caught while running; the
+# girder, carried downstream, leaves the domain at t = 4.94 s.
+LONG_JOB = {"preset": "bridge_washout", "parameters": {"dx": 0.5, "girder": "bearing", "t_end": 4.5}}
 
 ALICE = "alice-token-0123456789abcdef"
 BOB = "bob-token-0123456789abcdef"

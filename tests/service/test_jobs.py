@@ -11,9 +11,10 @@ import zipfile
 import numpy as np
 import pytest
 import xarray as xr
+import zarr
 from service_helpers import LONG_JOB, SHORT_JOB, client_for, finished, running_with_rows, wait_for
 
-from engine import build_preset, run
+from engine import build_preset, load_scene, run
 from service.store import JobStore
 from service.worker import pid_alive
 
@@ -108,8 +109,38 @@ def test_dismiss_a_queued_job_it_never_runs(make_settings):
         assert client.get(f"/jobs/{second}/results/diagnostics").status_code == 404
 
 
-def test_killed_worker_leaves_the_job_failed_and_its_rows(make_settings):
+def _engine_histories(job_dir) -> dict:
+    root = zarr.open_group(str(job_dir / "results.zarr"), mode="r")
+    paths = ["time", "bodies/girder/force", "bodies/girder/displacement", "bodies/girder/released"]
+    paths += [f"diagnostics/{name}" for name in ("dt", "kinetic_energy", "n_fluid", "ppe_iterations")]
+    return {path: np.asarray(root[path][:]) for path in paths}
+
+
+def test_killed_worker_resumes_from_its_checkpoint_to_complete_histories(make_settings, tmp_path):
     settings = make_settings()
+    with client_for(settings) as client:
+        job_id = client.post(
+            "/jobs", json=SHORT_JOB | {"parameters": SHORT_JOB["parameters"] | {"t_end": 1.0}}
+        )
+        job_id = job_id.json()["id"]
+        wait_for(
+            client, job_id, lambda j: j["status"] == "running" and j["sim_time"] > 0.3, what="past t = 0.3"
+        )
+        os.kill(JobStore(settings.database).get(job_id).pid, signal.SIGKILL)
+        done = wait_for(client, job_id, finished, what="the end")
+        assert done["status"] == "successful", done["message"]
+        assert done["resumes"] == 1 and 0 < done["resumed_from"] < done["sim_time"]
+        assert "resumed from t =" in done["message"]
+        scene = JobStore(settings.database).get(job_id).scene
+    straight = tmp_path / "straight"
+    run(load_scene(scene), out=straight)
+    served, reference = _engine_histories(settings.job_dir(job_id)), _engine_histories(straight)
+    for path in reference:  # no missing and no duplicated rows, and the same numbers
+        np.testing.assert_array_equal(served[path], reference[path], err_msg=path)
+
+
+def test_killed_worker_without_resumes_left_fails_keeping_its_rows(make_settings):
+    settings = make_settings(max_resumes=0)
     with client_for(settings) as client:
         job_id = client.post("/jobs", json=LONG_JOB).json()["id"]
         running_with_rows(client, job_id)
@@ -118,6 +149,7 @@ def test_killed_worker_leaves_the_job_failed_and_its_rows(make_settings):
         job = wait_for(client, job_id, finished, timeout=20, what="failed")
         assert job["status"] == "failed"
         assert "worker process ended unexpectedly" in job["message"] and "SIGKILL" in job["message"]
+        assert "resumed 0 times" in job["message"]
         after = client.get(f"/jobs/{job_id}/results/diagnostics").json()
         assert len(after["time"]) >= len(before["time"]) > 1
         assert after["status"] == "failed"
@@ -193,7 +225,7 @@ def test_events_stream_until_the_job_ends(make_settings):
 
 
 def test_a_hung_worker_is_killed_and_its_job_failed(make_settings):
-    settings = make_settings(heartbeat_timeout=2.0)
+    settings = make_settings(heartbeat_timeout=2.0, max_resumes=0)
     with client_for(settings) as client:
         job_id = client.post("/jobs", json=LONG_JOB).json()["id"]
         running_with_rows(client, job_id)
@@ -204,12 +236,18 @@ def test_a_hung_worker_is_killed_and_its_job_failed(make_settings):
         assert not pid_alive(pid)
 
 
-def test_stopping_the_service_fails_its_running_job_with_a_reason(make_settings):
+def test_a_stopped_service_requeues_its_running_job_which_resumes_when_it_is_back(make_settings):
     settings = make_settings()
     with client_for(settings) as client:
-        job_id = client.post("/jobs", json=LONG_JOB).json()["id"]
-        running_with_rows(client, job_id)
+        job_id = client.post(
+            "/jobs", json=SHORT_JOB | {"parameters": SHORT_JOB["parameters"] | {"t_end": 1.0}}
+        )
+        job_id = job_id.json()["id"]
+        wait_for(client, job_id, lambda j: j["status"] == "running" and j["sim_time"] > 0.2, what="running")
         pid = JobStore(settings.database).get(job_id).pid
     job = JobStore(settings.database).get(job_id)
-    assert job.status == "failed" and "the service was stopped while this job ran" in job.message
-    assert not pid_alive(pid)
+    assert job.status == "accepted" and "re-queued: the service was stopped" in job.message
+    assert not pid_alive(pid) and job.resumes == 0  # a planned stop does not count against the job
+    with client_for(settings) as client:
+        done = wait_for(client, job_id, finished)
+        assert done["status"] == "successful" and done["resumed_from"] > 0.2, done

@@ -70,20 +70,29 @@ def test_a_crashed_service_restarts_with_its_jobs(tmp_path):
         finally:
             first.send_signal(signal.SIGKILL)  # a crash: no shutdown handler runs
             first.wait(timeout=10)
-        # The orphaned job process notices its service is gone and stops by itself.
+        # The orphaned job process notices its service is gone, stops by itself with a
+        # checkpoint and puts its job back in the queue.
         assert _gone(pid), "the orphaned job process kept running"
+        from service.store import JobStore
+
+        orphan = JobStore(data / "jobs.sqlite3").get(long_id)
+        assert (
+            orphan.status == "accepted"
+            and "re-queued: the service that ran this job stopped" in orphan.message
+        )
 
         second = _serve(data, port, log)
         try:
             with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30) as client:
                 wait_healthy(client, second)
-                crashed = client.get(f"/jobs/{long_id}").json()
-                assert crashed["status"] == "failed", crashed
-                assert "stopped" in crashed["message"] and "kept" in crashed["message"]
-                rows = client.get(f"/jobs/{long_id}/results/bodies/girder", params={"quantity": "force"})
-                assert rows.status_code == 200 and len(rows.json()["time"]) > 1
                 done = _wait(client, queued_id, {"successful", "failed"})
                 assert done["status"] == "successful", done
+                resumed = _wait(client, long_id, {"successful", "failed"}, timeout=180)
+                assert resumed["status"] == "successful", resumed
+                assert resumed["resumes"] == 1 and resumed["resumed_from"] > 0
+                rows = client.get(f"/jobs/{long_id}/results/bodies/girder", params={"quantity": "force"})
+                times = rows.json()["time"]
+                assert times[-1] == pytest.approx(4.5) and all(b > a for a, b in zip(times, times[1:]))
         finally:
             second.send_signal(signal.SIGINT)
             assert second.wait(timeout=30) == 0

@@ -1,0 +1,457 @@
+"""PNG figures of a run's results, written to `DIR/plots/<name>.png`.
+
+Reads `DIR/results.zarr` (histories, cut to the rows whose time is written, so a
+running store can be plotted) and, when there are any, `DIR/snapshots/snapshots.h5`.
+The plots a run can have (`available_plots`) are, by name:
+
+- `<body>_force`: fluid force on the body (kN/m in 2D, kN in 3D) and its moment
+  (kN m/m about y in 2D, kN m for x, y, z in 3D) against time;
+- `<body>_motion`: displacement (m) and rotation (degrees) of the body against time;
+- `diagnostics`: time step, PPE iterations and residual, density error, kinetic
+  energy and number of fluid particles against time;
+- `snapshot`: the last particle snapshot in the x-z view, fluid coloured by pressure.
+
+In 2D only the x and z components of forces and displacements are drawn (y is 0) and
+only the y component of moments and rotations. A bearing release is a dashed vertical
+line labelled with its time. Figures are made with `matplotlib.figure.Figure` and the
+Agg canvas directly: no pyplot, no global backend switch. Matplotlib is still not
+thread-safe throughout (its mathtext parser, used for log-axis tick labels and the
+component symbols, is shared), so making and saving a figure holds `_DRAW_LOCK`:
+plotting from several threads (the web service) is safe, one figure at a time. Each
+PNG is written to a temporary file in `DIR/plots/` and renamed into place, so a
+reader never sees half a file.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import tempfile
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from .results import COMPONENT_LABELS, open_store, read_series
+
+PLOT_NAMES = ("<body>_force", "<body>_motion", "diagnostics", "snapshot")
+"""The kinds of plot, with `<body>` standing for each body's name; `available_plots`
+gives the names for a given run."""
+
+PLOTS_DIR = "plots"
+SNAPSHOT_FILE = Path("snapshots") / "snapshots.h5"
+DPI = 120
+_DRAW_LOCK = threading.Lock()  # serialises matplotlib work across threads (see above)
+FLUID, WALL, BODY = 0, 1, 2
+
+# (series under diagnostics/, axis label, log y when the values allow it)
+DIAGNOSTIC_PANELS = (
+    ("dt", "time step", False),
+    ("ppe_iterations", "PPE iterations", False),
+    ("ppe_residual", "PPE residual", True),
+    ("density_error", "density error", True),
+    ("kinetic_energy", "kinetic energy", False),
+    ("n_fluid", "fluid particles", False),
+)
+
+
+@dataclass(frozen=True)
+class _Run:
+    """An opened run: its directory, results store, time axis (s) and dimension."""
+
+    directory: Path
+    root: object  # zarr.Group, read-only
+    time: np.ndarray
+    dim: int
+    scene: dict
+
+    def series(self, path: str) -> np.ndarray | None:
+        """The history at `path` as floats cut to the written rows, or None if absent."""
+        if path not in self.root:
+            return None
+        return read_series(self.root, path).astype(float)
+
+    def units(self, path: str) -> str:
+        return str(self.root[path].attrs.get("units", "")) if path in self.root else ""
+
+
+# --- public API ---------------------------------------------------------------------
+
+
+def available_plots(directory: str | Path) -> list[str]:
+    """The names of the plots this run can have (FileNotFoundError if it has no store)."""
+    return list(_makers(_open(directory)))
+
+
+def plot_one(directory: str | Path, name: str) -> Path:
+    """Make the plot `name` of the run in `directory`; returns the PNG's path.
+
+    KeyError (naming the available plots) for a name this run cannot have;
+    FileNotFoundError if the directory has no results store."""
+    run = _open(directory)
+    return _render(run, _makers(run), name)
+
+
+def plot_run(directory: str | Path, names: list[str] | None = None) -> dict[str, Path]:
+    """Make the plots `names` (all available ones by default) of the run in `directory`.
+
+    Returns {plot name: PNG path}, the PNGs being in `directory/plots/`. Every name is
+    checked before any plot is made (KeyError as in `plot_one`)."""
+    run = _open(directory)
+    makers = _makers(run)
+    wanted = list(makers) if names is None else list(names)
+    for name in wanted:
+        _check_name(makers, name)
+    return {name: _render(run, makers, name) for name in wanted}
+
+
+# --- opening, naming, saving ----------------------------------------------------------
+
+
+def _open(directory: str | Path) -> _Run:
+    """Open a run directory (or its results.zarr) for plotting."""
+    directory = Path(directory)
+    if directory.name == "results.zarr":
+        directory = directory.parent
+    root = open_store(directory / "results.zarr")
+    try:
+        scene = json.loads(root.attrs.get("scene", "{}"))
+    except (TypeError, ValueError):
+        scene = {}
+    dim = int(root.attrs.get("dimension", scene.get("dim", 2)))
+    time = read_series(root, "time").astype(float)
+    return _Run(directory, root, time, dim, scene)
+
+
+def _body_names(run: _Run) -> list[str]:
+    """Bodies with histories in the store, in the scene's order where it is known."""
+    if "bodies" not in run.root:
+        return []
+    stored = set(run.root["bodies"].group_keys())
+    ordered = [b.get("name") for b in run.scene.get("bodies", []) if b.get("name") in stored]
+    return ordered + sorted(stored - set(ordered))
+
+
+def _snapshot_file(run: _Run) -> Path | None:
+    """The snapshot file if it holds at least one snapshot, else None."""
+    path = run.directory / SNAPSHOT_FILE
+    if not path.is_file():
+        return None
+    try:
+        with h5py.File(path, "r") as f:
+            return path if any(k.startswith("snapshot_") for k in f) else None
+    except OSError:
+        return None
+
+
+def _makers(run: _Run) -> dict[str, Callable[[], Figure]]:
+    """{plot name: function making its figure} for the plots this run can have."""
+    makers: dict[str, Callable[[], Figure]] = {}
+    for body in _body_names(run):
+        makers[f"{body}_force"] = lambda body=body: _force_figure(run, body)
+        makers[f"{body}_motion"] = lambda body=body: _motion_figure(run, body)
+    makers["diagnostics"] = lambda: _diagnostics_figure(run)
+    snapshots = _snapshot_file(run)
+    if snapshots is not None:
+        makers["snapshot"] = lambda: _snapshot_figure(run, snapshots)
+    return makers
+
+
+def _check_name(makers: dict, name: str) -> None:
+    if name not in makers:
+        raise KeyError(f"no plot {name!r} for this run; available plots: {', '.join(makers)}")
+
+
+def _render(run: _Run, makers: dict[str, Callable[[], Figure]], name: str) -> Path:
+    """Make the figure `name` and save it as DIR/plots/<name>.png."""
+    _check_name(makers, name)
+    with _DRAW_LOCK:
+        fig = makers[name]()
+        return _save(fig, run.directory / PLOTS_DIR / f"{_file_stem(name)}.png")
+
+
+def _file_stem(name: str) -> str:
+    """A plot name made safe as a file name."""
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", name)
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    """Write `fig` as a PNG at `path` (via a temporary file and a rename) and release it."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    FigureCanvasAgg(fig)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            fig.savefig(f, format="png", dpi=DPI)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    finally:
+        fig.clear()
+    return path
+
+
+# --- helpers shared by the time-history plots -----------------------------------------
+
+
+def _shown_components(dim: int, rotational: bool) -> list[int]:
+    """Component indices to draw: in 2D x, z for vectors and y for rotations/moments."""
+    if dim == 3:
+        return [0, 1, 2]
+    return [1] if rotational else [0, 2]
+
+
+def _columns(values: np.ndarray | None, n: int) -> np.ndarray:
+    """A (n, 3) history (NaN where absent)."""
+    if values is None or values.ndim != 2 or values.shape[0] != n:
+        return np.full((n, 3), np.nan)
+    return values
+
+
+def _lines(ax, time: np.ndarray, values: np.ndarray, components: list[int], symbol: str) -> None:
+    """Draw the chosen components of a (n, 3) history against time (s)."""
+    marker = "o" if time.size < 3 else None
+    for c in components:
+        ax.plot(time, values[:, c], marker=marker, ms=4, label=f"${symbol}_{COMPONENT_LABELS[c]}$")
+
+
+def _release_time(run: _Run, body: str) -> float | None:
+    """When the body's bearings gave way (s), or None.
+
+    From the `release_times` root attribute once the run has ended, else from the
+    first row where `bodies/<body>/released` is 1."""
+    recorded = run.root.attrs.get("release_times")
+    if isinstance(recorded, dict) and body in recorded:
+        value = recorded[body]
+        return float(value) if value is not None and np.isfinite(value) else None
+    released = run.series(f"bodies/{body}/released")
+    if released is None:
+        return None
+    rows = np.flatnonzero(released > 0.5)
+    return float(run.time[rows[0]]) if rows.size else None
+
+
+def _mark_release(axes: list, t_release: float | None) -> None:
+    """A dashed vertical line at the release time on each axes, labelled on the first."""
+    if t_release is None:
+        return
+    for k, ax in enumerate(axes):
+        label = f"bearing release, t = {t_release:.3g} s" if k == 0 else None
+        ax.axvline(t_release, color="k", ls="--", lw=1.0, label=label)
+    axes[0].annotate(
+        f"released\nt = {t_release:.3g} s ",
+        xy=(t_release, 0.97),
+        xycoords=axes[0].get_xaxis_transform(),
+        ha="right",
+        va="top",
+        fontsize=8,
+    )
+
+
+def _finish(axes: list, xlabel: str = "time (s)") -> None:
+    """Grid on every axes, a legend where there are several labelled lines, x label below."""
+    for ax in axes:
+        ax.grid(True, alpha=0.4)
+        handles, _ = ax.get_legend_handles_labels()
+        if len(handles) > 1:
+            ax.legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel(xlabel)
+
+
+def _peak(time: np.ndarray, values: np.ndarray) -> tuple[float, float] | None:
+    """(value, time) of the largest |value|, ignoring NaN; None if there is none."""
+    finite = np.isfinite(values)
+    if not finite.any():
+        return None
+    k = int(np.argmax(np.where(finite, np.abs(values), -np.inf)))
+    return float(values[k]), float(time[k])
+
+
+# --- the plots ---------------------------------------------------------------------
+
+
+def _force_figure(run: _Run, body: str) -> Figure:
+    """Fluid force (kN/m in 2D, kN in 3D) and moment (kN m/m, kN m) on `body` against time."""
+    n = run.time.size
+    force = _columns(run.series(f"bodies/{body}/force"), n) / 1e3
+    moment = _columns(run.series(f"bodies/{body}/moment"), n) / 1e3
+    per = "/m" if run.dim == 2 else ""
+    fig = Figure(figsize=(8, 6.5))
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    _lines(top, run.time, force, _shown_components(run.dim, False), "F")
+    top.set_ylabel(f"force (kN{per})")
+    _lines(bottom, run.time, moment, _shown_components(run.dim, True), "M")
+    bottom.set_ylabel(("moment about y" if run.dim == 2 else "moment") + f" (kN m{per})")
+    _mark_release([top, bottom], _release_time(run, body))
+    peak = _peak(run.time, force[:, 0])
+    peak_text = "no data" if peak is None else f"{peak[0]:.4g} kN{per} at t = {peak[1]:.3g} s"
+    top.set_title(f"{body}: fluid force and moment (peak streamwise force {peak_text})")
+    _finish([top, bottom])
+    fig.tight_layout()
+    return fig
+
+
+def _motion_figure(run: _Run, body: str) -> Figure:
+    """Displacement (m) and rotation (degrees) of `body` against time."""
+    n = run.time.size
+    displacement = _columns(run.series(f"bodies/{body}/displacement"), n)
+    rotation = np.degrees(_columns(run.series(f"bodies/{body}/rotation"), n))
+    fig = Figure(figsize=(8, 6.5))
+    top, bottom = fig.subplots(2, 1, sharex=True)
+    _lines(top, run.time, displacement, _shown_components(run.dim, False), "d")
+    top.set_ylabel("displacement (m)")
+    _lines(bottom, run.time, rotation, _shown_components(run.dim, True), r"\theta")
+    bottom.set_ylabel(("rotation about y" if run.dim == 2 else "rotation") + " (degrees)")
+    _mark_release([top, bottom], _release_time(run, body))
+    top.set_title(f"{body}: displacement and rotation")
+    _finish([top, bottom])
+    fig.tight_layout()
+    return fig
+
+
+def _units_for(units: str, dim: int) -> str:
+    """The units for this dimension from a store attribute such as "J (J/m in 2D)"
+    or "N/m in 2D, N in 3D"; other strings unchanged."""
+    both = re.fullmatch(r"\s*(.+?) in 2D,\s*(.+?) in 3D\s*", units)
+    if both:
+        return both.group(1) if dim == 2 else both.group(2)
+    aside = re.fullmatch(r"\s*(.+?)\s*\((.+?) in 2D\)\s*", units)
+    if aside:
+        return aside.group(2) if dim == 2 else aside.group(1)
+    return units
+
+
+def _diagnostics_panel(ax, run: _Run, key: str, label: str, log: bool) -> None:
+    """One diagnostics history against time; log y if asked and some values are > 0."""
+    path = f"diagnostics/{key}"
+    values = run.series(path)
+    if values is None or values.shape != run.time.shape:
+        values = np.full(run.time.shape, np.nan)
+    positive = np.isfinite(values) & (values > 0)
+    if log and positive.any():
+        values = np.where(positive, values, np.nan)
+        ax.set_yscale("log")
+    ax.plot(run.time, values, marker="o" if run.time.size < 3 else None, ms=4, lw=1.0)
+    units = _units_for(run.units(path), run.dim)
+    ax.set_ylabel(f"{label} ({units})" if units else label)
+    ax.grid(True, alpha=0.4)
+
+
+def _diagnostics_figure(run: _Run) -> Figure:
+    """A grid of the run's diagnostics against time, units from the store's attributes."""
+    fig = Figure(figsize=(11, 6.5))
+    axes = fig.subplots(2, 3, sharex=True).ravel()
+    for ax, (key, label, log) in zip(axes, DIAGNOSTIC_PANELS):
+        _diagnostics_panel(ax, run, key, label, log)
+    for ax in axes[3:]:
+        ax.set_xlabel("time (s)")
+    status = run.root.attrs.get("status", "unknown")
+    name = run.scene.get("name", run.directory.name)
+    fig.suptitle(f"{name}: diagnostics ({run.time.size} rows, status {status})")
+    fig.tight_layout()
+    return fig
+
+
+def _last_snapshot(path: Path) -> dict:
+    """The last snapshot's arrays (position m, pressure Pa, kind) and its time (s)."""
+    with h5py.File(path, "r") as f:
+        name = sorted(k for k in f if k.startswith("snapshot_"))[-1]
+        group = f[name]
+        data = {key: np.asarray(group[key]) for key in ("position", "pressure", "kind")}
+        data["time"] = float(group.attrs.get("time", np.nan))
+        data["step"] = int(group.attrs.get("step", -1))
+    return data
+
+
+def _mid_plane_slice(run: _Run, position: np.ndarray) -> tuple[np.ndarray, str]:
+    """In 3D, the particles within one spacing of the domain's mid-plane in y.
+
+    Returns (mask, description); in 2D every particle. If the slice is empty (no
+    spacing or domain in the scene), every particle, projected."""
+    every = np.ones(position.shape[0], dtype=bool)
+    if run.dim != 3:
+        return every, "x-z section"
+    dx = run.scene.get("numerics", {}).get("dx")
+    domain = run.scene.get("domain", {})
+    lo, hi = domain.get("lo", []), domain.get("hi", [])
+    if dx and len(lo) == 3 and len(hi) == 3:
+        y_mid = 0.5 * (lo[1] + hi[1])
+        mask = np.abs(position[:, 1] - y_mid) <= dx
+        if mask.any():
+            return mask, f"|y - {y_mid:.3g} m| <= {dx:.3g} m"
+    return every, "all particles projected on x-z"
+
+
+def _marker_size(fig: Figure, x: np.ndarray, z: np.ndarray, dx: float | None) -> float:
+    """Scatter marker area (points^2) so that a particle is about one spacing wide."""
+    if not dx or x.size == 0:
+        return 4.0
+    width_in, height_in = fig.get_size_inches()
+    span_x = max(float(np.ptp(x)), dx)
+    span_z = max(float(np.ptp(z)), dx)
+    points_per_metre = min(0.75 * width_in * 72 / span_x, 0.7 * height_in * 72 / span_z)
+    return float(np.clip((0.9 * dx * points_per_metre) ** 2, 0.3, 400.0))
+
+
+def _colour_limits(values: np.ndarray) -> tuple[float | None, float | None]:
+    """Colour scale limits: the 0.5 and 99.5 percentiles of the finite values, so that a
+    few outlying particles do not wash out the rest (None, None if there are none)."""
+    finite = values[np.isfinite(values)]
+    if finite.size == 0:
+        return None, None
+    lo, hi = np.percentile(finite, [0.5, 99.5])
+    return (float(lo), float(hi)) if hi > lo else (float(finite.min()), float(finite.max()))
+
+
+def _extend(values: np.ndarray, limits: tuple[float | None, float | None]) -> str:
+    """The colourbar's `extend`: the ends at which some values lie beyond the limits."""
+    lo, hi = limits
+    if lo is None or not np.isfinite(values).any():
+        return "neither"
+    below, above = np.nanmin(values) < lo, np.nanmax(values) > hi
+    return {(True, True): "both", (True, False): "min", (False, True): "max"}.get((below, above), "neither")
+
+
+def _snapshot_figure(run: _Run, path: Path) -> Figure:
+    """The last snapshot in the x-z view: fluid by pressure (kPa), walls grey, bodies black.
+
+    In 3D only the particles within one spacing of the mid-plane in y are drawn."""
+    snap = _last_snapshot(path)
+    position, kind = snap["position"], snap["kind"]
+    mask, where = _mid_plane_slice(run, position)
+    x, z = position[mask, 0], position[mask, 2]
+    kind, pressure_kpa = kind[mask], snap["pressure"][mask] / 1e3
+    aspect = (np.ptp(z) / np.ptp(x)) if x.size and np.ptp(x) > 0 else 1.0
+    fig = Figure(figsize=(10, float(np.clip(7.5 * aspect + 1.3, 3.0, 9.0))))
+    ax = fig.subplots()
+    size = _marker_size(fig, x, z, run.scene.get("numerics", {}).get("dx"))
+    for code, colour, label in ((WALL, "0.6", "wall"), (BODY, "k", "body")):
+        sel = kind == code
+        if sel.any():
+            ax.scatter(x[sel], z[sel], s=size, c=colour, marker="s", lw=0, label=label)
+    fluid = kind == FLUID
+    limits = _colour_limits(pressure_kpa[fluid])
+    sc = ax.scatter(
+        x[fluid], z[fluid], s=size, c=pressure_kpa[fluid], cmap="viridis",
+        vmin=limits[0], vmax=limits[1], lw=0, label="fluid",
+    )  # fmt: skip
+    # A colourbar in an inset keeps the height of the (equal-aspect) axes.
+    fig.colorbar(
+        sc, cax=ax.inset_axes([1.015, 0.0, 0.02, 1.0]), label="pressure (kPa)",
+        extend=_extend(pressure_kpa[fluid], limits),
+    )  # fmt: skip
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("z (m)")
+    ax.set_title(f"snapshot at t = {snap['time']:.4g} s (step {snap['step']}, {where})")
+    ax.grid(True, alpha=0.4)
+    ax.legend(loc="upper right", fontsize=8, markerscale=max(1.0, 6.0 / np.sqrt(size)))
+    fig.tight_layout()
+    return fig
