@@ -173,6 +173,25 @@ def cmd_run(args) -> int:
     return 0
 
 
+def cmd_plot(args) -> int:
+    from .plots import available_plots, plot_run
+
+    directory = Path(args.directory)
+    try:
+        made = plot_run(directory, names=args.name or None)
+    except FileNotFoundError as exc:
+        raise SceneError(f"directory: {exc}") from None
+    except KeyError as exc:
+        raise SceneError(f"--name: {exc.args[0]}") from None
+    for name, path in made.items():
+        print(f"{name}: {path}")
+    if not made:
+        print(
+            f"nothing to plot in {directory} (available: {', '.join(available_plots(directory)) or 'none'})"
+        )
+    return 0
+
+
 def cmd_serve(args) -> int:
     try:
         from service.app import serve
@@ -243,6 +262,10 @@ def build_parser() -> argparse.ArgumentParser:
         if name == "estimate":
             p.add_argument("--json", action="store_true", help="print the estimate as JSON")
         p.set_defaults(func=func)
+    plot = sub.add_parser("plot", help="write PNG plots of a run (forces, motion, diagnostics, snapshot)")
+    plot.add_argument("directory", help="the run's output directory (holding results.zarr)")
+    plot.add_argument("--name", action="append", help="only this plot (repeatable), e.g. girder_force")
+    plot.set_defaults(func=cmd_plot)
     serve = sub.add_parser("serve", help="start the HTTP job service (settings also from ISPH_* variables)")
     serve.add_argument("--host", help="address to listen on (default 127.0.0.1)")
     serve.add_argument("--port", type=int, help="port (default 8000)")

@@ -21,6 +21,7 @@ DIAGNOSTIC_UNITS = {
     "wall_corrections": "1",
     "max_speed": "m/s",
     "escaped": "1",
+    "retries": "1",
 }
 
 
@@ -92,4 +93,5 @@ class Recorder:
             "wall_corrections": float(report.get("wall_corrections", 0)),
             "max_speed": float(np.sqrt(speed2.max())) if speed2.size else 0.0,
             "escaped": float(state.counters.get("escaped", 0)),
+            "retries": float(report.get("retries", 0)),
         }

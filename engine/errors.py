@@ -2,7 +2,15 @@
 
 
 class SimulationError(RuntimeError):
-    """A run that cannot go on: the message says what, where and what to change."""
+    """A run that cannot go on: the message says what, where and what to change.
+
+    `retryable`: the step may succeed with a smaller time step (a non-finite value, a
+    pressure solve that did not converge, a CFL violation, a particle thrown out of the
+    domain); with an adaptive dt the stepper then retries it."""
+
+    def __init__(self, message: str, retryable: bool = False) -> None:
+        super().__init__(message)
+        self.retryable = retryable
 
 
 class RunStopped(Exception):

@@ -27,8 +27,8 @@ from __future__ import annotations
 import json
 import os
 import re
-import tempfile
 import threading
+import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -185,13 +185,14 @@ def _save(fig: Figure, path: Path) -> Path:
     """Write `fig` as a PNG at `path` (via a temporary file and a rename) and release it."""
     path.parent.mkdir(parents=True, exist_ok=True)
     FigureCanvasAgg(fig)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=".png")
+    # A fresh name per call (not mkstemp, which would make the file private to the user).
+    tmp = path.with_name(f".{path.stem}.{uuid.uuid4().hex}.png")
     try:
-        with os.fdopen(fd, "wb") as f:
+        with open(tmp, "xb") as f:
             fig.savefig(f, format="png", dpi=DPI)
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        tmp.unlink(missing_ok=True)
         raise
     finally:
         fig.clear()

@@ -306,8 +306,8 @@ def run(
             if max_steps is not None and state.step >= max_steps:
                 break
             dt = stepper.choose_dt(state, scene.t_end)
-            ctx = stepper.step(state, dt)
-            last_dt, last_report = dt, ctx.report
+            ctx = stepper.advance(state, dt)
+            last_dt, last_report = ctx.dt, ctx.report
             done = state.t >= scene.t_end * (1.0 - 1e-12)
             if output.history_interval is None or _due(state.t, loop.next_record) or done:
                 record()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -98,6 +99,14 @@ class ParticleState:
 
     def body_particles(self, index: int) -> np.ndarray:
         return np.flatnonzero((self.kind == BODY) & (self.group == index))
+
+    def copy(self) -> "ParticleState":
+        """A deep copy (arrays, bodies, counters), to go back to if a step fails."""
+        return copy.deepcopy(self)
+
+    def restore(self, saved: "ParticleState") -> None:
+        """Become `saved` again (in place, so that references to this state stay valid)."""
+        self.__dict__.update(copy.deepcopy(saved).__dict__)
 
     def keep(self, mask: np.ndarray) -> None:
         """Remove the particles where `mask` is False."""

@@ -160,6 +160,32 @@ class Stepper:
 
     # --- the step ----------------------------------------------------------------
 
+    MAX_RETRIES = 3  # each halves dt
+    CFL_LIMIT = 1.0  # no particle may move more than this many smoothing lengths in a step
+
+    def advance(self, state: ParticleState, dt: float) -> StepContext:
+        """One step; with an adaptive dt, a step that fails in a way a smaller step can
+        cure (see SimulationError.retryable) is taken again from its start with dt/2, up
+        to MAX_RETRIES times. `ctx.report["retries"]` says how many it took."""
+        adaptive = self.scene.numerics.dt is None
+        saved = state.copy() if adaptive else None
+        for attempt in range(self.MAX_RETRIES + 1):
+            try:
+                ctx = self.step(state, dt)
+            except SimulationError as exc:
+                if saved is None or not exc.retryable or attempt == self.MAX_RETRIES:
+                    if saved is not None and exc.retryable:
+                        raise SimulationError(
+                            f"{exc} (after {attempt} retries down to dt = {dt:.3g} s)", retryable=False
+                        ) from None
+                    raise
+                state.restore(saved)
+                dt *= 0.5
+                continue
+            ctx.report["retries"] = attempt
+            return ctx
+        raise AssertionError("unreachable")
+
     def step(self, state: ParticleState, dt: float) -> StepContext:
         ctx = StepContext(state=state, dt=dt, moving=~state.wall)
         seconds = self.stage_seconds
@@ -308,7 +334,8 @@ class Stepper:
                 f"pressure solve did not converge at {where}: relative residual "
                 f"{ctx.report['ppe_residual']:.3g} after {ctx.report['ppe_iterations']} iterations "
                 f"(tolerance {self.solver.rtol:g}); try a smaller dt or cfl, a larger "
-                "ppe_maxiter, or a looser ppe_rtol"
+                "ppe_maxiter, or a looser ppe_rtol",
+                retryable=True,
             )
         bad = ~np.isfinite(state.x).all(axis=1) | ~np.isfinite(state.u).all(axis=1)
         bad |= ~np.isfinite(state.p)
@@ -316,8 +343,10 @@ class Stepper:
             k = int(np.flatnonzero(bad)[0])
             raise SimulationError(
                 f"non-finite value at {where}: particle {k} ({bad.sum()} in all); "
-                "try a smaller dt or cfl or a smaller dx"
+                "try a smaller dt or cfl or a smaller dx",
+                retryable=True,
             )
+        self._check_cfl(ctx, where)
         lo, hi = self.periodicity.lo, self.periodicity.hi
         if self.open_top:
             spray = state.fluid & (state.x[:, -1] > hi[-1])
@@ -340,5 +369,30 @@ class Stepper:
             raise SimulationError(
                 f"particle {k} left the domain at {where}, at position "
                 f"{np.round(state.x[k], 6).tolist()} m ({outside.sum()} outside); enlarge the "
-                "domain, or lower cfl if the flow is not meant to leave"
+                "domain, or lower cfl if the flow is not meant to leave",
+                retryable=True,
             )
+
+    def _check_cfl(self, ctx: StepContext, where: str) -> None:
+        """No particle may have moved more than CFL_LIMIT smoothing lengths in the step:
+        beyond that the neighbour lists the step was built on no longer hold."""
+        state = ctx.state
+        moving = ~state.wall
+        if not moving.any():
+            return
+        u_max = float(np.sqrt(np.max(np.sum(state.u[moving] ** 2, axis=1))))
+        courant = u_max * ctx.dt / self.kernel.h
+        if courant <= self.CFL_LIMIT:
+            return
+        if self.scene.numerics.dt is not None:
+            safe = self.scene.numerics.cfl * self.kernel.h / u_max
+            raise SimulationError(
+                f"CFL violated at {where}: the fastest particle ({u_max:.3g} m/s) moves {courant:.2f} "
+                f"smoothing lengths per step with the fixed dt = {ctx.dt:.3g} s; use dt <= {safe:.3g} s "
+                "or leave dt unset (adaptive)"
+            )
+        raise SimulationError(
+            f"CFL violated at {where}: the fastest particle ({u_max:.3g} m/s) moves {courant:.2f} "
+            "smoothing lengths per step; try a lower cfl or a smaller dx",
+            retryable=True,
+        )

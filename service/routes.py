@@ -29,6 +29,7 @@ from .schemas import (
     JobRequest,
     Link,
     ParameterInfo,
+    PlotList,
     PresetInfo,
     PresetList,
     PresetSummary,
@@ -366,6 +367,53 @@ def get_diagnostics(
         return results.diagnostics_csv(data).encode() if format == "csv" else results.encode_json(data)
 
     return _cached(svc, job_dir, ("diagnostics", format, t_start, t_end), make, format)
+
+
+@router.get(
+    "/jobs/{job_id}/results/plots",
+    response_model=PlotList,
+    responses=error_responses(404, *AUTH),
+    summary="The plots this job's results can give",
+)
+def list_plots(job_id: str, svc: Svc, who: Owner) -> PlotList:
+    from engine.plots import available_plots
+
+    job_dir = _job_dir(svc, job_id, who)
+    try:
+        names = available_plots(job_dir)
+    except FileNotFoundError:
+        raise _results_error(results.ResultsNotFound("this job has no results yet")) from None
+    links = [
+        Link(href=f"/jobs/{job_id}/results/plots/{n}.png", rel="results", type="image/png") for n in names
+    ]
+    return PlotList(plots=names, links=links)
+
+
+@router.get(
+    "/jobs/{job_id}/results/plots/{name}.png",
+    response_class=Response,
+    responses={200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}}}
+    | error_responses(404, *AUTH),
+    summary="A plot of the job's results (drawn from its store, also while it runs)",
+)
+def get_plot(job_id: str, name: str, svc: Svc, who: Owner) -> Response:
+    from engine.plots import plot_one
+
+    job_dir = _job_dir(svc, job_id, who)
+
+    def make() -> bytes:
+        try:
+            return plot_one(job_dir, name).read_bytes()
+        except KeyError as exc:
+            raise ApiError(404, f"name: {exc.args[0]}", field="name") from None
+        except FileNotFoundError:
+            raise results.ResultsNotFound("this job has no results yet") from None
+
+    try:
+        payload = svc.responses.get(job_dir, ("plot", name), make)
+    except results.ResultsNotFound as exc:
+        raise _results_error(exc) from None
+    return Response(payload, media_type="image/png")
 
 
 @router.get(

@@ -110,6 +110,11 @@ class BodyList(BaseModel):
     bodies: list[str]
 
 
+class PlotList(BaseModel):
+    plots: list[str]
+    links: list[Link]
+
+
 class ParameterInfo(BaseModel):
     name: str
     type: Literal["number", "integer", "boolean", "string"]

@@ -77,3 +77,23 @@ def test_snapshots_after_the_checkpoint_are_dropped_on_resume(tmp_path):
 def test_no_snapshots_unless_asked(tmp_path):
     run(build_preset("hydrostatic_tank", dx=0.05, t_end=0.02), out=tmp_path)
     assert not (tmp_path / "snapshots").exists()
+
+
+def test_isph_plot_writes_pngs(tmp_path):
+    import subprocess
+    import sys
+
+    run(build_preset("floating_box", dx=0.05, t_end=0.1, snapshot_interval=0.05), out=tmp_path)
+    result = subprocess.run(
+        [sys.executable, "-m", "engine.cli", "plot", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert result.returncode == 0, result.stderr
+    for name in ("box_force", "box_motion", "diagnostics", "snapshot"):
+        png = tmp_path / "plots" / f"{name}.png"
+        assert png.read_bytes().startswith(b"\x89PNG") and f"{name}: {png}" in result.stdout
+    missing = subprocess.run([sys.executable, "-m", "engine.cli", "plot", str(tmp_path / "none")],
+                             capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert missing.returncode == 2 and "no results store" in missing.stderr

@@ -251,3 +251,18 @@ def test_a_stopped_service_requeues_its_running_job_which_resumes_when_it_is_bac
     with client_for(settings) as client:
         done = wait_for(client, job_id, finished)
         assert done["status"] == "successful" and done["resumed_from"] > 0.2, done
+
+
+def test_plots_are_served_as_png(make_settings):
+    with client_for(make_settings()) as client:
+        job_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
+        assert client.get(f"/jobs/{job_id}/results/plots").status_code == 404  # nothing yet
+        wait_for(client, job_id, finished)
+        listing = client.get(f"/jobs/{job_id}/results/plots").json()
+        assert listing["plots"] == ["girder_force", "girder_motion", "diagnostics"]
+        for name in listing["plots"]:
+            image = client.get(f"/jobs/{job_id}/results/plots/{name}.png")
+            assert image.status_code == 200 and image.headers["content-type"] == "image/png"
+            assert image.content.startswith(b"\x89PNG\r\n\x1a\n") and len(image.content) > 10_000
+        unknown = client.get(f"/jobs/{job_id}/results/plots/temperature.png")
+        assert unknown.status_code == 404 and "girder_force" in unknown.json()["detail"]

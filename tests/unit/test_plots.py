@@ -1,0 +1,160 @@
+"""Plots of a run's results (engine/plots.py): names, valid PNGs, and odd stores."""
+
+from __future__ import annotations
+
+import shutil
+import threading
+
+import numpy as np
+import pytest
+import zarr
+from matplotlib.image import imread
+
+from engine import build_preset, run
+from engine.plots import PLOTS_DIR, _open, _release_time, available_plots, plot_one, plot_run
+
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+WASHOUT_PLOTS = ["girder_force", "girder_motion", "diagnostics", "snapshot"]
+
+
+@pytest.fixture(scope="module")
+def washout(tmp_path_factory):
+    """A 2D washout whose bearings give way near t = 1.55 s, with snapshots (about 4 s)."""
+    out = tmp_path_factory.mktemp("washout")
+    scene = build_preset("bridge_washout", dx=0.5, girder="bearing", t_end=1.8, snapshot_interval=0.6)
+    summary = run(scene, out=out)
+    assert summary.status == "complete"
+    return out
+
+
+@pytest.fixture(scope="module")
+def washout_3d(tmp_path_factory):
+    """A short, narrow 3D washout with snapshots (about 2 s; the bore does not reach the girder)."""
+    out = tmp_path_factory.mktemp("washout_3d")
+    scene = build_preset("bridge_washout", dim=3, dx=1.0, span=4.0, t_end=0.1, snapshot_interval=0.05)
+    assert run(scene, out=out).status == "complete"
+    return out
+
+
+def assert_png(path, min_size=(200, 300)):
+    """A non-empty PNG of a sensible size with more than one colour."""
+    assert path.is_file() and path.stat().st_size > 1000
+    assert path.read_bytes()[:8] == PNG_SIGNATURE
+    image = imread(path)
+    height, width = image.shape[:2]
+    assert min_size[0] <= height <= 2000 and min_size[1] <= width <= 2000
+    assert (image != image[0, 0]).any(), "the image is a single colour"
+
+
+def test_washout_has_every_kind_of_plot(washout):
+    assert available_plots(washout) == WASHOUT_PLOTS
+
+
+def test_plot_run_writes_valid_pngs(washout):
+    paths = plot_run(washout)
+    assert list(paths) == WASHOUT_PLOTS
+    for name, path in paths.items():
+        assert path == washout / PLOTS_DIR / f"{name}.png"
+        assert_png(path)
+    assert not [p for p in (washout / PLOTS_DIR).iterdir() if p.name.startswith(".")]  # no temporaries
+
+
+def test_plot_run_makes_only_the_names_asked(washout):
+    paths = plot_run(washout, names=["girder_motion"])
+    assert list(paths) == ["girder_motion"]
+    assert_png(paths["girder_motion"])
+
+
+def test_unknown_name_raises_key_error_naming_the_available_plots(washout):
+    with pytest.raises(KeyError) as info:
+        plot_one(washout, "pier_force")
+    message = str(info.value)
+    assert "pier_force" in message
+    for name in WASHOUT_PLOTS:
+        assert name in message
+    with pytest.raises(KeyError, match="girder_motion"):
+        plot_run(washout, names=["diagnostics", "nonsense"])
+
+
+def test_directory_without_a_store_raises_file_not_found(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        available_plots(tmp_path)
+    with pytest.raises(FileNotFoundError):
+        plot_one(tmp_path, "diagnostics")
+    with pytest.raises(FileNotFoundError):
+        plot_run(tmp_path)
+
+
+def test_run_without_bodies_gives_just_diagnostics(tmp_path):
+    run(build_preset("hydrostatic_tank", dx=0.05, t_end=0.05), out=tmp_path)
+    assert available_plots(tmp_path) == ["diagnostics"]
+    paths = plot_run(tmp_path)
+    assert list(paths) == ["diagnostics"]
+    assert_png(paths["diagnostics"])
+    with pytest.raises(KeyError, match="diagnostics"):
+        plot_one(tmp_path, "snapshot")
+
+
+def test_store_with_one_row(tmp_path):
+    run(build_preset("floating_box", dx=0.05), out=tmp_path, max_steps=0)
+    assert _open(tmp_path).time.size == 1
+    paths = plot_run(tmp_path)
+    assert list(paths) == ["box_force", "box_motion", "diagnostics"]
+    for path in paths.values():
+        assert_png(path)
+
+
+def test_release_time_from_the_released_flag_while_running(washout, tmp_path):
+    """Without the `release_times` attribute (a running store), the first released row."""
+    recorded = _release_time(_open(washout), "girder")
+    assert recorded is not None and 1.3 < recorded < 1.8
+    copy = shutil.copytree(washout, tmp_path / "run")
+    root = zarr.open_group(str(copy / "results.zarr"), mode="r+")
+    attrs = dict(root.attrs)
+    del attrs["release_times"]
+    attrs["status"] = "running"
+    root.attrs.put(attrs)
+    dt = float(np.nanmax(root["diagnostics/dt"][:]))
+    assert _release_time(_open(copy), "girder") == pytest.approx(recorded, abs=dt)
+
+
+def test_nan_and_zero_values_do_not_break_the_plots(washout, tmp_path):
+    copy = shutil.copytree(washout, tmp_path / "run")
+    root = zarr.open_group(str(copy / "results.zarr"), mode="r+")
+    n = root["time"].shape[0]
+    root["bodies/girder/force"][:] = np.nan
+    root["bodies/girder/rotation"][: n // 2] = np.nan
+    root["diagnostics/ppe_residual"][:] = 0.0
+    root["diagnostics/density_error"][:] = np.nan
+    root["diagnostics/kinetic_energy"][: n // 2] = np.nan
+    paths = plot_run(copy, names=["girder_force", "girder_motion", "diagnostics"])
+    for path in paths.values():
+        assert_png(path)
+
+
+def test_plots_from_several_threads(washout):
+    results, errors = [], []
+
+    def work(name):
+        try:
+            results.append(plot_one(washout, name))
+        except Exception as exc:  # pragma: no cover - reported below
+            errors.append(exc)
+
+    threads = [
+        threading.Thread(target=work, args=(name,)) for name in ("girder_motion",) * 2 + ("girder_force",)
+    ]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert not errors
+    for path in results:
+        assert_png(path)
+
+
+def test_3d_run_plots(washout_3d):
+    assert available_plots(washout_3d) == WASHOUT_PLOTS
+    paths = plot_run(washout_3d)
+    for path in paths.values():
+        assert_png(path)
