@@ -241,7 +241,7 @@ def run(
     are returned in `RunSummary.history`. Invalid scenes raise SceneError before any
     work; a run that cannot go on ends with status "failed" and its error, keeping
     every history row written so far. `progress` is called after every step with
-    t, t_end, step and wall_seconds; it may raise RunStopped to end the run cleanly
+    t, t_end, step, wall_seconds and the state (to read, not change); it may raise RunStopped to end the run cleanly
     (status "stopped"; the store says "failed" with the reason). Buffered history rows
     reach the store at least every `flush_seconds` of wall time.
 
@@ -326,6 +326,7 @@ def run(
                         "t_end": scene.t_end,
                         "step": state.step,
                         "wall_seconds": time.perf_counter() - start,
+                        "state": state,  # read-only, for callers that check the run as it goes
                     }
                 )
     except SimulationError as exc:

@@ -1,0 +1,121 @@
+"""The stability suite: hard cases that must stay numerically stable, checked every step
+(see harness.py for the invariants and their tolerances), and the guards that stop a run
+that cannot go on with a clear message.
+
+Each case's measured figures (steps, density error, energy, speed) are printed with
+`pytest -s` and listed in docs/stability.md. Cases marked slow run in `make test-all`.
+Two cases fail today and are strict xfails, so that a fix shows up: see their reasons.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from cases import CASES
+from harness import watched_run
+
+from engine import build_preset, run
+from engine.errors import SimulationError
+from engine.state import ParticleState
+from engine.step import Stepper
+
+KNOWN_FAILURES = {
+    "light_body_rising_from_deep": (
+        "the velocity-based coupling is unstable for a fully submerged body lighter than the water "
+        "it displaces (added-mass instability): at 0.2 rho0 its velocity grows tenfold per step after "
+        "about 8 steps and the run stops at t = 0.03 s, even after three retries at half the dt"
+    ),
+    "isolated_spray": (
+        "the tank the drops fall into drifts like the long still tank: its mechanical energy rises by "
+        "1.4e-3 M g H in 0.4 s (bound 1e-3 M g H); the drops themselves stay finite and fall"
+    ),
+    "thin_layer_over_a_floor": (
+        "a layer three particles deep gains mechanical energy when it piles up against the end wall "
+        "(0.46 M g H above the energy it had, the bound is 1e-3 M g H)"
+    ),
+}
+
+
+def _param(case):
+    marks = [pytest.mark.slow] if case.slow else []
+    if case.name in KNOWN_FAILURES:
+        marks.append(pytest.mark.xfail(reason=KNOWN_FAILURES[case.name], strict=True))
+    return pytest.param(case, id=case.name, marks=marks)
+
+
+@pytest.mark.parametrize("case", [_param(c) for c in CASES])
+def test_hard_case_stays_stable(case):
+    summary, watch = watched_run(case.scene(), case.density_bound)
+    print(f"\n{case.name}: {summary.status}, {watch.summary()}, {summary.wall_seconds:.1f} s")
+    assert summary.status == "complete", summary.error
+    watch.verify()
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(
+    strict=True,
+    reason="the slow still-water drift: over 5000 steps (3.9 s) spurious speeds reach 0.049 sqrt(g H) "
+    "(bound 0.02), the density error 0.056 (bound 0.05) and the mechanical energy 1.6e-3 M g H "
+    "above the start (bound 1e-3)",
+)
+def test_long_still_tank_stays_at_rest():
+    """5000 steps of still water; spurious speeds stay below 2% of sqrt(g H)."""
+    scene = build_preset("hydrostatic_tank", dx=0.02, depth=0.6, t_end=10.0, cfl=0.1)
+    summary, watch = watched_run(scene, density_bound=0.05, max_steps=5000)
+    speed = watch.max_speed / math.sqrt(9.81 * 0.6)
+    print(f"\nlong still tank: {summary.status}, {watch.summary()}, max speed {speed:.3g} sqrt(g H)")
+    assert summary.status == "complete" and summary.steps == 5000, summary.error
+    watch.verify()
+    assert watch.max_speed < 0.02 * math.sqrt(9.81 * 0.6), watch.max_speed
+
+
+def test_a_fixed_dt_that_is_too_large_stops_with_the_dt_that_would_do():
+    summary = run(build_preset("dam_break", dx=0.146 / 20, t_end=0.3, dt=0.01))
+    assert summary.status == "failed"
+    assert "CFL violated" in summary.error and "fixed dt = 0.01 s" in summary.error
+    assert "use dt <=" in summary.error and "step" in summary.error
+
+
+def test_an_adaptive_step_that_fails_is_retried_with_half_the_dt(monkeypatch):
+    scene = build_preset("hydrostatic_tank", dx=0.05, t_end=0.05)
+    summary = run(scene, max_steps=1)  # a state to step from
+    state: ParticleState = summary.state
+    stepper = Stepper(scene, [])
+    real_checks, calls = stepper._checks, []
+
+    def flaky_checks(ctx):
+        calls.append(ctx.dt)
+        if len(calls) < 3:
+            raise SimulationError("non-finite value (simulated)", retryable=True)
+        real_checks(ctx)
+
+    monkeypatch.setattr(stepper, "_checks", flaky_checks)
+    stepper.stages = [(n, flaky_checks if n == "checks" else f) for n, f in stepper.stages]
+    x_before, t_before = state.x.copy(), state.t
+    ctx = stepper.advance(state, 1e-3)
+    assert ctx.report["retries"] == 2 and calls == pytest.approx([1e-3, 5e-4, 2.5e-4])
+    assert state.t == pytest.approx(t_before + 2.5e-4) and state.step == 2
+    assert np.abs(state.x - x_before).max() < 1e-3  # stepped once from the restored start
+
+
+def test_retries_are_bounded_and_then_the_run_stops_saying_so(monkeypatch):
+    scene = build_preset("hydrostatic_tank", dx=0.05, t_end=0.05)
+    state = run(scene, max_steps=1).state
+    stepper = Stepper(scene, [])
+
+    def always_bad(ctx):
+        raise SimulationError("pressure solve did not converge (simulated)", retryable=True)
+
+    stepper.stages = [(n, always_bad if n == "checks" else f) for n, f in stepper.stages]
+    with pytest.raises(SimulationError, match=r"after 3 retries down to dt = 0\.000125 s"):
+        stepper.advance(state, 1e-3)
+
+
+def test_retries_are_recorded_in_the_diagnostics(tmp_path):
+    import zarr
+
+    run(build_preset("hydrostatic_tank", dx=0.05, t_end=0.02), out=tmp_path)
+    retries = zarr.open_group(str(tmp_path / "results.zarr"), mode="r")["diagnostics/retries"]
+    assert retries.attrs["units"] == "1" and np.all(retries[:] == 0)
