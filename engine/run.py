@@ -241,8 +241,9 @@ def run(
     are returned in `RunSummary.history`. Invalid scenes raise SceneError before any
     work; a run that cannot go on ends with status "failed" and its error, keeping
     every history row written so far. `progress` is called after every step with
-    t, t_end, step, wall_seconds and the state (to read, not change); it may raise RunStopped to end the run cleanly
-    (status "stopped"; the store says "failed" with the reason). Buffered history rows
+    t, t_end, step, wall_seconds and the state (to read, not change); it may raise
+    RunStopped to end the run cleanly (status "stopped"; the store says "failed" with
+    the reason). Buffered history rows
     reach the store at least every `flush_seconds` of wall time.
 
     With `output.snapshot_interval`, particle snapshots go to `out/snapshots/` (HDF5 and

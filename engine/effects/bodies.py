@@ -9,7 +9,18 @@ whose sum is the pressure and viscous stress integrated over the body's volume
 (Gauss: the surface integral of -p n + tau n). A moving body then takes the step
 with its own mass, v_k + dt (g + F_k/m_k), projected onto a rigid motion
 (engine/rigid.py, seed eqs. 5-7), and its particles are placed rigidly from its
-centre and orientation. A second estimate of the force, the pair sum
+centre and orientation.
+
+A body lighter than the water it displaces makes this explicit exchange unstable (the
+added-mass instability of partitioned coupling, Foerster, Wall & Ramm 2007, CMAME 196:
+the fluid's reaction to the body's acceleration outweighs the body's inertia, and the
+error grows every step). Such a body is given an artificial added mass M_a = rho0 V,
+lagged one step: (M + M_a) a^{n+1} = F + M g + M_a a^n, and likewise for its angular
+acceleration. At a steady acceleration (a^{n+1} = a^n) this is the body's own equation
+of motion, so rest, buoyant equilibrium and free fall are unchanged; it only damps the
+step-to-step oscillation. Bodies at least as dense as the water are left as they are.
+
+A second estimate of the force, the pair sum
 -sum V_k V_j (p_k + p_j) grad W_kj over the body's surface pairs with water, is
 kept as `force_surface` for comparison.
 """
@@ -136,6 +147,7 @@ class RigidBodies:
         r = state.x[idx] - body.centre
         T, omega, _ = project_rigid(r, v, m)
         omega = np.atleast_1d(omega)
+        T, omega = self._with_added_mass(state, body, idx, T, omega, dt)
         T, omega = self._stop_at_walls(state, body, idx, T, omega, dt)
         body.velocity = T
         body.omega = omega
@@ -148,6 +160,21 @@ class RigidBodies:
             momentum = inertia(r, m) @ body.omega
             body.omega = np.linalg.solve(inertia(state.x[idx] - body.centre, m), momentum)
         state.u[idx] = T + cross(body.omega, state.x[idx] - body.centre)
+
+    def _with_added_mass(self, state, body: BodyState, idx, T, omega, dt):
+        """The lagged artificial added mass of a body lighter than the water (module doc)."""
+        added = self.rho0 * float(state.volume[idx].sum())
+        if body.mass >= added:
+            return T, omega
+        acceleration = (T - body.velocity) / dt
+        spin = (omega - body.omega) / dt
+        # the first step has no history to lag behind: it takes its own acceleration
+        previous = body.acceleration if body.acceleration is not None else acceleration
+        previous_spin = body.angular_acceleration if body.angular_acceleration is not None else spin
+        share = body.mass / (body.mass + added)
+        body.acceleration = share * acceleration + (1.0 - share) * previous
+        body.angular_acceleration = share * spin + (1.0 - share) * previous_spin
+        return body.velocity + dt * body.acceleration, body.omega + dt * body.angular_acceleration
 
     def _stop_at_walls(self, state, body: BodyState, idx, T, omega, dt):
         """Inelastic, frictionless contact: if the step would carry body particles into a

@@ -23,9 +23,8 @@ from engine.step import Stepper
 
 KNOWN_FAILURES = {
     "light_body_rising_from_deep": (
-        "the velocity-based coupling is unstable for a fully submerged body lighter than the water "
-        "it displaces (added-mass instability): at 0.2 rho0 its velocity grows tenfold per step after "
-        "about 8 steps and the run stops at t = 0.03 s, even after three retries at half the dt"
+        "stable since light bodies get a lagged added mass (it rises at up to 0.9 m/s and breaks the "
+        "surface), but the mechanical energy ends 1.0e-2 M g H above the energy released (bound 1e-3)"
     ),
     "isolated_spray": (
         "the tank the drops fall into drifts like the long still tank: its mechanical energy rises by "
