@@ -10,7 +10,7 @@ install: $(STAMP)
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet -e '.[service,test]'
+	$(BIN)/pip install --quiet -e '.[service,dask,test]'
 	touch $(STAMP)
 
 demo: install

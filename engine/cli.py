@@ -223,6 +223,48 @@ def cmd_serve(args) -> int:
     return 0
 
 
+def _parse_grid(pairs: list[str]) -> dict[str, list[str]]:
+    grid: dict[str, list[str]] = {}
+    for pair in pairs:
+        key, sep, values = pair.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise SceneError(f"--grid {pair!r}: expected key=value1,value2,...")
+        if key in grid:
+            raise SceneError(f"--grid {key}: given twice; list all its values in one --grid")
+        listed = [v.strip() for v in values.split(",")]
+        if any(not v for v in listed):
+            raise SceneError(f"--grid {pair!r}: an empty value; expected key=value1,value2,...")
+        grid[key] = listed
+    if not grid:
+        raise SceneError("--grid: give at least one, as key=value1,value2,...")
+    return grid
+
+
+def cmd_sweep(args) -> int:
+    import os
+
+    try:
+        from service.sweeps import run_local, summary_table
+    except ImportError as exc:
+        print(
+            f"error: sweeps need the service's extras: pip install 'isph-washout[service]' ({exc})",
+            file=sys.stderr,
+        )
+        return 2
+    if args.preset not in PRESETS:
+        raise SceneError(f"preset: unknown preset {args.preset!r}; choose from {', '.join(PRESETS)}")
+    if args.workers is not None and args.workers < 1:
+        raise SceneError(f"--workers: must be at least 1, not {args.workers}")
+    grid = _parse_grid(args.grid)
+    workers = args.workers or len(os.sched_getaffinity(0))
+    out = Path(args.out)
+    rows = run_local(args.preset, grid, _parse_sets(args.set), out, workers)
+    print(summary_table(rows))
+    print(f"summary: {out / 'summary.csv'}", file=sys.stderr)
+    return 0 if all(row["status"] == "successful" for row in rows) else 1
+
+
 def cmd_token(args) -> int:
     from service.auth import new_token
 
@@ -272,6 +314,25 @@ def build_parser() -> argparse.ArgumentParser:
     serve.add_argument("--data-dir", help="where jobs.sqlite3 and the job folders live (default isph-data)")
     serve.add_argument("--workers", type=int, help="jobs run at once (default: one per core)")
     serve.set_defaults(func=cmd_serve)
+    sweep = sub.add_parser(
+        "sweep", help="run a preset over a grid of parameter values, one process per case, and summarize"
+    )
+    sweep.add_argument("preset", help="preset name (see `isph presets`)")
+    sweep.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2,...",
+        help="a parameter and its values (repeatable): the cases are every combination",
+    )
+    sweep.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", help="parameter of every case (repeatable)"
+    )
+    sweep.add_argument(
+        "--out", required=True, help="output directory: OUT/<case>/results.zarr, OUT/summary.csv"
+    )
+    sweep.add_argument("--workers", type=int, help="cases run at once (default: one per core)")
+    sweep.set_defaults(func=cmd_sweep)
     token = sub.add_parser("token", help="make a bearer token and its hashed line for a tokens file")
     token.add_argument("owner", help="who the token is for")
     token.set_defaults(func=cmd_token)

@@ -62,6 +62,15 @@ class BodySizeLimit:
         return await self.app(scope, _once(whole, receive), send)
 
 
+def _executor(settings: Settings, store: JobStore):
+    """The executor the settings ask for: dask, local worker processes, or none (workers = 0)."""
+    if settings.executor == "dask":
+        from .dask_executor import DaskExecutor
+
+        return DaskExecutor(settings, store)
+    return LocalExecutor(settings, store) if settings.workers > 0 else None
+
+
 def _once(message: dict, receive):
     """A receive callable that gives `message` first, then defers to `receive`."""
     pending = [message]
@@ -79,7 +88,7 @@ def create_app(settings: Settings | None = None, start_executor: bool = True) ->
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     store = JobStore(settings.database)
     tokens = load_tokens(settings.tokens, settings.tokens_file)
-    executor = LocalExecutor(settings, store) if start_executor and settings.workers > 0 else None
+    executor = _executor(settings, store) if start_executor else None
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):

@@ -52,11 +52,14 @@ def _clean(values: np.ndarray) -> list:
     ]
 
 
-def body_names(job_dir: Path) -> list[str]:
-    root = _open(job_dir)
+def _body_names(root) -> list[str]:
     if "bodies" not in root:
         return []
     return sorted(name for name, _ in root["bodies"].groups())
+
+
+def body_names(job_dir: Path) -> list[str]:
+    return _body_names(_open(job_dir))
 
 
 def body_history(
@@ -85,6 +88,47 @@ def body_history(
         out["components"] = COMPONENT_LABELS[: values.shape[1]]
     out["values"] = _clean(values[keep])
     return out
+
+
+def _finite_max(values: np.ndarray) -> float | None:
+    finite = values[np.isfinite(values)]
+    return float(finite.max()) if finite.size else None
+
+
+def _finite(value) -> float | None:
+    return float(value) if math.isfinite(value) else None
+
+
+def body_peaks(job_dir: Path) -> dict:
+    """What a sweep's summary reports of each body, from the rows written so far:
+    {name: {peak_force_x, peak_uplift, release_time, final_displacement}} with the
+    largest force x and force z over time, the first time `released` is 1 (None if it
+    never was) and the last displacement (x, z in 2D; x, y, z in 3D). None for what
+    the store does not hold yet."""
+    root = _open(job_dir)
+    n = root["time"].shape[0]
+    time = np.asarray(root["time"][:n])
+    labels = ("x", "z") if int(root.attrs.get("dimension", 2)) == 2 else ("x", "y", "z")
+    columns = [COMPONENT_LABELS.index(c) for c in labels]
+    peaks = {}
+    for name in _body_names(root):
+        base = f"bodies/{name}"
+        row = {
+            "peak_force_x": None,
+            "peak_uplift": None,
+            "release_time": None,
+            "final_displacement": dict.fromkeys(labels),
+        }
+        if all(f"{base}/{q}" in root for q in ("force", "released", "displacement")) and n > 0:
+            force = np.asarray(root[f"{base}/force"][:n])
+            released = np.flatnonzero(np.asarray(root[f"{base}/released"][:n]) == 1.0)
+            last = np.asarray(root[f"{base}/displacement"][n - 1])
+            row["peak_force_x"] = _finite_max(force[:, 0])
+            row["peak_uplift"] = _finite_max(force[:, 2])
+            row["release_time"] = _finite(time[released[0]]) if released.size else None
+            row["final_displacement"] = {c: _finite(last[k]) for c, k in zip(labels, columns)}
+        peaks[name] = row
+    return peaks
 
 
 def diagnostics(job_dir: Path, t_start: float | None = None, t_end: float | None = None) -> dict:

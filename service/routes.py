@@ -15,9 +15,9 @@ from starlette.background import BackgroundTask
 from engine import __version__
 from engine.presets import PRESETS, preset_parameters
 
-from . import results
+from . import results, sweeps
 from .auth import TokenTable
-from .errors import ApiError, error_responses
+from .errors import ApiError, error_responses, split_field
 from .schemas import (
     BodyHistory,
     BodyList,
@@ -34,10 +34,15 @@ from .schemas import (
     PresetList,
     PresetSummary,
     Status,
+    SweepCase,
+    SweepInfo,
+    SweepList,
+    SweepRequest,
+    SweepSummary,
     iso,
 )
-from .store import IdempotencyConflict, Job, JobStore
-from .submit import assess, build_scene, check_limits, request_digest, with_checkpoints
+from .store import STATUSES, IdempotencyConflict, Job, JobStore, QueueFull, Sweep
+from .submit import Resolved, assess, build_scene, request_digest, resolve
 
 
 @dataclass
@@ -102,6 +107,8 @@ def job_info(job: Job, base: str = "") -> JobInfo:
                 title=f"force on {body['name']}",
             )
         )
+    if job.sweep_id is not None:
+        links.append(Link(href=f"{base}/sweeps/{job.sweep_id}", rel="up", title="the sweep of this job"))
     return JobInfo(
         id=job.id,
         jobID=job.id,
@@ -121,6 +128,7 @@ def job_info(job: Job, base: str = "") -> JobInfo:
         parameters=job.parameters,
         estimate=job.estimate,
         summary=job.summary,
+        sweep_id=job.sweep_id,
         links=links,
     )
 
@@ -181,26 +189,18 @@ def submit_job(
         job = _replay(svc, who, idempotency_key, digest, response)
         if job is not None:
             return job_info(job)
-    scene = with_checkpoints(build_scene(body), svc.settings)
-    cost = check_limits(scene, svc.settings)
+    resolved = resolve(body, svc.settings)
     if svc.store.count_active(who) >= svc.settings.max_queued_per_token:
-        raise ApiError(
-            429,
-            f"jobs: this token already has {svc.settings.max_queued_per_token} jobs queued or running, "
-            "the service's limit; wait for one to finish or dismiss one",
-            limit="max_queued_per_token",
-            limit_value=svc.settings.max_queued_per_token,
-            headers={"Retry-After": "30"},
-        )
+        raise _queue_full(svc)
     try:
         job, created = svc.store.create(
             who,
-            scene.model_dump(mode="json"),
-            scene.t_end,
+            resolved.scene.model_dump(mode="json"),
+            resolved.scene.t_end,
             digest,
             preset=body.preset,
             parameters=body.parameters if body.preset is not None else None,
-            estimate=cost.as_dict(),
+            estimate=resolved.estimate.as_dict(),
             idempotency_key=idempotency_key,
         )
     except IdempotencyConflict:
@@ -209,6 +209,24 @@ def submit_job(
         response.status_code = 200
     response.headers["Location"] = f"/jobs/{job.id}"
     return job_info(job)
+
+
+def _queue_full(svc: Services, active: int | None = None, adding: int = 1) -> ApiError:
+    limit = svc.settings.max_queued_per_token
+    if adding == 1:
+        detail = (
+            f"jobs: this token already has {limit} jobs queued or running, the service's limit; "
+            "wait for one to finish or dismiss one"
+        )
+    else:
+        detail = (
+            f"jobs: this token has {active} jobs queued or running, and the sweep's {adding} cases would "
+            f"take it above the service's limit of {limit}; wait for jobs to finish, dismiss some, or "
+            "sweep fewer cases"
+        )
+    return ApiError(
+        429, detail, limit="max_queued_per_token", limit_value=limit, headers={"Retry-After": "30"}
+    )
 
 
 def _conflict() -> ApiError:
@@ -240,12 +258,17 @@ def list_jobs(
 ) -> JobList:
     jobs, total = svc.store.list(who, status=status, limit=limit, offset=offset)
     query = "".join(f"&status={s}" for s in status or [])
-    links = [Link(href=f"/jobs?limit={limit}&offset={offset}{query}", rel="self")]
-    if offset + limit < total:
-        links.append(Link(href=f"/jobs?limit={limit}&offset={offset + limit}{query}", rel="next"))
-    if offset > 0:
-        links.append(Link(href=f"/jobs?limit={limit}&offset={max(0, offset - limit)}{query}", rel="prev"))
+    links = _page_links("/jobs", limit, offset, total, query)
     return JobList(jobs=[job_info(j) for j in jobs], total=total, limit=limit, offset=offset, links=links)
+
+
+def _page_links(path: str, limit: int, offset: int, total: int, query: str = "") -> list[Link]:
+    links = [Link(href=f"{path}?limit={limit}&offset={offset}{query}", rel="self")]
+    if offset + limit < total:
+        links.append(Link(href=f"{path}?limit={limit}&offset={offset + limit}{query}", rel="next"))
+    if offset > 0:
+        links.append(Link(href=f"{path}?limit={limit}&offset={max(0, offset - limit)}{query}", rel="prev"))
+    return links
 
 
 @router.get("/jobs/{job_id}", response_model=JobInfo, responses=error_responses(404, *AUTH))
@@ -260,11 +283,14 @@ def get_job(job_id: str, svc: Svc, who: Owner) -> JobInfo:
     summary="Dismiss a job: a queued one never runs; a running one stops within seconds, keeping its rows",
 )
 def dismiss_job(job_id: str, svc: Svc, who: Owner) -> JobInfo:
-    job = find_job(svc, job_id, who)
+    _dismiss(svc, find_job(svc, job_id, who))
+    return job_info(find_job(svc, job_id, who))
+
+
+def _dismiss(svc: Services, job: Job, how: str = "by its owner") -> None:
     if job.status != "dismissed":
         where = f" at t = {job.sim_time:.4g} s" if job.status == "running" else ""
-        svc.store.dismiss(job.id, f"dismissed by its owner while {job.status}{where}")
-    return job_info(find_job(svc, job_id, who))
+        svc.store.dismiss(job.id, f"dismissed {how} while {job.status}{where}")
 
 
 @router.get(
@@ -436,6 +462,232 @@ def store_zip(job_id: str, svc: Svc, who: Owner):
     )
 
 
+# --- sweeps ---------------------------------------------------------------------
+
+
+def find_sweep(svc: Services, sweep_id: str, who: str) -> Sweep:
+    sweep = svc.store.get_sweep(sweep_id, owner=who)
+    if sweep is None:
+        raise ApiError(404, f"sweep_id: no sweep {sweep_id!r}", field="sweep_id")
+    return sweep
+
+
+def _peaks(svc: Services, job: Job) -> dict | None:
+    """The job's figures for the summary (results.body_peaks), read once per version of
+    its store; None while it has none."""
+    job_dir = svc.settings.job_dir(job.id)
+
+    def make() -> bytes:
+        return results.encode_json(results.body_peaks(job_dir))
+
+    try:
+        return json.loads(svc.responses.get(job_dir, ("peaks",), make))
+    except results.ResultsNotFound:
+        return None
+
+
+def _summary_rows(svc: Services, sweep: Sweep, jobs: dict[str, Job]) -> list[dict]:
+    rows = []
+    for number, entry in enumerate(sweep.cases):
+        job = jobs[entry["job_id"]]
+        case = sweeps.Case(number, entry["name"], entry["parameters"])
+        rows.append(sweeps.summary_row(case, job.status, job.sim_time, job.scene, _peaks(svc, job), job.id))
+    return rows
+
+
+def sweep_info(svc: Services, sweep: Sweep, jobs: dict[str, Job], summary: bool = True) -> SweepInfo:
+    href = f"/sweeps/{sweep.id}"
+    cases = []
+    for number, entry in enumerate(sweep.cases):
+        job = jobs[entry["job_id"]]
+        info = job_info(job)
+        cases.append(
+            SweepCase(
+                case=number,
+                name=entry["name"],
+                parameters=entry["parameters"],
+                job_id=job.id,
+                status=job.status,
+                progress=info.progress,
+                message=job.message,
+                sim_time=job.sim_time,
+                links=info.links,
+            )
+        )
+    own = [jobs[entry["job_id"]] for entry in sweep.cases]
+    states = [job.status for job in own]
+    rows = _summary_rows(svc, sweep, jobs) if summary else None
+    return SweepInfo(
+        id=sweep.id,
+        preset=sweep.preset,
+        status=sweeps.status_of(states),
+        progress=int(round(sum(job.progress for job in own) / len(own))),
+        counts={status: states.count(status) for status in STATUSES},
+        created=iso(sweep.created),
+        updated=iso(max([sweep.created] + [job.updated for job in own])),
+        parameters=sweep.parameters,
+        grid=sweep.grid,
+        n_cases=len(own),
+        estimated_wall_seconds=sum((job.estimate or {}).get("wall_seconds", 0.0) for job in own),
+        cases=cases,
+        summary=(
+            SweepSummary(columns=sweeps.columns(rows), units=sweeps.UNITS, rows=rows)
+            if rows is not None
+            else None
+        ),
+        links=[
+            Link(href=href, rel="self", title="this sweep"),
+            Link(href=f"{href}?format=csv", rel="results", type="text/csv", title="summary table"),
+        ],
+    )
+
+
+def _sweep_refusal(exc: ApiError, case: sweeps.Case, source: str, body: SweepRequest) -> ApiError:
+    """A case's refusal as the refusal of the whole sweep: the field is where the value
+    at fault was given (the case, or the common parameters), the detail names the case."""
+    problem = exc.problem
+    if problem.field == "preset":
+        return exc
+    key = (problem.field or "").removeprefix("parameters.")
+    if key and key in case.parameters:
+        field = f"grid.{key}" if source == "grid" else f"cases[{case.index}].{key}"
+    elif key and key in body.parameters:
+        field = f"parameters.{key}"
+    else:
+        field = "grid" if source == "grid" else f"cases[{case.index}]"
+    head, reason = split_field(problem.detail)
+    reason = f"{head.removeprefix('parameters.')}: {reason}" if head is not None else reason
+    return ApiError(
+        problem.status,
+        f"case {case.index} ({case.label}): {reason}",
+        field=field,
+        limit=problem.limit,
+        limit_value=problem.limit_value,
+        headers=exc.headers,
+    )
+
+
+def _plan_sweep(body: SweepRequest, settings) -> list[tuple[sweeps.Case, JobRequest, Resolved]]:
+    """Every case, checked as POST /jobs checks a job, before any job is made."""
+    source = "grid" if body.grid is not None else "cases"
+    count = sweeps.grid_size(body.grid) if body.grid is not None else len(body.cases)
+    if count > settings.max_sweep_cases:
+        raise ApiError(
+            422,
+            f"{source}: the sweep has {count} cases, above this service's limit of "
+            f"{settings.max_sweep_cases}; sweep fewer values, or split it into several sweeps",
+            field=source,
+            limit="max_sweep_cases",
+            limit_value=settings.max_sweep_cases,
+        )
+    planned = []
+    for case in sweeps.expand(body.grid, body.cases):
+        request = JobRequest(preset=body.preset, parameters=body.parameters | case.parameters)
+        try:
+            planned.append((case, request, resolve(request, settings)))
+        except ApiError as exc:
+            raise _sweep_refusal(exc, case, source, body) from None
+    return planned
+
+
+def _sweep_answer(svc: Services, sweep: Sweep, response: Response, status: int) -> SweepInfo:
+    response.status_code = status
+    response.headers["Location"] = f"/sweeps/{sweep.id}"
+    return sweep_info(svc, sweep, svc.store.sweep_jobs([sweep.id]))
+
+
+@router.post(
+    "/sweeps",
+    status_code=201,
+    response_model=SweepInfo,
+    responses={200: {"model": SweepInfo, "description": "an idempotent replay: the sweep made before"}}
+    | error_responses(400, 409, 413, 422, 429, *AUTH),
+    summary="Submit a parameter sweep: one job per case of a grid or a list, every case checked first",
+)
+def submit_sweep(
+    body: SweepRequest,
+    response: Response,
+    svc: Svc,
+    who: Owner,
+    idempotency_key: Annotated[
+        str | None, Header(max_length=200, description="retrying with the same key returns the same sweep")
+    ] = None,
+) -> SweepInfo:
+    digest = request_digest(body)
+    if idempotency_key is not None:
+        sweep = svc.store.sweep_by_idempotency_key(who, idempotency_key)
+        if sweep is not None:
+            if sweep.request_digest != digest:
+                raise _conflict()
+            return _sweep_answer(svc, sweep, response, 200)
+    planned = _plan_sweep(body, svc.settings)
+    cases = [(case.name, case.parameters, resolved.new_job(request)) for case, request, resolved in planned]
+    try:
+        sweep, created = svc.store.create_sweep(
+            who,
+            body.preset,
+            body.parameters,
+            body.grid,
+            cases,
+            digest,
+            idempotency_key=idempotency_key,
+            max_active=svc.settings.max_queued_per_token,
+        )
+    except IdempotencyConflict:
+        raise _conflict() from None
+    except QueueFull as exc:
+        raise _queue_full(svc, exc.active, len(cases)) from None
+    return _sweep_answer(svc, sweep, response, 201 if created else 200)
+
+
+@router.get(
+    "/sweeps", response_model=SweepList, responses=error_responses(422, *AUTH), summary="List your sweeps"
+)
+def list_sweeps(
+    svc: Svc,
+    who: Owner,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    offset: Annotated[int, Query(ge=0, le=10**9)] = 0,
+) -> SweepList:
+    found, total = svc.store.list_sweeps(who, limit=limit, offset=offset)
+    jobs = svc.store.sweep_jobs([s.id for s in found])
+    return SweepList(
+        sweeps=[sweep_info(svc, s, jobs, summary=False) for s in found],
+        total=total,
+        limit=limit,
+        offset=offset,
+        links=_page_links("/sweeps", limit, offset, total),
+    )
+
+
+@router.get(
+    "/sweeps/{sweep_id}",
+    response_model=SweepInfo,
+    responses={200: CSV} | error_responses(404, 422, *AUTH),
+    summary="A sweep: its cases' jobs and the summary table (one row per case; CSV with format=csv)",
+)
+def get_sweep(sweep_id: str, svc: Svc, who: Owner, format: Format = "json"):
+    sweep = find_sweep(svc, sweep_id, who)
+    jobs = svc.store.sweep_jobs([sweep.id])
+    if format == "csv":
+        return Response(sweeps.summary_csv(_summary_rows(svc, sweep, jobs)), media_type="text/csv")
+    return sweep_info(svc, sweep, jobs)
+
+
+@router.delete(
+    "/sweeps/{sweep_id}",
+    response_model=SweepInfo,
+    responses=error_responses(404, *AUTH),
+    summary="Dismiss a sweep: every case's job, as DELETE /jobs/{job_id} does",
+)
+def dismiss_sweep(sweep_id: str, svc: Svc, who: Owner) -> SweepInfo:
+    sweep = find_sweep(svc, sweep_id, who)
+    # the queued ones first, so that none starts when a running one stops
+    for job in sorted(svc.store.sweep_jobs([sweep.id]).values(), key=lambda j: j.status != "accepted"):
+        _dismiss(svc, job, "by its owner with its sweep")
+    return sweep_info(svc, sweep, svc.store.sweep_jobs([sweep.id]))
+
+
 # --- presets, estimate, health ------------------------------------------------------
 
 
@@ -509,9 +761,13 @@ def health(svc: Svc) -> Health:
     executor = svc.executor
     alive = executor is not None and executor.alive
     workers = svc.settings.workers
+    queue_only = executor is None and svc.settings.executor == "local" and workers == 0
+    error = getattr(executor, "error", None) if executor is not None and not alive else None
     return Health(
-        status="ok" if alive or workers == 0 else "degraded",
+        status="ok" if alive or queue_only else "degraded",
         version=__version__,
+        executor=svc.settings.executor,
+        executor_error=error,
         workers=workers,
         busy_workers=executor.busy() if executor is not None else 0,
         dispatcher_alive=alive,

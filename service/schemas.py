@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime, timezone
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -73,6 +73,7 @@ class JobInfo(BaseModel):
     parameters: dict[str, ParameterValue] | None = None
     estimate: EstimateInfo | None = None
     summary: dict[str, Any] | None = Field(None, description="the engine's run summary, once finished")
+    sweep_id: str | None = Field(None, description="the sweep this job is a case of, if any")
     links: list[Link]
 
 
@@ -146,9 +147,125 @@ class EstimateResponse(EstimateInfo):
     refusal: str | None = Field(None, description="why POST /jobs would refuse this scene, if it would")
 
 
+SweepValues = Annotated[list[ParameterValue], Field(min_length=1)]
+
+
+class SweepRequest(BaseModel):
+    """A preset and its cases: a `grid` (one case per combination of its values) or an
+    explicit list of `cases`; `parameters` go to every case (a case's own value wins)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    preset: str = Field(description="preset name, see GET /presets", examples=["bridge_washout"])
+    parameters: dict[str, ParameterValue] = Field(
+        default_factory=dict,
+        description="preset parameters common to every case",
+        examples=[{"dx": 0.5, "t_end": 0.3, "girder": "bearing"}],
+    )
+    grid: dict[str, SweepValues] | None = Field(
+        None,
+        min_length=1,
+        description="parameter -> values; the cases are the Cartesian product (the last parameter "
+        "varies fastest)",
+        examples=[{"inflow_velocity": [8.0, 12.0], "friction": [0.3, 3.0]}],
+    )
+    cases: list[dict[str, ParameterValue]] | None = Field(
+        None,
+        min_length=1,
+        description="one case per entry, each its own parameter values",
+        examples=[[{"inflow_velocity": 8.0}, {"inflow_velocity": 12.0, "friction": 0.3}]],
+    )
+
+    @model_validator(mode="after")
+    def _one_source(self) -> SweepRequest:
+        if (self.grid is None) == (self.cases is None):
+            raise ValueError("give either `grid` or `cases`, not both or neither")
+        return self
+
+
+class SweepCase(BaseModel):
+    """One case of a sweep and the state of its job."""
+
+    case: int = Field(description="the case's number, from 0, in the order of the grid or list")
+    name: str
+    parameters: dict[str, ParameterValue] = Field(description="the case's own values")
+    job_id: str
+    status: Status
+    progress: int = Field(ge=0, le=100)
+    message: str
+    sim_time: float = Field(description="simulated time reached, s")
+    links: list[Link]
+
+
+class BodyPeaks(BaseModel):
+    """What a case did to one body, from its job's results store (null: no rows yet)."""
+
+    body: str
+    peak_force_x: float | None = Field(
+        None, description="largest streamwise force (force x) over time, N/m in 2D, N in 3D"
+    )
+    peak_uplift: float | None = Field(None, description="largest force z over time, N/m in 2D, N in 3D")
+    release_time: float | None = Field(
+        None, description="first time the body was `released` (its bearings gave way), s; null if never"
+    )
+    final_displacement: dict[str, float | None] = Field(
+        description="displacement at the last row, m: x and z in 2D, x, y and z in 3D"
+    )
+
+
+class SummaryRow(BaseModel):
+    case: int
+    name: str
+    job_id: str
+    status: Status
+    sim_time: float = Field(description="simulated time the job reached, s")
+    parameters: dict[str, ParameterValue] = Field(description="the case's own values")
+    bodies: list[BodyPeaks]
+
+
+class SweepSummary(BaseModel):
+    """One row per case; `columns` is the header of the CSV form (`?format=csv`)."""
+
+    columns: list[str]
+    units: dict[str, str]
+    rows: list[SummaryRow]
+
+
+class SweepInfo(BaseModel):
+    """A sweep, its cases with their jobs' states, and (but in GET /sweeps) its summary."""
+
+    id: str
+    preset: str
+    status: Status = Field(
+        description="the jobs' status if they all share one; else running while any is queued or running, "
+        "then failed if any failed, dismissed if any was dismissed"
+    )
+    progress: int = Field(ge=0, le=100, description="mean progress of the jobs")
+    counts: dict[str, int] = Field(description="jobs per status")
+    created: datetime
+    updated: datetime
+    parameters: dict[str, ParameterValue] = Field(description="the parameters common to every case")
+    grid: dict[str, list[ParameterValue]] | None = Field(None, description="the grid, for a grid sweep")
+    n_cases: int
+    estimated_wall_seconds: float = Field(description="the jobs' estimated wall times added up, s")
+    cases: list[SweepCase]
+    summary: SweepSummary | None = Field(None, description="per case, from its results (not in GET /sweeps)")
+    links: list[Link]
+
+
+class SweepList(BaseModel):
+    sweeps: list[SweepInfo]
+    total: int
+    limit: int
+    offset: int
+    links: list[Link]
+
+
 class Health(BaseModel):
     status: Literal["ok", "degraded"]
     version: str
+    executor: Literal["local", "dask"]
+    executor_error: str | None = Field(None, description="why the executor cannot run jobs, if it cannot")
     workers: int
     busy_workers: int
     dispatcher_alive: bool

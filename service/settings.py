@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 
@@ -21,6 +22,16 @@ class Settings(BaseSettings):
     host: str = Field("127.0.0.1", description="address to listen on")
     port: int = Field(8000, ge=0, le=65535)
     data_dir: Path = Field(Path("isph-data"), description="jobs.sqlite3 and one folder per job")
+    executor: Literal["local", "dask"] = Field(
+        "local", description="local: worker processes on this machine; dask: tasks on a Dask cluster"
+    )
+    scheduler_address: str | None = Field(None, description="the Dask scheduler, e.g. tcp://scheduler:8786")
+    scheduler_timeout: float = Field(
+        5.0, gt=0, description="seconds to wait when connecting to the scheduler"
+    )
+    scheduler_retry_seconds: float = Field(
+        5.0, gt=0, description="wait between attempts to reach the scheduler"
+    )
     workers: int = Field(
         default_factory=_cores, ge=0, description="jobs run at once, one process each (0: queue only)"
     )
@@ -37,6 +48,7 @@ class Settings(BaseSettings):
     max_t_end: float = Field(60.0, gt=0, description="simulated seconds per job")
     max_steps: int = Field(2_000_000, ge=1, description="estimated time steps per job")
     max_queued_per_token: int = Field(20, ge=1, description="accepted + running jobs per token")
+    max_sweep_cases: int = Field(100, ge=1, description="cases (jobs) per sweep")
     max_request_bytes: int = Field(1_000_000, ge=1024, description="request body size")
     heartbeat_seconds: float = Field(1.0, gt=0, description="how often a running job reports")
     heartbeat_timeout: float = Field(30.0, gt=0, description="a running job silent this long is failed")
@@ -51,6 +63,14 @@ class Settings(BaseSettings):
         3, ge=0, description="times a job whose worker died is resumed before it is failed"
     )
     poll_seconds: float = Field(0.2, gt=0, description="how often the dispatcher looks at the queue")
+
+    @model_validator(mode="after")
+    def _dask_needs_a_scheduler(self) -> "Settings":
+        if self.executor == "dask" and not self.scheduler_address:
+            raise ValueError(
+                "scheduler_address: the dask executor needs the scheduler's address (ISPH_SCHEDULER_ADDRESS)"
+            )
+        return self
 
     @property
     def database(self) -> Path:

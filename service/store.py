@@ -1,4 +1,5 @@
 """The durable job store: one SQLite file (WAL) shared by the API and the job processes.
+Sweeps (one job per case, made together in one transaction) are kept in the same file.
 
 Every change of state is one conditional UPDATE (`... WHERE status = 'running'`), so
 the API, the dispatcher and a job's own process can race without one overwriting
@@ -52,10 +53,28 @@ CREATE TABLE IF NOT EXISTS jobs (
 CREATE UNIQUE INDEX IF NOT EXISTS jobs_idempotency ON jobs (owner, idempotency_key)
     WHERE idempotency_key IS NOT NULL;
 CREATE INDEX IF NOT EXISTS jobs_owner_status ON jobs (owner, status, created);
+CREATE TABLE IF NOT EXISTS sweeps (
+    id TEXT PRIMARY KEY,
+    owner TEXT NOT NULL,
+    preset TEXT NOT NULL,
+    parameters TEXT NOT NULL,
+    grid TEXT,
+    cases TEXT NOT NULL,
+    request_digest TEXT NOT NULL,
+    idempotency_key TEXT,
+    created REAL NOT NULL
+);
+CREATE UNIQUE INDEX IF NOT EXISTS sweeps_idempotency ON sweeps (owner, idempotency_key)
+    WHERE idempotency_key IS NOT NULL;
+CREATE INDEX IF NOT EXISTS sweeps_owner ON sweeps (owner, created);
+"""
+# Made once the added columns are there (an older file has no sweep_id before that).
+_AFTER_MIGRATION = """
+CREATE INDEX IF NOT EXISTS jobs_sweep ON jobs (sweep_id, created) WHERE sweep_id IS NOT NULL;
 """
 
 # Columns added after the first release, with their definitions: added to older files.
-_ADDED_COLUMNS = {"resumes": "INTEGER NOT NULL DEFAULT 0", "resumed_from": "REAL"}
+_ADDED_COLUMNS = {"resumes": "INTEGER NOT NULL DEFAULT 0", "resumed_from": "REAL", "sweep_id": "TEXT"}
 
 
 @dataclass(frozen=True)
@@ -83,6 +102,7 @@ class Job:
     summary: dict | None
     resumes: int = 0
     resumed_from: float | None = None
+    sweep_id: str | None = None
 
     @property
     def active(self) -> bool:
@@ -96,12 +116,55 @@ class Job:
         return cls(**data)
 
 
+@dataclass(frozen=True)
+class Sweep:
+    """A sweep: its preset, common parameters, grid (None for an explicit list) and
+    cases, each {"name", "parameters", "job_id"} in case order."""
+
+    id: str
+    owner: str
+    preset: str
+    parameters: dict
+    grid: dict | None
+    cases: list[dict]
+    request_digest: str
+    idempotency_key: str | None
+    created: float
+
+    @classmethod
+    def from_row(cls, row: sqlite3.Row) -> Sweep:
+        data = dict(row)
+        for key in ("parameters", "grid", "cases"):
+            data[key] = json.loads(data[key]) if data[key] is not None else None
+        return cls(**data)
+
+
+@dataclass(frozen=True)
+class NewJob:
+    """What a job is made of (one of the cases of a sweep)."""
+
+    scene: dict
+    t_end: float
+    request_digest: str
+    preset: str | None = None
+    parameters: dict | None = None
+    estimate: dict | None = None
+
+
 class IdempotencyConflict(Exception):
     """An Idempotency-Key reused with a different request."""
 
-    def __init__(self, job: Job) -> None:
+    def __init__(self, job: Job | Sweep) -> None:
         super().__init__(job.id)
         self.job = job
+
+
+class QueueFull(Exception):
+    """The jobs of a sweep would take their owner over the limit of active jobs."""
+
+    def __init__(self, active: int) -> None:
+        super().__init__(active)
+        self.active = active
 
 
 class JobStore:
@@ -117,6 +180,7 @@ class JobStore:
             for column, definition in _ADDED_COLUMNS.items():
                 if column not in present:
                     db.execute(f"ALTER TABLE jobs ADD COLUMN {column} {definition}")
+            db.executescript(_AFTER_MIGRATION)
 
     @contextmanager
     def _connect(self):
@@ -171,12 +235,41 @@ class JobStore:
 
     def count_active(self, owner: str) -> int:
         with self._connect() as db:
-            return int(
-                db.execute(
-                    "SELECT COUNT(*) FROM jobs WHERE owner = ? AND status IN ('accepted', 'running')",
-                    (owner,),
-                ).fetchone()[0]
-            )
+            return _count_active(db, owner)
+
+    def get_sweep(self, sweep_id: str, owner: str | None = None) -> Sweep | None:
+        """The sweep, or None if it does not exist or belongs to another owner."""
+        with self._connect() as db:
+            row = db.execute("SELECT * FROM sweeps WHERE id = ?", (sweep_id,)).fetchone()
+        if row is None or (owner is not None and row["owner"] != owner):
+            return None
+        return Sweep.from_row(row)
+
+    def list_sweeps(self, owner: str, limit: int = 50, offset: int = 0) -> tuple[list[Sweep], int]:
+        """A page of the owner's sweeps (newest first) and their number in all."""
+        with self._connect() as db:
+            total = db.execute("SELECT COUNT(*) FROM sweeps WHERE owner = ?", (owner,)).fetchone()[0]
+            rows = db.execute(
+                "SELECT * FROM sweeps WHERE owner = ? ORDER BY created DESC, id LIMIT ? OFFSET ?",
+                (owner, limit, offset),
+            ).fetchall()
+        return [Sweep.from_row(r) for r in rows], int(total)
+
+    def sweep_by_idempotency_key(self, owner: str, key: str) -> Sweep | None:
+        with self._connect() as db:
+            row = db.execute(
+                "SELECT * FROM sweeps WHERE owner = ? AND idempotency_key = ?", (owner, key)
+            ).fetchone()
+        return Sweep.from_row(row) if row is not None else None
+
+    def sweep_jobs(self, sweep_ids: list[str]) -> dict[str, Job]:
+        """The jobs of these sweeps, by id."""
+        if not sweep_ids:
+            return {}
+        marks = ",".join("?" * len(sweep_ids))
+        with self._connect() as db:
+            rows = db.execute(f"SELECT * FROM jobs WHERE sweep_id IN ({marks})", list(sweep_ids)).fetchall()
+        return {row["id"]: Job.from_row(row) for row in rows}
 
     def running(self) -> list[Job]:
         with self._connect() as db:
@@ -215,21 +308,72 @@ class JobStore:
                         if job.request_digest != request_digest:
                             raise IdempotencyConflict(job)
                         return job, False
+                new = NewJob(scene, t_end, request_digest, preset, parameters, estimate)
+                _insert_job(db, job_id, owner, new, now, idempotency_key=idempotency_key)
+                db.execute("COMMIT")
+            except IdempotencyConflict:
+                raise
+            except BaseException:
+                db.execute("ROLLBACK")
+                raise
+        return self.get(job_id), True
+
+    def create_sweep(
+        self,
+        owner: str,
+        preset: str,
+        parameters: dict,
+        grid: dict | None,
+        cases: list[tuple[str, dict, NewJob]],
+        request_digest: str,
+        idempotency_key: str | None = None,
+        max_active: int | None = None,
+    ) -> tuple[Sweep, bool]:
+        """A new sweep and one accepted job per case (name, own parameters, job), all in
+        one transaction; or (with a known Idempotency-Key) the existing sweep.
+
+        Returns (sweep, created). The jobs are queued in case order. Raises
+        IdempotencyConflict if the key was used for a different request, and QueueFull
+        (creating nothing) if the owner's accepted and running jobs would go above
+        `max_active`."""
+        now = time.time()
+        sweep_id = uuid.uuid4().hex
+        with self._connect() as db:
+            db.execute("BEGIN IMMEDIATE")
+            try:
+                if idempotency_key is not None:
+                    row = db.execute(
+                        "SELECT * FROM sweeps WHERE owner = ? AND idempotency_key = ?",
+                        (owner, idempotency_key),
+                    ).fetchone()
+                    if row is not None:
+                        db.execute("COMMIT")
+                        sweep = Sweep.from_row(row)
+                        if sweep.request_digest != request_digest:
+                            raise IdempotencyConflict(sweep)
+                        return sweep, False
+                if max_active is not None:
+                    active = _count_active(db, owner)
+                    if active + len(cases) > max_active:
+                        raise QueueFull(active)
+                listed = []
+                for number, (name, own, new) in enumerate(cases):
+                    job_id = uuid.uuid4().hex
+                    # created a microsecond apart: the queue (oldest first) runs them in case order
+                    _insert_job(db, job_id, owner, new, now + 1e-6 * number, sweep_id=sweep_id)
+                    listed.append({"name": name, "parameters": own, "job_id": job_id})
                 db.execute(
-                    "INSERT INTO jobs (id, owner, status, preset, parameters, scene, request_digest, "
-                    "idempotency_key, estimate, t_end, created, updated, message) "
-                    "VALUES (?, ?, 'accepted', ?, ?, ?, ?, ?, ?, ?, ?, ?, 'queued')",
+                    "INSERT INTO sweeps (id, owner, preset, parameters, grid, cases, request_digest, "
+                    "idempotency_key, created) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
                     (
-                        job_id,
+                        sweep_id,
                         owner,
                         preset,
-                        json.dumps(parameters) if parameters is not None else None,
-                        json.dumps(scene),
+                        json.dumps(parameters),
+                        json.dumps(grid) if grid is not None else None,
+                        json.dumps(listed),
                         request_digest,
                         idempotency_key,
-                        json.dumps(estimate) if estimate is not None else None,
-                        t_end,
-                        now,
                         now,
                     ),
                 )
@@ -239,7 +383,7 @@ class JobStore:
             except BaseException:
                 db.execute("ROLLBACK")
                 raise
-        return self.get(job_id), True
+        return self.get_sweep(sweep_id), True
 
     def claim_next(self) -> Job | None:
         """Mark the oldest accepted job running and return it (None if the queue is empty)."""
@@ -332,3 +476,41 @@ class JobStore:
     def clear_pid(self, job_id: str) -> None:
         with self._connect() as db:
             db.execute("UPDATE jobs SET pid = NULL WHERE id = ?", (job_id,))
+
+
+def _count_active(db: sqlite3.Connection, owner: str) -> int:
+    return int(
+        db.execute(
+            "SELECT COUNT(*) FROM jobs WHERE owner = ? AND status IN ('accepted', 'running')", (owner,)
+        ).fetchone()[0]
+    )
+
+
+def _insert_job(
+    db: sqlite3.Connection,
+    job_id: str,
+    owner: str,
+    new: NewJob,
+    now: float,
+    idempotency_key: str | None = None,
+    sweep_id: str | None = None,
+) -> None:
+    db.execute(
+        "INSERT INTO jobs (id, owner, status, preset, parameters, scene, request_digest, "
+        "idempotency_key, estimate, t_end, created, updated, message, sweep_id) "
+        "VALUES (?, ?, 'accepted', ?, ?, ?, ?, ?, ?, ?, ?, ?, 'queued', ?)",
+        (
+            job_id,
+            owner,
+            new.preset,
+            json.dumps(new.parameters) if new.parameters is not None else None,
+            json.dumps(new.scene),
+            new.request_digest,
+            idempotency_key,
+            json.dumps(new.estimate) if new.estimate is not None else None,
+            new.t_end,
+            now,
+            now,
+            sweep_id,
+        ),
+    )

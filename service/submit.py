@@ -7,12 +7,15 @@ import json
 import math
 from dataclasses import dataclass
 
+from pydantic import BaseModel
+
 from engine.estimate import Estimate, estimate
 from engine.presets import PRESETS, build_preset
 from engine.scene import Scene, SceneError, load_scene
 
 from .errors import ApiError, split_field
 from .schemas import JobRequest
+from .store import NewJob
 
 
 @dataclass(frozen=True)
@@ -20,8 +23,19 @@ class Resolved:
     scene: Scene
     estimate: Estimate
 
+    def new_job(self, request: JobRequest) -> NewJob:
+        """The job to store for this request."""
+        return NewJob(
+            scene=self.scene.model_dump(mode="json"),
+            t_end=self.scene.t_end,
+            request_digest=request_digest(request),
+            preset=request.preset,
+            parameters=request.parameters if request.preset is not None else None,
+            estimate=self.estimate.as_dict(),
+        )
 
-def request_digest(request: JobRequest) -> str:
+
+def request_digest(request: BaseModel) -> str:
     canonical = json.dumps(request.model_dump(), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(canonical.encode()).hexdigest()
 
@@ -117,3 +131,11 @@ def with_checkpoints(scene: Scene, settings) -> Scene:
         update={"checkpoint_interval": scene.t_end * settings.checkpoint_fraction}
     )
     return scene.model_copy(update={"output": output})
+
+
+def resolve(request: JobRequest, settings) -> Resolved:
+    """What a job request runs: its scene, with checkpoints, and its estimate, once the
+    scene passes every per-job limit (422 naming the field otherwise). POST /jobs and
+    every case of POST /sweeps go through here."""
+    scene = with_checkpoints(build_scene(request), settings)
+    return Resolved(scene, check_limits(scene, settings))

@@ -41,9 +41,11 @@ class _StopFlag:
 SERVICE_GONE = "the service that ran this job stopped"
 
 
-def _heartbeat(store: JobStore, job_id: str, parent_pid: int, interval: float, flag: _StopFlag, done) -> None:
+def _heartbeat(
+    store: JobStore, job_id: str, parent_pid: int | None, interval: float, flag: _StopFlag, done
+) -> None:
     while not done.wait(interval):
-        if os.getppid() != parent_pid:
+        if parent_pid is not None and os.getppid() != parent_pid:
             flag.set(SERVICE_GONE)
         job = store.get(job_id)
         if job is None or job.status != "running":
@@ -53,13 +55,16 @@ def _heartbeat(store: JobStore, job_id: str, parent_pid: int, interval: float, f
 
 
 def run_job(
-    job_id: str, database: str, job_dir: str, heartbeat_seconds: float, parent_pid: int, nice: int = 0
+    job_id: str, database: str, job_dir: str, heartbeat_seconds: float, parent_pid: int | None, nice: int = 0
 ) -> None:
-    """Entry point of a job's child process."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service stops its jobs itself
-    os.nice(nice)  # simulations yield the CPU to the API that reports on them
+    """Run one job: the entry point of a job's child process (local executor), or a task
+    in a Dask worker (then not in the main thread: no signals, no niceness, and no
+    parent to watch; the job stops when the store says it is no longer running)."""
     flag = _StopFlag()
-    signal.signal(signal.SIGTERM, lambda signum, frame: flag.set("the job was cancelled"))
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service stops its jobs itself
+        os.nice(nice)  # simulations yield the CPU to the API that reports on them
+        signal.signal(signal.SIGTERM, lambda signum, frame: flag.set("the job was cancelled"))
     store = JobStore(database)
     job = store.get(job_id)
     if job is None or job.status != "running":
@@ -92,7 +97,9 @@ def run_job(
                 raise RunStopped("the job was dismissed")
 
     try:
-        resume_at = saved_time(out) if job.resumed_from is not None else None
+        # A job's folder is its own: a checkpoint there means an earlier attempt of this
+        # very job (its worker died, its service stopped, or Dask ran it again elsewhere).
+        resume_at = saved_time(out)
         if resume_at is not None:
             store.mark_resuming(job_id, resume_at)
         else:
@@ -276,22 +283,7 @@ class LocalExecutor:
                 self._recover(job, "no live worker: the service stopped while this job ran")
 
     def _recover(self, job: Job, how: str) -> None:
-        """A running job lost its worker: back to the queue to resume from its checkpoint,
-        or failed (no checkpoint, or it has been resumed too often) keeping its rows."""
-        from engine.checkpoint import saved_time
-
-        job_dir = self.settings.job_dir(job.id)
-        at = saved_time(job_dir)
-        where = f"at t = {job.sim_time:.4g} s"
-        if at is not None and job.resumes < self.settings.max_resumes:
-            message = f"re-queued after {how} {where}; it resumes from its checkpoint at t = {at:.4g} s"
-            if self.store.requeue(job.id, message, at):
-                log.warning("job %s: %s", job.id, message)
-                return
-        why = "it has no checkpoint to resume from" if at is None else f"it was resumed {job.resumes} times"
-        message = f"{how} {where}; {why}; the histories written until then are kept"
-        if self.store.finish(job.id, "failed", message):
-            mark_store_failed(job_dir, message)
+        recover(self.store, self.settings, job, how)
 
     def _start_accepted(self) -> None:
         while self.busy() < self.settings.workers and not self._stop.is_set():
@@ -319,6 +311,25 @@ class LocalExecutor:
         self.procs[job.id] = proc
         self.store.set_pid(job.id, proc.pid)
         log.info("job %s started in process %d", job.id, proc.pid)
+
+
+def recover(store: JobStore, settings, job: Job, how: str) -> None:
+    """A running job lost its worker: back to the queue to resume from its checkpoint,
+    or failed (no checkpoint, or it has been resumed too often) keeping its rows."""
+    from engine.checkpoint import saved_time
+
+    job_dir = settings.job_dir(job.id)
+    at = saved_time(job_dir)
+    where = f"at t = {job.sim_time:.4g} s"
+    if at is not None and job.resumes < settings.max_resumes:
+        message = f"re-queued after {how} {where}; it resumes from its checkpoint at t = {at:.4g} s"
+        if store.requeue(job.id, message, at):
+            log.warning("job %s: %s", job.id, message)
+            return
+    why = "it has no checkpoint to resume from" if at is None else f"it was resumed {job.resumes} times"
+    message = f"{how} {where}; {why}; the histories written until then are kept"
+    if store.finish(job.id, "failed", message):
+        mark_store_failed(job_dir, message)
 
 
 def pid_alive(pid: int | None) -> bool:

@@ -1,0 +1,323 @@
+"""Parameter sweeps: the cases of a grid or a list, their names, and the summary table.
+
+Shared by the HTTP service (POST /sweeps makes one job per case) and `isph sweep` (one
+worker process per case on this machine, `run_local`); nothing here needs the web
+framework. A case is one set of preset parameters: a point of a grid (the Cartesian
+product of its values, the last parameter varying fastest) or an entry of a list, on
+top of the parameters common to every case.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import json
+import math
+import re
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+from . import results
+
+# The summary's figures, per body, and their units.
+UNITS = {
+    "peak_force_x": "N/m in 2D, N in 3D",
+    "peak_uplift": "N/m in 2D, N in 3D",
+    "release_time": "s",
+    "final_displacement": "m",
+    "sim_time": "s",
+}
+_NAME_CHARACTERS = re.compile(r"[^A-Za-z0-9._=+-]")
+
+
+@dataclass(frozen=True)
+class Case:
+    index: int
+    name: str
+    parameters: dict  # the case's own values, on top of the sweep's common parameters
+
+    @property
+    def label(self) -> str:
+        """`dx=0.5, friction=0.3`, as errors and progress lines name the case."""
+        return label(self.parameters)
+
+
+def format_value(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if value is None:
+        return "none"
+    if isinstance(value, float):
+        return f"{value:.12g}"
+    return str(value)
+
+
+def label(parameters: dict) -> str:
+    return ", ".join(f"{k}={format_value(v)}" for k, v in parameters.items()) or "defaults"
+
+
+def grid_size(grid: dict[str, list]) -> int:
+    """The number of cases of a grid, without making them."""
+    return math.prod(len(values) for values in grid.values())
+
+
+def case_name(index: int, count: int, parameters: dict) -> str:
+    """`case03-inflow_velocity=12-friction=0.3`: unique in its sweep (by the index), and
+    usable as a folder name."""
+    width = max(2, len(str(count - 1)))
+    text = f"case{index:0{width}d}" + "".join(f"-{k}={format_value(v)}" for k, v in parameters.items())
+    return _NAME_CHARACTERS.sub("_", text)[:120]
+
+
+def expand(grid: dict[str, list] | None = None, cases: list[dict] | None = None) -> list[Case]:
+    """The cases of a grid (every combination of its values) or of an explicit list."""
+    if grid is not None:
+        keys = list(grid)
+        points = [dict(zip(keys, values)) for values in itertools.product(*(grid[k] for k in keys))]
+    else:
+        points = [dict(case) for case in cases or []]
+    return [Case(i, case_name(i, len(points), p), p) for i, p in enumerate(points)]
+
+
+def status_of(statuses: list[str]) -> str:
+    """A sweep's status from its jobs': theirs if they all share one; else `running`
+    while any is queued or running, then `failed` if any failed, `dismissed` if any
+    was dismissed, `successful` otherwise."""
+    present = set(statuses)
+    if len(present) == 1:
+        return present.pop()
+    if present & {"accepted", "running"}:
+        return "running"
+    for status in ("failed", "dismissed"):
+        if status in present:
+            return status
+    return "successful"
+
+
+# --- the summary table -------------------------------------------------------------
+
+
+def summary_row(
+    case: Case,
+    status: str,
+    sim_time: float,
+    scene: dict,
+    peaks: dict | None,
+    job_id: str | None = None,
+) -> dict:
+    """One row of the summary: the case, its job's state and, per body of its scene,
+    the figures of `results.body_peaks` (None where there are no results yet)."""
+    labels = ("x", "z") if scene.get("dim", 2) == 2 else ("x", "y", "z")
+    bodies = []
+    for body in scene.get("bodies", []):
+        name = body["name"]
+        found = (peaks or {}).get(name)
+        empty = {"peak_force_x": None, "peak_uplift": None, "release_time": None}
+        figures = found or (empty | {"final_displacement": dict.fromkeys(labels)})
+        bodies.append({"body": name} | figures)
+    return {
+        "case": case.index,
+        "name": case.name,
+        "job_id": job_id,
+        "status": status,
+        "sim_time": sim_time,
+        "parameters": case.parameters,
+        "bodies": bodies,
+    }
+
+
+def _parameter_keys(rows: list[dict]) -> list[str]:
+    return list(dict.fromkeys(k for row in rows for k in row["parameters"]))
+
+
+def _body_columns(rows: list[dict]) -> list[tuple[str, str, str | None]]:
+    """(body, figure, component) of every body column, in the order of first appearance."""
+    names = list(dict.fromkeys(b["body"] for row in rows for b in row["bodies"]))
+    columns = []
+    for name in names:
+        components = {
+            c for row in rows for b in row["bodies"] if b["body"] == name for c in b["final_displacement"]
+        }
+        columns += [(name, "peak_force_x", None), (name, "peak_uplift", None), (name, "release_time", None)]
+        columns += [(name, "final_displacement", c) for c in ("x", "y", "z") if c in components]
+    return columns
+
+
+def columns(rows: list[dict]) -> list[str]:
+    """The header of the CSV form: case, name, the cases' own parameters, status,
+    sim_time, then per body <body>_peak_force_x, _peak_uplift, _release_time and
+    _final_displacement_x (_y in 3D) and _z."""
+    body = ["_".join(p for p in column if p) for column in _body_columns(rows)]
+    return ["case", "name", *_parameter_keys(rows), "status", "sim_time", *body]
+
+
+def _cells(row: dict, rows: list[dict]) -> list:
+    bodies = {b["body"]: b for b in row["bodies"]}
+    cells = [row["case"], row["name"]]
+    cells += [row["parameters"].get(k) for k in _parameter_keys(rows)]
+    cells += [row["status"], row["sim_time"]]
+    for name, figure, component in _body_columns(rows):
+        value = bodies.get(name, {}).get(figure)
+        cells.append(value.get(component) if isinstance(value, dict) else value)
+    return cells
+
+
+def _csv_cell(value: object) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, float):
+        return repr(value)
+    return format_value(value)
+
+
+def summary_csv(rows: list[dict]) -> str:
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(columns(rows))
+    for row in rows:
+        writer.writerow([_csv_cell(v) for v in _cells(row, rows)])
+    return buffer.getvalue()
+
+
+def summary_table(rows: list[dict]) -> str:
+    """The summary as aligned text, for a terminal."""
+
+    def show(value: object) -> str:
+        if value is None:
+            return "-"
+        return f"{value:.4g}" if isinstance(value, float) else format_value(value)
+
+    header = [c for c in columns(rows) if c != "name"]
+    table = [header] + [[show(v) for i, v in enumerate(_cells(row, rows)) if i != 1] for row in rows]
+    widths = [max(len(line[k]) for line in table) for k in range(len(header))]
+    return "\n".join("  ".join(cell.rjust(w) for cell, w in zip(line, widths)) for line in table)
+
+
+def read_peaks(job_dir: Path) -> dict | None:
+    """`results.body_peaks` of a run's folder, or None if it has no results yet."""
+    try:
+        return results.body_peaks(job_dir)
+    except results.ResultsNotFound:
+        return None
+
+
+# --- `isph sweep`: every case on this machine -----------------------------------------
+
+
+def _run_case(scene: dict, out: str, name: str, report_seconds: float) -> dict:
+    """One case, in a worker process: the engine's run into `out`, with a progress line
+    on stderr every `report_seconds`."""
+    from engine import load_scene, run
+
+    last = time.monotonic()
+
+    def progress(info: dict) -> None:
+        nonlocal last
+        now = time.monotonic()
+        if now - last >= report_seconds:
+            last = now
+            percent = 100.0 * info["t"] / info["t_end"] if info["t_end"] > 0 else 0.0
+            print(
+                f"  {name}: t = {info['t']:.4g} of {info['t_end']:.4g} s ({percent:.0f}%), "
+                f"step {info['step']}",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    summary = run(load_scene(scene), out=out, progress=progress)
+    return {
+        "status": "successful" if summary.status == "complete" else "failed",
+        "t": summary.t,
+        "steps": summary.steps,
+        "wall_seconds": summary.wall_seconds,
+        "error": summary.error,
+    }
+
+
+def build_cases(preset: str, grid: dict[str, list], parameters: dict) -> list[tuple[Case, object]]:
+    """Every case of the grid and its scene; a case the engine refuses raises SceneError
+    naming it, before anything runs."""
+    from engine.presets import build_preset
+    from engine.scene import SceneError
+
+    built = []
+    for case in expand(grid=grid):
+        try:
+            built.append((case, build_preset(preset, **(parameters | case.parameters))))
+        except SceneError as exc:
+            raise SceneError(f"case {case.index} ({case.label}): {exc}") from None
+    return built
+
+
+def run_local(
+    preset: str,
+    grid: dict[str, list],
+    parameters: dict,
+    out: Path,
+    workers: int,
+    echo: Callable[[str], None] = lambda line: print(line, file=sys.stderr, flush=True),
+    report_seconds: float = 5.0,
+) -> list[dict]:
+    """Run every case of a grid, at most `workers` at once, each in its own process into
+    out/<case name>/results.zarr; write out/sweep.json (the cases) and out/summary.csv.
+    Returns the summary rows, in case order."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    from engine.estimate import estimate
+
+    built = build_cases(preset, grid, parameters)
+    out.mkdir(parents=True, exist_ok=True)
+    plan = {
+        "preset": preset,
+        "parameters": parameters,
+        "grid": grid,
+        "cases": [{"case": c.index, "name": c.name, "parameters": c.parameters} for c, _ in built],
+    }
+    (out / "sweep.json").write_text(json.dumps(plan, indent=2) + "\n")
+    for case, scene in built:
+        echo(f"{case.name}: {estimate(scene).describe()}")
+    outcomes: dict[int, dict] = {}
+    started = time.monotonic()
+    pool = ProcessPoolExecutor(max_workers=max(1, workers), mp_context=multiprocessing.get_context("spawn"))
+    try:
+        futures = {
+            pool.submit(
+                _run_case, scene.model_dump(mode="json"), str(out / case.name), case.name, report_seconds
+            ): case
+            for case, scene in built
+        }
+        echo(f"{len(built)} cases, {min(len(built), max(1, workers))} at once")
+        for future in as_completed(futures):
+            case = futures[future]
+            try:
+                outcome = future.result()
+            except Exception as exc:  # noqa: BLE001 - one broken case must not lose the others
+                outcome = {"status": "failed", "t": 0.0, "steps": 0, "error": f"{type(exc).__name__}: {exc}"}
+            outcomes[case.index] = outcome
+            how = f"{outcome['steps']} steps to t = {outcome['t']:.4g} s"
+            error = f" ({outcome['error']})" if outcome["status"] != "successful" and outcome["error"] else ""
+            echo(
+                f"[{len(outcomes)}/{len(built)}] {case.name}: {outcome['status']}, {how}{error}, "
+                f"{time.monotonic() - started:.1f} s since the start"
+            )
+    except BaseException:
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
+    rows = [
+        summary_row(
+            case,
+            outcomes[case.index]["status"],
+            outcomes[case.index]["t"],
+            scene.model_dump(mode="json"),
+            read_peaks(out / case.name),
+        )
+        for case, scene in built
+    ]
+    (out / "summary.csv").write_text(summary_csv(rows))
+    return rows

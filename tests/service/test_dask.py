@@ -1,0 +1,107 @@
+"""The dask executor: the same job semantics on a real Dask cluster (a LocalCluster of
+worker processes), and a clear report when the scheduler cannot be reached."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+import zarr
+from service_helpers import LONG_JOB, SHORT_JOB, client_for, finished, wait_for
+
+from engine import load_scene, run
+from service.store import JobStore
+
+distributed = pytest.importorskip("distributed")
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None
+    ) as local:
+        yield local
+
+
+@pytest.fixture
+def dask_settings(make_settings, cluster):
+    def make(**overrides):
+        return make_settings(executor="dask", scheduler_address=cluster.scheduler_address, **overrides)
+
+    return make
+
+
+def test_a_job_runs_on_the_cluster_and_matches_the_engine(dask_settings, tmp_path):
+    settings = dask_settings()
+    with client_for(settings) as client:
+        job_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
+        done = wait_for(client, job_id, finished)
+        assert done["status"] == "successful", done["message"]
+        force = client.get(f"/jobs/{job_id}/results/bodies/girder", params={"quantity": "force"}).json()
+        scene = JobStore(settings.database).get(job_id).scene
+    run(load_scene(scene), out=tmp_path / "direct")
+    direct = zarr.open_group(str(tmp_path / "direct" / "results.zarr"), mode="r")["bodies/girder/force"][:]
+    np.testing.assert_array_equal(np.array(force["values"]), direct)
+
+
+def test_dismissing_a_running_job_stops_its_task(dask_settings):
+    with client_for(dask_settings()) as client:
+        job_id = client.post("/jobs", json=LONG_JOB).json()["id"]
+        wait_for(client, job_id, lambda j: j["status"] == "running" and j["step"] > 5, what="running")
+        assert client.delete(f"/jobs/{job_id}").json()["status"] == "dismissed"
+        store = client.app.state.services.store
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline:  # the task stops itself at its next step
+            root = zarr.open_group(str(client.app.state.services.settings.job_dir(job_id) / "results.zarr"))
+            if root.attrs["status"] == "failed":
+                break
+            time.sleep(0.2)
+        assert root.attrs["status"] == "failed" and "dismissed" in root.attrs["error"]
+        assert store.get(job_id).status == "dismissed"
+        # the cluster is free again: the next job runs
+        next_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
+        assert wait_for(client, next_id, finished)["status"] == "successful"
+
+
+def test_a_killed_dask_worker_leaves_the_job_resumed_from_its_checkpoint(dask_settings, cluster):
+    settings = dask_settings()
+    with client_for(settings) as client:
+        params = SHORT_JOB["parameters"] | {"t_end": 1.0}
+        job_id = client.post("/jobs", json={"preset": "bridge_washout", "parameters": params}).json()["id"]
+        wait_for(
+            client, job_id, lambda j: j["status"] == "running" and j["sim_time"] > 0.3, what="past 0.3 s"
+        )
+        with distributed.Client(cluster.scheduler_address, set_as_default=False) as dask:
+            for pid in dask.run(os.getpid).values():
+                os.kill(pid, signal.SIGKILL)  # the nanny starts a new worker; Dask runs the task again
+        done = wait_for(client, job_id, finished, timeout=180)
+        assert done["status"] == "successful", done["message"]
+        assert done["resumed_from"] is not None and done["resumed_from"] > 0.2, done
+        times = client.get(f"/jobs/{job_id}/results/diagnostics").json()["time"]
+        assert times[-1] == pytest.approx(1.0) and all(b > a for a, b in zip(times, times[1:]))
+
+
+def test_an_unreachable_scheduler_is_reported_and_jobs_stay_queued(make_settings):
+    settings = make_settings(
+        executor="dask",
+        scheduler_address="tcp://127.0.0.1:9",
+        scheduler_timeout=0.5,
+        scheduler_retry_seconds=0.5,
+    )
+    with client_for(settings) as client:
+        job_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
+        time.sleep(2.0)
+        health = client.get("/health").json()
+        assert health["status"] == "degraded" and health["dispatcher_alive"] is False
+        assert "unreachable" in health["executor_error"] and "tcp://127.0.0.1:9" in health["executor_error"]
+        assert client.get(f"/jobs/{job_id}").json()["status"] == "accepted"
+
+
+def test_the_dask_executor_needs_an_address():
+    from service.settings import Settings
+
+    with pytest.raises(ValueError, match="scheduler_address"):
+        Settings(executor="dask")
