@@ -33,6 +33,7 @@ bench: install
 	$(BIN)/python benchmarks/step_cost.py
 	$(BIN)/python benchmarks/washout.py
 	$(BIN)/python benchmarks/service_load.py
+	$(BIN)/python benchmarks/sweep_throughput.py
 
 lint: install
 	$(BIN)/ruff check engine service tests benchmarks

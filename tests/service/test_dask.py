@@ -105,3 +105,26 @@ def test_the_dask_executor_needs_an_address():
 
     with pytest.raises(ValueError, match="scheduler_address"):
         Settings(executor="dask")
+
+
+def test_a_sweep_on_the_cluster_matches_its_cases_stores(dask_settings):
+    sweep_request = {
+        "preset": "bridge_washout",
+        "parameters": {"dx": 0.5, "t_end": 0.3, "girder": "bearing", "girder_front": 52.0},
+        "grid": {"inflow_velocity": [7.0, 9.0, 11.0, 13.0]},
+    }
+    with client_for(dask_settings()) as client:
+        sweep_id = client.post("/sweeps", json=sweep_request).json()["id"]
+        deadline = time.monotonic() + 240
+        while (sweep := client.get(f"/sweeps/{sweep_id}").json())["status"] in ("accepted", "running"):
+            assert time.monotonic() < deadline, sweep["counts"]
+            time.sleep(0.3)
+        assert sweep["status"] == "successful", [c["message"] for c in sweep["cases"]]
+        rows = sweep["summary"]["rows"]
+        assert len(rows) == 4
+        for row in rows:
+            force = client.get(f"/jobs/{row['job_id']}/results/bodies/girder", params={"quantity": "force"})
+            values = np.array(force.json()["values"], dtype=float)
+            assert row["bodies"][0]["peak_force_x"] == values[:, 0].max()
+        peaks = [r["bodies"][0]["peak_force_x"] for r in rows]
+        assert peaks == sorted(peaks)  # a faster bore pushes harder
