@@ -190,8 +190,6 @@ def submit_job(
         if job is not None:
             return job_info(job)
     resolved = resolve(body, svc.settings)
-    if svc.store.count_active(who) >= svc.settings.max_queued_per_token:
-        raise _queue_full(svc)
     try:
         job, created = svc.store.create(
             who,
@@ -202,9 +200,12 @@ def submit_job(
             parameters=body.parameters if body.preset is not None else None,
             estimate=resolved.estimate.as_dict(),
             idempotency_key=idempotency_key,
+            max_active=svc.settings.max_queued_per_token,
         )
     except IdempotencyConflict:
         raise _conflict() from None
+    except QueueFull:
+        raise _queue_full(svc) from None
     if not created:
         response.status_code = 200
     response.headers["Location"] = f"/jobs/{job.id}"

@@ -288,11 +288,14 @@ class JobStore:
         parameters: dict | None = None,
         estimate: dict | None = None,
         idempotency_key: str | None = None,
+        max_active: int | None = None,
     ) -> tuple[Job, bool]:
         """A new accepted job, or (with a known Idempotency-Key) the existing one.
 
         Returns (job, created). Raises IdempotencyConflict if the key was used for a
-        different request."""
+        different request, and QueueFull (creating nothing) if the owner already has
+        `max_active` accepted and running jobs: counted in the same transaction as the
+        insert, so that two requests at once cannot both take the last place."""
         now = time.time()
         job_id = uuid.uuid4().hex
         with self._connect() as db:
@@ -308,6 +311,10 @@ class JobStore:
                         if job.request_digest != request_digest:
                             raise IdempotencyConflict(job)
                         return job, False
+                if max_active is not None:
+                    active = _count_active(db, owner)
+                    if active >= max_active:
+                        raise QueueFull(active)
                 new = NewJob(scene, t_end, request_digest, preset, parameters, estimate)
                 _insert_job(db, job_id, owner, new, now, idempotency_key=idempotency_key)
                 db.execute("COMMIT")

@@ -218,3 +218,14 @@ def test_tokens_from_a_file_of_hashed_lines(make_settings, tmp_path):
         assert carol.get("/jobs").json()["jobs"][0]["status"] == "accepted"
     with pytest.raises(ValueError, match="tokens_file"):
         load_tokens(None, tmp_path / "missing")
+
+
+def test_the_queue_limit_holds_under_concurrent_submissions(make_settings):
+    """Many submissions at once cannot together take a token past its limit."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    with client_for(make_settings(workers=0, max_queued_per_token=3)) as client:
+        with ThreadPoolExecutor(max_workers=8) as pool:
+            codes = list(pool.map(lambda _: client.post("/jobs", json=SHORT_JOB).status_code, range(12)))
+        assert sorted(codes) == [201] * 3 + [429] * 9
+        assert client.get("/jobs").json()["total"] == 3
