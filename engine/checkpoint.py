@@ -18,7 +18,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
 import h5py
@@ -63,17 +63,8 @@ def _body_to_json(body: BodyState) -> dict:
 
 
 def _body_from_json(data: dict) -> BodyState:
-    arrays = {
-        "inertia",
-        "centre0",
-        "centre",
-        "velocity",
-        "orientation",
-        "omega",
-        "force",
-        "force_surface",
-        "moment",
-    }
+    # every field declared as an array (its annotation names ndarray) comes back as one
+    arrays = {f.name for f in fields(BodyState) if "ndarray" in str(f.type)}
     return BodyState(
         **{k: (np.asarray(v, dtype=float) if k in arrays and v is not None else v) for k, v in data.items()}
     )
