@@ -21,7 +21,7 @@ import threading
 import time
 
 from .store import JobStore
-from .worker import recover, run_job
+from .worker import recover, requeue_for_stop, run_job
 
 log = logging.getLogger("isph.service")
 
@@ -50,14 +50,7 @@ class DaskExecutor:
             for job_id, future in self.futures.items():
                 job = self.store.get(job_id)
                 if job is not None and job.status == "running" and not future.done():
-                    self.store.requeue(
-                        job_id,
-                        "re-queued: the service was stopped while this job ran "
-                        f"(at t = {job.sim_time:.4g} s); it resumes from its checkpoint when the service "
-                        "runs again",
-                        job.sim_time,
-                        count=False,
-                    )
+                    requeue_for_stop(self.store, job)
             deadline = time.monotonic() + self.settings.cancel_grace_seconds
             for future in self.futures.values():
                 while not future.done() and time.monotonic() < deadline:

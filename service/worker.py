@@ -188,7 +188,8 @@ class LocalExecutor:
         self._thread.start()
 
     def stop(self) -> None:
-        """Stop the dispatcher and the running jobs (they end 'failed', keeping their rows)."""
+        """Stop the dispatcher; running jobs go back to the queue (requeue_for_stop) and their
+        processes stop cleanly with a checkpoint, or are killed after the grace period."""
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=10)
@@ -196,16 +197,7 @@ class LocalExecutor:
             for job_id, proc in self.procs.items():
                 job = self.store.get(job_id)
                 if job is not None and job.status == "running":
-                    # Back to the queue first: the job stops cleanly, writing a checkpoint
-                    # at the step it stops, and resumes from it when the service is back.
-                    self.store.requeue(
-                        job_id,
-                        "re-queued: the service was stopped while this job ran "
-                        f"(at t = {job.sim_time:.4g} s); it resumes from its checkpoint when the service "
-                        "runs again",
-                        job.sim_time,
-                        count=False,  # a planned stop is not a failure of the job
-                    )
+                    requeue_for_stop(self.store, job)
                 if proc.is_alive():
                     proc.terminate()
             deadline = time.monotonic() + self.settings.cancel_grace_seconds
@@ -311,6 +303,19 @@ class LocalExecutor:
         self.procs[job.id] = proc
         self.store.set_pid(job.id, proc.pid)
         log.info("job %s started in process %d", job.id, proc.pid)
+
+
+def requeue_for_stop(store: JobStore, job: Job) -> None:
+    """A service that stops puts its running jobs back in the queue first: each stops
+    cleanly, writing a checkpoint at the step it stops, and resumes from it when the
+    service is back. A planned stop does not count against the job's resume limit."""
+    store.requeue(
+        job.id,
+        f"re-queued: the service was stopped while this job ran (at t = {job.sim_time:.4g} s); "
+        "it resumes from its checkpoint when the service runs again",
+        job.sim_time,
+        count=False,
+    )
 
 
 def recover(store: JobStore, settings, job: Job, how: str) -> None:
