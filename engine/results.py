@@ -46,7 +46,9 @@ class ResultsWriter:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.root = zarr.open_group(store=str(self.path), mode="w", zarr_format=3)
-        self.root.attrs.update(
+        # update_attributes writes zarr.json once; attrs.update would write it once per key,
+        # letting a reader see a half-made change (a status without its error).
+        self.root.update_attributes(
             {
                 "scene": scene_json,
                 "engine_version": __version__,
@@ -56,14 +58,14 @@ class ResultsWriter:
         )
         comp = self.root.create_array("component", shape=(3,), dtype="int64", dimension_names=["component"])
         comp[:] = np.arange(3)
-        comp.attrs.update({"units": "1", "labels": COMPONENT_LABELS})
+        comp.update_attributes({"units": "1", "labels": COMPONENT_LABELS})
         for name, (values, attrs) in coordinates.items():
             arr = self.root.create_array(
                 name, shape=values.shape, dtype=values.dtype, dimension_names=[name.split("/")[-1]]
             )
             if values.size:
                 arr[:] = values
-            arr.attrs.update(attrs)
+            arr.update_attributes(attrs)
         self.series = [Series("time", (), (), "s")] + list(series)
         self.arrays = {}
         for s in self.series:
@@ -135,14 +137,14 @@ class ResultsWriter:
         self._last_flush = _time.monotonic()
 
     def set_attrs(self, **attrs) -> None:
-        self.root.attrs.update(attrs)
+        self.root.update_attributes(attrs)
 
     def close(self, status: str, error: str | None = None, **attrs) -> None:
         self.flush()
         final = {"status": status, **attrs}
         if error is not None:
             final["error"] = error
-        self.root.attrs.update(final)
+        self.root.update_attributes(final)
 
 
 def open_store(path: str | Path):

@@ -163,7 +163,7 @@ def mark_store_failed(job_dir: Path, error: str) -> None:
 
         root = zarr.open_group(store=str(path), mode="r+")
         if root.attrs.get("status") == "running":
-            root.attrs.update({"status": "failed", "error": error})
+            root.update_attributes({"status": "failed", "error": error})  # one write
     except Exception:  # noqa: BLE001 - the job's state in the database is what matters
         log.exception("could not mark %s failed", path)
 

@@ -53,13 +53,14 @@ def test_dismissing_a_running_job_stops_its_task(dask_settings):
         wait_for(client, job_id, lambda j: j["status"] == "running" and j["step"] > 5, what="running")
         assert client.delete(f"/jobs/{job_id}").json()["status"] == "dismissed"
         store = client.app.state.services.store
+        store_path = client.app.state.services.settings.job_dir(job_id) / "results.zarr"
         deadline = time.monotonic() + 20
         while time.monotonic() < deadline:  # the task stops itself at its next step
-            root = zarr.open_group(str(client.app.state.services.settings.job_dir(job_id) / "results.zarr"))
-            if root.attrs["status"] == "failed":
+            attrs = dict(zarr.open_group(str(store_path), mode="r").attrs)
+            if attrs["status"] == "failed" and "error" in attrs:
                 break
             time.sleep(0.2)
-        assert root.attrs["status"] == "failed" and "dismissed" in root.attrs["error"]
+        assert attrs["status"] == "failed" and "dismissed" in attrs.get("error", ""), attrs.get("status")
         assert store.get(job_id).status == "dismissed"
         # the cluster is free again: the next job runs
         next_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
