@@ -99,18 +99,10 @@ def estimate(scene: Scene | dict) -> Estimate:
     z_fluid = state.x[state.kind == FLUID, -1]
     with np.errstate(over="ignore", invalid="ignore"):  # absurd speeds are refused below
         scale = velocity_scale(scene, z_fluid)
-    num = scene.numerics
-    if num.dt is not None:
-        dt = num.dt
+    if scene.numerics.dt is not None:
+        dt = scene.numerics.dt
     else:
-        stepper = Stepper(scene, build_effects(scene))
-        limits = [num.cfl * stepper.kernel.h / scale if scale > 0 else math.inf]
-        limits += [effect.dt_limit(state) for effect in stepper.effects]
-        if num.dt_max is not None:
-            limits.append(num.dt_max)
-        dt = min(limits)
-        if not math.isfinite(dt):
-            dt = num.cfl * stepper.kernel.h
+        dt = Stepper(scene, build_effects(scene)).stable_dt(state, scale)
     if not (math.isfinite(dt) and dt > 0) or scene.t_end / dt > 1e12:
         raise SceneError(
             f"numerics: the time-step rule gives dt = {dt:.3g} s (velocity scale {scale:.3g} m/s), "

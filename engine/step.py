@@ -126,8 +126,21 @@ class Stepper:
 
     # --- time step -------------------------------------------------------------
 
+    def stable_dt(self, state: ParticleState, u_max: float) -> float:
+        """The adaptive time-step rule, min(CFL h/u_max, effect limits, dt_max), for a
+        fastest speed u_max (m/s); also used by the cost estimate before a run."""
+        num = self.scene.numerics
+        limits = [num.cfl * self.kernel.h / u_max if u_max > 0 else math.inf]
+        limits += [e.dt_limit(state) for e in self.effects]
+        if num.dt_max is not None:
+            limits.append(num.dt_max)
+        dt = min(limits)
+        if not math.isfinite(dt):
+            dt = num.cfl * self.kernel.h / 1.0  # nothing moves and nothing drives: 1 m/s scale
+        return dt
+
     def choose_dt(self, state: ParticleState, t_end: float) -> float:
-        """Fixed dt, or min(CFL h/|u|max, effect limits, dt_max); never past t_end."""
+        """Fixed dt, or the adaptive rule (stable_dt) at the state's fastest speed; never past t_end."""
         num = self.scene.numerics
         if num.dt is not None:
             dt = num.dt
@@ -136,13 +149,7 @@ class Stepper:
             u_max = float(np.sqrt(np.max(np.sum(state.u[moving] ** 2, axis=1)))) if moving.any() else 0.0
             if state.bodies:
                 u_max = max(u_max, max(float(np.linalg.norm(b.velocity)) for b in state.bodies))
-            limits = [num.cfl * self.kernel.h / u_max if u_max > 0 else math.inf]
-            limits += [e.dt_limit(state) for e in self.effects]
-            if num.dt_max is not None:
-                limits.append(num.dt_max)
-            dt = min(limits)
-            if not math.isfinite(dt):
-                dt = num.cfl * self.kernel.h / 1.0  # nothing moves and nothing drives: 1 m/s scale
+            dt = self.stable_dt(state, u_max)
             if self._first_dt is None:
                 self._first_dt = dt
             elif dt < self.DT_COLLAPSE * self._first_dt:
