@@ -62,6 +62,7 @@ class SnapshotWriter:
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
         self.h5_path = self.directory / H5_NAME
+        self.grids: list[str] = []  # the XDMF grid of every snapshot written, in order
         if keep is None:
             self.h5_path.unlink(missing_ok=True)
             self.count = 0
@@ -69,9 +70,14 @@ class SnapshotWriter:
             self.count = keep
             if self.h5_path.exists():
                 with h5py.File(self.h5_path, "a") as f:
-                    for name in list(f):
+                    for name in sorted(f):
                         if int(name.rsplit("_", 1)[-1]) >= keep:
                             del f[name]
+                        else:
+                            group = f[name]
+                            self.grids.append(
+                                _grid(name, float(group.attrs["time"]), group["position"].shape[0])
+                            )
         self._write_xdmf()
 
     @staticmethod
@@ -80,25 +86,22 @@ class SnapshotWriter:
 
     def write(self, state: ParticleState) -> None:
         arrays = snapshot_arrays(state)
+        name = self.group_name(self.count)
         with h5py.File(self.h5_path, "a") as f:
-            group = f.create_group(self.group_name(self.count))
+            group = f.create_group(name)
             group.attrs.update({"time": state.t, "step": state.step})
-            for name, values in arrays.items():
-                group.create_dataset(name, data=values, compression="gzip", compression_opts=1)
+            for field, values in arrays.items():
+                group.create_dataset(field, data=values, compression="gzip", compression_opts=1)
+        self.grids.append(_grid(name, state.t, state.n))
         self.count += 1
         self._write_xdmf()
 
     def _write_xdmf(self) -> None:
-        grids = []
-        if self.h5_path.exists():
-            with h5py.File(self.h5_path, "r") as f:
-                for name in sorted(f):
-                    group = f[name]
-                    grids.append(_grid(name, float(group.attrs["time"]), group["position"].shape[0]))
+        """The index of every snapshot so far (kept in memory: the HDF5 file is not reread)."""
         text = (
             '<?xml version="1.0" ?>\n<Xdmf Version="3.0">\n <Domain>\n'
             '  <Grid Name="particles" GridType="Collection" CollectionType="Temporal">\n'
-            + "".join(grids)
+            + "".join(self.grids)
             + "  </Grid>\n </Domain>\n</Xdmf>\n"
         )
         partial = self.directory / (XDMF_NAME + ".partial")
