@@ -20,6 +20,8 @@ class StepContext:
     pair_hydrostatic: np.ndarray | None = None  # rho0 g.(x_i - x_j) per pair, Pa
     u_star: np.ndarray | None = None
     u_start: np.ndarray | None = None  # velocities at the start of the step
+    density_pressure: np.ndarray | None = None  # Pa: the part of p from the density term
+    density_velocity: np.ndarray | None = None  # m/s: dt (-grad p_rho)/rho0, moves x but is not kept in u
     report: dict = field(default_factory=dict)
     _gradient_correction: np.ndarray | None = None
 

@@ -220,12 +220,13 @@ def poiseuille(
 def _body_in_still_tank(
     name: str, dx: float, tank_width: float, depth: float, top: float, t_end: float, body: Body, gauges
 ) -> Scene:
-    """A 2D tank of still water, open at the top, with one body in it."""
+    """A 2D tank of still water, open at the top, with one body in it: a splash thrown
+    above `top` leaves as spray (counted in diagnostics/escaped)."""
     t = wall_layers() * dx
     return Scene(
         name=name,
         dim=2,
-        domain=Domain(lo=[-t, -t], hi=[tank_width + t, top]),
+        domain=Domain(lo=[-t, -t], hi=[tank_width + t, top], open_top=True),
         t_end=t_end,
         blocks=[FluidBlock(name="water", shape=Box(lo=[0.0, 0.0], hi=[tank_width, depth]))],
         walls=tank_walls([0.0, 0.0], [tank_width, top], t),

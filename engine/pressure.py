@@ -16,6 +16,18 @@ rest on a wall feels exactly its weight and any velocity into a wall raises the
 pressure that stops it. The wall pairs' Laplacian terms are then known and go to
 the right-hand side.
 
+The unknown is the pressure less a reference field whose Laplacian is exactly zero,
+the hydrostatic pressure rho0 g.x (the stepper passes it as `reference`): the PPE is
+linear, so lap p = lap(p - p_ref), and only the part of the pressure that differs
+from hydrostatic goes through the discrete Laplacian. The Morris pair Laplacian is
+exact for linear fields only on a regular lattice; applied to the hydrostatic
+pressure on a disturbed arrangement it returns an error of order
+rho0 g (disturbance)/dx, whose pressure pushes a disturbed particle further (the
+first row under a still free surface paired with it at 4.7/s and a still tank
+failed after 4.5-5.3 s). With the reference, hydrostatic pressure solves the
+discrete problem exactly on any arrangement, and the wall pairs' known part B is
+the reference's own, hence zero.
+
 The Laplacian is the Morris/Shao-Lo pair form with symmetric coefficients, so
 -L is symmetric positive semi-definite. Free-surface particles get Dirichlet rows
 p = 0 (identity rows, zero columns); a connected set of unknowns with no Dirichlet
@@ -47,6 +59,7 @@ class PPESystem:
     dirichlet: np.ndarray  # bool per row, p = dirichlet_value there
     pinned: int  # rows pinned to remove a null space
     dirichlet_value: np.ndarray | None = None  # Pa, per row (0 on the free surface)
+    density_rhs: np.ndarray | None = None  # the density term's own right-hand side (separate_density)
 
 
 @dataclass(frozen=True)
@@ -70,9 +83,18 @@ def assemble_ppe(
     alpha: float,
     density_rows: np.ndarray | None = None,
     prescribed: tuple[np.ndarray, np.ndarray] | None = None,
+    reference: np.ndarray | None = None,
+    separate_density: bool = False,
 ) -> PPESystem:
-    """Assemble -L p = -[(rho0/dt) div u* + alpha rho0 (1 - rho/rho0)/dt^2 - B] over the
-    unknowns, where B_i = sum_w c_iw (p_w - p_i) is the known wall part (see module doc)."""
+    """Assemble -L q = -[(rho0/dt) div u* + alpha rho0 (1 - rho/rho0)/dt^2 - B] over the
+    unknowns, where B_i = sum_w c_iw (q_w - q_i) is the known wall part (see module doc).
+
+    q is the pressure less `reference` (Pa per particle, a field whose Laplacian is
+    zero; none: q = p): Dirichlet rows (free surface, prescribed, pins) hold their
+    pressure less the reference, and `boundary_laplacian` is the wall part of q alone
+    (zero for the hydrostatic reference). With `separate_density` the density term's
+    right-hand side alone, with homogeneous Dirichlet rows, is returned too
+    (`density_rhs`), to be solved with the same matrix."""
     index = np.flatnonzero(unknown)
     m = index.size
     local = np.full(pk.n, -1)
@@ -80,12 +102,13 @@ def assemble_ppe(
     both = unknown[pk.i] & unknown[pk.j]
     li, lj, c = local[pk.i[both]], local[pk.j[both]], coefficients[both]
 
+    offset = np.zeros(m) if reference is None else reference[index]
     dirichlet = free_surface[index].copy()
-    value = np.zeros(m)
+    value = np.where(dirichlet, -offset, 0.0)
     if prescribed is not None:  # rows held at a known pressure (an inflow reservoir)
         held, held_value = prescribed
         dirichlet |= held[index]
-        value = np.where(held[index], held_value[index], 0.0)
+        value = np.where(held[index], held_value[index] - offset, value)
     free_pair = ~(dirichlet[li] | dirichlet[lj])
     diag = np.bincount(li, c, minlength=m) + np.bincount(lj, c, minlength=m)
 
@@ -109,34 +132,45 @@ def assemble_ppe(
         rows = np.arange(m)[::-1]
         first[label[rows]] = rows
         dirichlet[first[floating]] = True
+        value[first[floating]] = -offset[first[floating]]  # the pinned pressure is 0
         pinned = int(floating.size)
         free_pair = ~(dirichlet[li] | dirichlet[lj])
         matrix = _matrix(li, lj, c, free_pair, diag, dirichlet)
+
+    known_j = dirichlet[lj] & ~dirichlet[li]
+    known_i = dirichlet[li] & ~dirichlet[lj]
+    in_floating = np.zeros(n_comp, dtype=bool)
+    in_floating[floating] = True
+    scale = _dirichlet_scale(diag, dirichlet)
+
+    def right_hand_side(source: np.ndarray, held: np.ndarray) -> np.ndarray:
+        b = -source
+        # Known pressures of Dirichlet neighbours move to the right-hand side.
+        if np.any(held != 0.0):
+            b = b + np.bincount(li[known_j], c[known_j] * held[lj[known_j]], minlength=m)
+            b = b + np.bincount(lj[known_i], c[known_i] * held[li[known_i]], minlength=m)
+        if floating.size:
+            # A component with no Dirichlet neighbour is a pure Neumann problem: its
+            # right-hand side must have zero sum to be solvable, so remove its mean
+            # (the pinned row then only fixes the free constant).
+            sums = np.bincount(label, b, minlength=n_comp)
+            counts = np.bincount(label, minlength=n_comp)
+            b = np.where(in_floating[label], b - (sums / np.maximum(counts, 1))[label], b)
+        return np.where(dirichlet, scale * held, b)
 
     # The density term corrects the packing of water; rigid bodies keep their own.
     density_term = alpha * rho0 * (1.0 - density_ratio[index]) / dt**2
     if density_rows is not None:
         density_term = np.where(density_rows[index], density_term, 0.0)
-    source = (rho0 / dt) * div_u_star[index] + density_term
-    b = -(source - boundary_laplacian[index])
-    # Known pressures of Dirichlet neighbours move to the right-hand side.
-    known_j = dirichlet[lj] & ~dirichlet[li]
-    known_i = dirichlet[li] & ~dirichlet[lj]
-    if np.any(value != 0.0):
-        b += np.bincount(li[known_j], c[known_j] * value[lj[known_j]], minlength=m)
-        b += np.bincount(lj[known_i], c[known_i] * value[li[known_i]], minlength=m)
-    if floating.size:
-        # A component with no Dirichlet neighbour is a pure Neumann problem: its
-        # right-hand side must have zero sum to be solvable, so remove its mean
-        # (the pinned row then only fixes the free constant).
-        in_floating = np.zeros(n_comp, dtype=bool)
-        in_floating[floating] = True
-        sums = np.bincount(label, b, minlength=n_comp)
-        counts = np.bincount(label, minlength=n_comp)
-        b = np.where(in_floating[label], b - (sums / np.maximum(counts, 1))[label], b)
-    b = np.where(dirichlet, _dirichlet_scale(diag, dirichlet) * value, b)
+    source = (rho0 / dt) * div_u_star[index] + density_term - boundary_laplacian[index]
     return PPESystem(
-        matrix=matrix, rhs=b, index=index, dirichlet=dirichlet, pinned=pinned, dirichlet_value=value
+        matrix=matrix,
+        rhs=right_hand_side(source, value),
+        index=index,
+        dirichlet=dirichlet,
+        pinned=pinned,
+        dirichlet_value=value,
+        density_rhs=right_hand_side(density_term, np.zeros(m)) if separate_density else None,
     )
 
 
@@ -263,7 +297,7 @@ class PressureSolver:
         self._size = int(saved["size"])
         self._fresh_iterations = int(saved["fresh_iterations"])
 
-    def _cg(self, system: PPESystem, x0: np.ndarray) -> tuple[np.ndarray, int]:
+    def _cg(self, system: PPESystem, x0: np.ndarray, rhs: np.ndarray | None = None) -> tuple[np.ndarray, int]:
         count = [0]
 
         def tick(_):
@@ -271,7 +305,7 @@ class PressureSolver:
 
         p, _info = cg(
             system.matrix,
-            system.rhs,
+            system.rhs if rhs is None else rhs,
             x0=x0,
             rtol=self.rtol,
             atol=0.0,
@@ -311,3 +345,18 @@ class PressureSolver:
         self._age += 1
         converged = bool(np.isfinite(residual) and residual <= self.rtol * 1.0001)
         return p, SolveReport(iterations, residual, converged, rebuilt)
+
+    def solve_density(self, system: PPESystem, x0: np.ndarray | None = None) -> tuple[np.ndarray, SolveReport]:
+        """The density term's pressure: the same matrix with `system.density_rhs` (zero on
+        the Dirichlet rows), after `solve` has set the hierarchy up for this matrix."""
+        b = system.density_rhs
+        b_norm = float(np.linalg.norm(b))
+        if b_norm == 0.0:
+            return np.zeros_like(b), SolveReport(0, 0.0, True, False)
+        if self._preconditioner is None or self._size != system.matrix.shape[0]:
+            self._build(system.matrix)
+        x0 = np.zeros_like(b) if x0 is None else np.where(system.dirichlet, 0.0, x0)
+        p, iterations = self._cg(system, x0, rhs=b)
+        residual = float(np.linalg.norm(b - system.matrix @ p)) / b_norm
+        converged = bool(np.isfinite(residual) and residual <= self.rtol * 1.0001)
+        return p, SolveReport(iterations, residual, converged, False)

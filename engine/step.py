@@ -8,6 +8,20 @@
 2. lap p = (rho0/dt) div u* + alpha (rho0 - rho)/dt^2       (pressure, see pressure.py)
 3. u = u* - dt grad(p)/rho ;  x += dt u                     (correct, move)
 
+The PPE is solved for p - p_h, p_h = rho0 g.x the hydrostatic pressure (harmonic, so
+not passed through the pair Laplacian: pressure.py). The density term's part of the
+pressure, p_rho, is also solved alone with the same matrix: it corrects the particles'
+packing, so it moves them but is not kept in their velocity. Particles move by dt u
+with the whole pressure; the velocity they keep is u + dt grad(p_rho)/rho0, and rigid
+bodies take no force from p_rho. Kept in the velocity, its non-solenoidal remainder
+(the pair Laplacian is not div grad) built up step after step next to walls: the wall
+column's zig-zag in a still tank grew by 0.12% a step at alpha = 0.01, whatever dt.
+Positions corrected for density and velocities for divergence is the split of the
+fractional step of Hu & Adams (2007, J. Comput. Phys. 227, 264). The density term is
+applied only where the kernel support holds no free-surface particle: nearer the
+surface the kernel sum is below 1 because the support is cut, not because the water
+has expanded.
+
 Each stage and each effect is timed under its own name in `stage_seconds`.
 """
 
@@ -18,6 +32,8 @@ import time
 from typing import Callable
 
 import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 
 from .context import StepContext
 from .effects import EffectImpl
@@ -85,6 +101,12 @@ class Stepper:
         self.wall_acceleration = np.zeros(scene.dim)
         for effect in effects:
             self.wall_acceleration += getattr(effect, "wall_acceleration", np.zeros(scene.dim))
+        # The hydrostatic reference of the pressure solve, along the axes that are not
+        # periodic (a hydrostatic pressure cannot be periodic); along a periodic axis the
+        # walls' hydrostatic part stays a known boundary term.
+        self.reference_acceleration = np.where(self.periodicity.periodic, 0.0, self.wall_acceleration)
+        self.boundary_acceleration = self.wall_acceleration - self.reference_acceleration
+        self._wet = self._wet_by_components if scene.bodies else self._wet_everywhere
         self.walls = [w.shape for w in scene.walls]
         self.stage_seconds: dict[str, float] = {}
         self._pressure_sources = [e for e in effects if hasattr(e, "prescribed_pressure")]
@@ -233,27 +255,72 @@ class Stepper:
         ctx.u_star = state.u.copy()
         ctx.u_star[state.wall] += ctx.dt * self.wall_acceleration
 
-    def _pair_pressures(self, ctx: StepContext) -> tuple[np.ndarray, np.ndarray]:
+    def _pair_pressures(
+        self, ctx: StepContext, p: np.ndarray | None = None, hydrostatic: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Pressures seen at both ends of every pair: a wall end takes the ghost value
-        p_w = p_other + rho0 g.(x_w - x_other) (pressure.py)."""
+        p_w = p_other + rho0 g.(x_w - x_other) (pressure.py); without `hydrostatic` (a
+        pressure that is not the water's weight: the density part) p_w = p_other."""
         state, pk = ctx.state, ctx.pk
+        p = state.p if p is None else p
         wall = state.wall
-        hydro = ctx.pair_hydrostatic
-        p_i = np.where(wall[pk.i], state.p[pk.j] + hydro, state.p[pk.i])
-        p_j = np.where(wall[pk.j], state.p[pk.i] - hydro, state.p[pk.j])
+        if hydrostatic:
+            hydro = ctx.pair_hydrostatic
+            p_i = np.where(wall[pk.i], p[pk.j] + hydro, p[pk.i])
+            p_j = np.where(wall[pk.j], p[pk.i] - hydro, p[pk.j])
+        else:
+            p_i = np.where(wall[pk.i], p[pk.j], p[pk.i])
+            p_j = np.where(wall[pk.j], p[pk.i], p[pk.j])
         return p_i, p_j
+
+    def _wet_everywhere(self, ctx: StepContext, unknown: np.ndarray) -> np.ndarray:
+        """Without bodies every unknown is water."""
+        return unknown
+
+    def _wet_by_components(self, ctx: StepContext, unknown: np.ndarray) -> np.ndarray:
+        """Unknowns in a connected set that holds water: a body alone in the air keeps
+        p = 0, not the pressure of water it is not in."""
+        state, pk = ctx.state, ctx.pk
+        both = np.flatnonzero(unknown[pk.i] & unknown[pk.j])
+        graph = sp.csr_matrix(
+            (np.ones(both.size, dtype=np.int8), (pk.i[both], pk.j[both])), shape=(state.n, state.n)
+        )
+        _count, label = connected_components(graph, directed=False)
+        return unknown & (np.bincount(label, state.fluid.astype(float))[label] > 0)
+
+    def _hydrostatic_reference(self, ctx: StepContext, unknown: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The reference p_h = rho0 g.(x - lo) over the wet unknowns (pressure.py), Pa, and
+        the known wall part of the Laplacian that is left, B_i = sum_w c_iw rho0 a.(x_w - x_i)
+        with a the wall acceleration along periodic axes (zero without them)."""
+        state, pk = ctx.state, ctx.pk
+        wet = self._wet(ctx, unknown)
+        reference = np.where(wet, self.rho0 * ((state.x - self.periodicity.lo) @ self.reference_acceleration), 0.0)
+        boundary = np.zeros(state.n)
+        if np.any(self.boundary_acceleration != 0.0):
+            wall = state.wall
+            pair = ctx.lap_coefficients * self.rho0 * (pk.pairs.r_vec @ self.boundary_acceleration)
+            on_i = np.where(wall[pk.j] & unknown[pk.i], -pair, 0.0)
+            on_j = np.where(wall[pk.i] & unknown[pk.j], pair, 0.0)
+            boundary = np.bincount(pk.i, on_i, minlength=pk.n) + np.bincount(pk.j, on_j, minlength=pk.n)
+        return reference, boundary
+
+    def _density_rows(self, state: ParticleState, pk) -> np.ndarray:
+        """Fluid whose kernel support holds no free-surface particle: elsewhere a kernel
+        sum below 1 is the cut support, not expanded water."""
+        surface = state.free_surface
+        cut = surface.copy()
+        cut[pk.i[surface[pk.j]]] = True
+        cut[pk.j[surface[pk.i]]] = True
+        return state.fluid & ~cut
 
     def _pressure(self, ctx: StepContext) -> None:
         state = ctx.state
         pk = ctx.pk
         div_u_star = divergence(pk, ctx.u_star, state.volume)
-        wall = state.wall
-        unknown = ~wall
-        # Known wall part of the Laplacian, B_i = sum_w c_iw rho0 g.(x_w - x_i).
-        hydro = ctx.lap_coefficients * ctx.pair_hydrostatic
-        on_i = np.where(wall[pk.j] & unknown[pk.i], -hydro, 0.0)
-        on_j = np.where(wall[pk.i] & unknown[pk.j], hydro, 0.0)
-        boundary = np.bincount(pk.i, on_i, minlength=pk.n) + np.bincount(pk.j, on_j, minlength=pk.n)
+        unknown = ~state.wall
+        reference, boundary = self._hydrostatic_reference(ctx, unknown)
+        density_rows = self._density_rows(state, pk)
+        separate = self.alpha > 0.0 and bool(density_rows.any())
         system = assemble_ppe(
             pk,
             ctx.lap_coefficients,
@@ -265,18 +332,30 @@ class Stepper:
             self.rho0,
             ctx.dt,
             self.alpha,
-            density_rows=state.fluid,
+            density_rows=density_rows,
             prescribed=self._prescribed_pressure(state),
+            reference=reference,
+            separate_density=separate,
         )
-        p_rows, report = self.solver.solve(system, x0=state.p[system.index])
+        rows = system.index
+        q_rows, report = self.solver.solve(system, x0=(state.p - reference)[rows])
+        p_rows = q_rows + reference[rows]
+        iterations, converged = report.iterations, report.converged
+        ctx.density_pressure = None
+        if separate:
+            density_rows_p, density_report = self.solver.solve_density(system)
+            ctx.density_pressure = np.zeros(state.n)
+            ctx.density_pressure[rows] = density_rows_p
+            iterations += density_report.iterations
+            converged = converged and density_report.converged
         if self.clamp_negative:
             p_rows = np.maximum(p_rows, 0.0)
         state.p = np.zeros(state.n)
-        state.p[system.index] = p_rows
+        state.p[rows] = p_rows
         ctx.report.update(
-            ppe_iterations=report.iterations,
+            ppe_iterations=iterations,
             ppe_residual=report.residual,
-            ppe_converged=report.converged,
+            ppe_converged=converged,
             ppe_rebuilt=report.rebuilt_hierarchy,
             ppe_pinned=system.pinned,
         )
@@ -293,21 +372,21 @@ class Stepper:
             value = np.where(mask, pressure, value)
         return held, value
 
-    def _symmetric_pressure_acceleration(self, ctx: StepContext) -> np.ndarray:
+    def _symmetric_pressure_acceleration(self, ctx: StepContext, p=None, hydrostatic=True) -> np.ndarray:
         state, pk = ctx.state, ctx.pk
-        p_i, p_j = self._pair_pressures(ctx)
+        p_i, p_j = self._pair_pressures(ctx, p, hydrostatic)
         pair_force = pressure_pair_forces(pk, p_i, p_j, state.volume)
         # Per unit of water-like mass rho0 V: bodies take part in the step as water.
         return scatter_pair_forces(pk, pair_force) / (self.rho0 * state.volume)[:, None]
 
-    def _difference_pressure_acceleration(self, ctx: StepContext) -> np.ndarray:
+    def _difference_pressure_acceleration(self, ctx: StepContext, p=None, hydrostatic=True) -> np.ndarray:
         state = ctx.state
-        p_i, p_j = self._pair_pressures(ctx)
+        p_i, p_j = self._pair_pressures(ctx, p, hydrostatic)
         return -pair_gradient(ctx.pk, p_i, p_j, state.volume) / self.rho0
 
-    def _corrected_pressure_acceleration(self, ctx: StepContext) -> np.ndarray:
+    def _corrected_pressure_acceleration(self, ctx: StepContext, p=None, hydrostatic=True) -> np.ndarray:
         correction = ctx.gradient_correction()
-        raw = self._difference_pressure_acceleration(ctx)
+        raw = self._difference_pressure_acceleration(ctx, p, hydrostatic)
         return np.einsum("nab,nb->na", correction, raw)
 
     def _correct(self, ctx: StepContext) -> None:
@@ -315,11 +394,20 @@ class Stepper:
         acc = self._pressure_acceleration(ctx)
         moving = ctx.moving
         state.u[moving] = ctx.u_star[moving] + ctx.dt * acc[moving]
+        ctx.density_velocity = None
+        if ctx.density_pressure is not None:
+            ctx.density_velocity = ctx.dt * self._pressure_acceleration(ctx, ctx.density_pressure, False)
+            # The density part corrects the water's packing; a rigid body takes no force from it.
+            body = state.body
+            state.u[body] -= ctx.density_velocity[body]
 
     def _move(self, ctx: StepContext) -> None:
         state = ctx.state
         fluid = state.fluid  # bodies are placed rigidly by their own stage
         state.x[fluid] += ctx.dt * state.u[fluid]
+        if ctx.density_velocity is not None:
+            # The density part moved the particles; the velocity they keep is without it.
+            state.u[fluid] -= ctx.density_velocity[fluid]
 
     def _wall_guard(self, ctx: StepContext) -> None:
         """Put back any fluid particle whose centre entered a wall and remove its

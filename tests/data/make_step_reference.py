@@ -1,10 +1,16 @@
 """Write the reference histories of tests/unit/test_step_reference.py.
 
 They were made with the plain step of commit 0fca541 (before the faster-step work of
-issue 7), from a checkout of that commit:
+issue 7) with the still-water change (hydrostatic reference in the PPE, the density
+term's pressure kept out of the velocity) applied to it as it was first written,
+`still_water_on_0fca541.patch`, from a checkout of that commit:
 
     git worktree add /tmp/plain 0fca541
+    git -C /tmp/plain apply $PWD/tests/data/still_water_on_0fca541.patch
     PYTHONPATH=/tmp/plain .venv/bin/python tests/data/make_step_reference.py
+
+Both runs solve the PPE to 1e-8, so that what the comparison sees of the solver's
+error (which the second, density, solve doubles) stays well inside its tolerances.
 
 Each case is a short run (CASES) whose every history row is stored, so that a later
 engine can be compared with it row by row.
@@ -21,8 +27,8 @@ from engine import build_preset, run
 HERE = Path(__file__).parent
 
 CASES = {
-    "step_reference_dam_break": ("dam_break", {"dx": 0.146 / 10, "t_end": 0.3}),
-    "step_reference_washout": ("bridge_washout", {"girder": "bearing", "t_end": 1.7}),
+    "step_reference_dam_break": ("dam_break", {"dx": 0.146 / 10, "t_end": 0.3, "ppe_rtol": 1e-8}),
+    "step_reference_washout": ("bridge_washout", {"girder": "bearing", "t_end": 1.7, "ppe_rtol": 1e-8}),
 }
 
 

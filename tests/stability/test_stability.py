@@ -52,13 +52,6 @@ def test_hard_case_stays_stable(case):
     watch.verify()
 
 
-@pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True,
-    reason="the slow still-water drift: over 5000 steps (3.9 s) spurious speeds reach 0.049 sqrt(g H) "
-    "(bound 0.02), the density error 0.056 (bound 0.05) and the mechanical energy 1.6e-3 M g H "
-    "above the start (bound 1e-3)",
-)
 def test_long_still_tank_stays_at_rest():
     """5000 steps of still water; spurious speeds stay below 2% of sqrt(g H)."""
     scene = build_preset("hydrostatic_tank", dx=0.02, depth=0.6, t_end=10.0, cfl=0.1)

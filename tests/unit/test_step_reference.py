@@ -3,9 +3,12 @@
 Reference: every history row of two short runs made with the plain step of commit
 0fca541, before the faster-step work (BLAS on one thread, the V-cycle preconditioner,
 np.take gathers, the symmetric moment matrix, the PPE's components from its own
-matrix): `tests/data/make_step_reference.py` says how they were made.
+matrix), with the still-water change applied to it as first written:
+`tests/data/make_step_reference.py` says how they were made.
 
-Tolerances: the PPE is solved to a relative residual of 1e-6, and round-off
+Tolerances: the PPE is solved to a relative residual of 1e-8 (at 1e-6 a released
+girder's position drifted 1.6e-6 of its scale from the reference in 0.1 s, at 1e-8
+1.4e-7: the difference is the solver's), and round-off
 differences between the two steps change the last digits of every pressure. Compared
 row by row: times and positions to 1e-6 of their scale, pressures and forces to 1e-4
 of their largest value, the bearings' release in the same row; in the washout a
@@ -44,7 +47,7 @@ def _close(new, old, key, relative):
 
 def test_dam_break_matches_the_plain_step():
     reference = _reference("step_reference_dam_break")
-    history = _history("dam_break", dx=0.146 / 10, t_end=0.3)
+    history = _history("dam_break", dx=0.146 / 10, t_end=0.3, ppe_rtol=1e-8)
     assert len(history["time"]) == len(reference["time"])
     for key in ("time", "diagnostics/dt", "diagnostics/front_x", "gauges/level"):
         _close(history[key], reference[key], key, 1e-6)
@@ -55,7 +58,7 @@ def test_dam_break_matches_the_plain_step():
 
 def test_washout_on_bearings_matches_the_plain_step():
     reference = _reference("step_reference_washout")
-    history = _history("bridge_washout", girder="bearing", t_end=1.7)
+    history = _history("bridge_washout", girder="bearing", t_end=1.7, ppe_rtol=1e-8)
     assert len(history["time"]) == len(reference["time"])
     for key in ("time", "bodies/girder/displacement", "bodies/girder/rotation"):
         _close(history[key], reference[key], key, 1e-6)
