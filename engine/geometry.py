@@ -50,20 +50,37 @@ def push_outside(
     dim: int,
     gap: float,
     periodic: np.ndarray | None = None,
+    others: tuple = (),
 ) -> tuple[np.ndarray, np.ndarray]:
     """For points inside a shape: the nearest point a distance `gap` outside it, and the
     outward unit normal there. Arrays of shape (k, dim). A box's faces across a
-    `periodic` axis are not walls (the box continues past them) and are never chosen."""
+    `periodic` axis are not walls (the box continues past them) and are never chosen.
+
+    A box's face that leads into one of the `others` (solids it touches: the floor under
+    a side wall) is not a way out: the nearest face whose exit point is outside them all
+    is taken, and the nearest face only when every face leads into one."""
     if isinstance(shape, Box):
         lo, hi = np.asarray(shape.lo), np.asarray(shape.hi)
         depth = np.concatenate([points - lo, hi - points], axis=1)  # (k, 2 dim)
         if periodic is not None and np.any(periodic):
             depth[:, np.concatenate([periodic, periodic])] = np.inf
+        rows = np.arange(points.shape[0])
+        if others:
+            exits = np.repeat(points[:, None, :], 2 * dim, axis=1)  # (k, 2 dim, dim)
+            for face in range(2 * dim):
+                axis = face % dim
+                exits[:, face, axis] = hi[axis] + gap if face >= dim else lo[axis] - gap
+            flat = exits.reshape(-1, dim)
+            blocked = np.zeros(flat.shape[0], dtype=bool)
+            for other in others:
+                blocked |= contains(other, flat, dim)
+            blocked = blocked.reshape(-1, 2 * dim)
+            usable = np.where(blocked, np.inf, depth)
+            depth = np.where(np.isfinite(usable).any(axis=1)[:, None], usable, depth)
         face = np.argmin(depth, axis=1)
         axis = face % dim
         upper = face >= dim
         moved = points.copy()
-        rows = np.arange(points.shape[0])
         moved[rows, axis] = np.where(upper, hi[axis] + gap, lo[axis] - gap)
         normal = np.zeros_like(points)
         normal[rows, axis] = np.where(upper, 1.0, -1.0)

@@ -92,9 +92,9 @@ def assemble_ppe(
     q is the pressure less `reference` (Pa per particle, a field whose Laplacian is
     zero; none: q = p): Dirichlet rows (free surface, prescribed, pins) hold their
     pressure less the reference, and `boundary_laplacian` is the wall part of q alone
-    (zero for the hydrostatic reference). With `separate_density` the density term's
-    right-hand side alone, with homogeneous Dirichlet rows, is returned too
-    (`density_rhs`), to be solved with the same matrix."""
+    (zero for the hydrostatic reference). With `separate_density` the density term is
+    left out of `rhs` and returned alone, with homogeneous Dirichlet rows, as
+    `density_rhs`, for the same matrix."""
     index = np.flatnonzero(unknown)
     m = index.size
     local = np.full(pk.n, -1)
@@ -145,24 +145,31 @@ def assemble_ppe(
 
     def right_hand_side(source: np.ndarray, held: np.ndarray) -> np.ndarray:
         b = -source
+        if floating.size:
+            # A component with no Dirichlet neighbour is a pure Neumann problem: its
+            # right-hand side must have zero sum to be solvable, so remove its mean
+            # (the pinned row then only fixes the free constant). This is done before the
+            # pinned row's known value moves to its neighbours' right-hand side: that
+            # part is what pinning the constant adds, not part of the Neumann data.
+            sums = np.bincount(label, b, minlength=n_comp)
+            counts = np.bincount(label, minlength=n_comp)
+            b = np.where(in_floating[label], b - (sums / np.maximum(counts, 1))[label], b)
         # Known pressures of Dirichlet neighbours move to the right-hand side.
         if np.any(held != 0.0):
             b = b + np.bincount(li[known_j], c[known_j] * held[lj[known_j]], minlength=m)
             b = b + np.bincount(lj[known_i], c[known_i] * held[li[known_i]], minlength=m)
-        if floating.size:
-            # A component with no Dirichlet neighbour is a pure Neumann problem: its
-            # right-hand side must have zero sum to be solvable, so remove its mean
-            # (the pinned row then only fixes the free constant).
-            sums = np.bincount(label, b, minlength=n_comp)
-            counts = np.bincount(label, minlength=n_comp)
-            b = np.where(in_floating[label], b - (sums / np.maximum(counts, 1))[label], b)
         return np.where(dirichlet, scale * held, b)
 
     # The density term corrects the packing of water; rigid bodies keep their own.
     density_term = alpha * rho0 * (1.0 - density_ratio[index]) / dt**2
     if density_rows is not None:
         density_term = np.where(density_rows[index], density_term, 0.0)
-    source = (rho0 / dt) * div_u_star[index] + density_term - boundary_laplacian[index]
+    source = (rho0 / dt) * div_u_star[index] - boundary_laplacian[index]
+    density_rhs = None
+    if separate_density:
+        density_rhs = right_hand_side(density_term, np.zeros(m))
+    else:
+        source = source + density_term
     return PPESystem(
         matrix=matrix,
         rhs=right_hand_side(source, value),
@@ -170,7 +177,7 @@ def assemble_ppe(
         dirichlet=dirichlet,
         pinned=pinned,
         dirichlet_value=value,
-        density_rhs=right_hand_side(density_term, np.zeros(m)) if separate_density else None,
+        density_rhs=density_rhs,
     )
 
 
@@ -297,7 +304,7 @@ class PressureSolver:
         self._size = int(saved["size"])
         self._fresh_iterations = int(saved["fresh_iterations"])
 
-    def _cg(self, system: PPESystem, x0: np.ndarray, rhs: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+    def _cg(self, system: PPESystem, x0: np.ndarray) -> tuple[np.ndarray, int]:
         count = [0]
 
         def tick(_):
@@ -305,7 +312,7 @@ class PressureSolver:
 
         p, _info = cg(
             system.matrix,
-            system.rhs if rhs is None else rhs,
+            system.rhs,
             x0=x0,
             rtol=self.rtol,
             atol=0.0,
@@ -346,17 +353,16 @@ class PressureSolver:
         converged = bool(np.isfinite(residual) and residual <= self.rtol * 1.0001)
         return p, SolveReport(iterations, residual, converged, rebuilt)
 
-    def solve_density(self, system: PPESystem, x0: np.ndarray | None = None) -> tuple[np.ndarray, SolveReport]:
-        """The density term's pressure: the same matrix with `system.density_rhs` (zero on
-        the Dirichlet rows), after `solve` has set the hierarchy up for this matrix."""
+    def density_pressure(self, system: PPESystem) -> np.ndarray:
+        """The density term's pressure p_rho ~ A^-1 b_rho (b_rho = `system.density_rhs`) as
+        one V-cycle of the hierarchy `solve` has just used: B b_rho, zero on Dirichlet rows.
+
+        p_rho corrects the particles' packing, which does not need it to the solve's
+        tolerance: B is spectrally equivalent to A^-1 (the eigenvalues of B A were
+        0.31-1.43 in a dam break at L/40), so each mode of the density error relaxes at
+        0.3-1.4 times the rate alpha sets, for the cost of one CG iteration; solving
+        it exactly took 12-15 iterations a step, as many as the whole system."""
         b = system.density_rhs
-        b_norm = float(np.linalg.norm(b))
-        if b_norm == 0.0:
-            return np.zeros_like(b), SolveReport(0, 0.0, True, False)
         if self._preconditioner is None or self._size != system.matrix.shape[0]:
             self._build(system.matrix)
-        x0 = np.zeros_like(b) if x0 is None else np.where(system.dirichlet, 0.0, x0)
-        p, iterations = self._cg(system, x0, rhs=b)
-        residual = float(np.linalg.norm(b - system.matrix @ p)) / b_norm
-        converged = bool(np.isfinite(residual) and residual <= self.rtol * 1.0001)
-        return p, SolveReport(iterations, residual, converged, False)
+        return np.where(system.dirichlet, 0.0, self._preconditioner.matvec(b))

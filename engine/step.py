@@ -5,22 +5,22 @@
     inflow/outflow, which add or remove particles] -> wall_guard -> checks
 
 1. u* = u + dt (nu lap u + b)                               (predict and its effects)
-2. lap p = (rho0/dt) div u* + alpha (rho0 - rho)/dt^2       (pressure, see pressure.py)
+2. lap p = (rho0/dt) div u* + alpha (rho0 - rho)/dt^2       (pressure, see pressure.py and below)
 3. u = u* - dt grad(p)/rho ;  x += dt u                     (correct, move)
 
 The PPE is solved for p - p_h, p_h = rho0 g.x the hydrostatic pressure (harmonic, so
-not passed through the pair Laplacian: pressure.py). The density term's part of the
-pressure, p_rho, is also solved alone with the same matrix: it corrects the particles'
-packing, so it moves them but is not kept in their velocity. Particles move by dt u
-with the whole pressure; the velocity they keep is u + dt grad(p_rho)/rho0, and rigid
-bodies take no force from p_rho. Kept in the velocity, its non-solenoidal remainder
-(the pair Laplacian is not div grad) built up step after step next to walls: the wall
-column's zig-zag in a still tank grew by 0.12% a step at alpha = 0.01, whatever dt.
-Positions corrected for density and velocities for divergence is the split of the
-fractional step of Hu & Adams (2007, J. Comput. Phys. 227, 264). The density term is
-applied only where the kernel support holds no free-surface particle: nearer the
-surface the kernel sum is below 1 because the support is cut, not because the water
-has expanded.
+not passed through the pair Laplacian: pressure.py), with the divergence term alone.
+The density term's pressure p_rho, one V-cycle of the same matrix's multigrid applied to
+alpha (rho0 - rho)/dt^2 (PressureSolver.density_pressure), corrects the particles'
+packing: particles move by dt u with p_div + p_rho, the velocity they keep has p_div
+only, and rigid bodies take no force from p_rho. Kept in the velocity, its
+non-solenoidal remainder (the pair Laplacian is not div grad) built up step after step
+next to walls: the wall column's zig-zag in a still tank grew by 0.12% a step at
+alpha = 0.01, whatever dt. Positions corrected for density and velocities for
+divergence is the split of the fractional step of Hu & Adams (2007, J. Comput. Phys.
+227, 264). The density term applies only where the kernel support holds no
+free-surface particle: nearer the surface the kernel sum is below 1 because the
+support is cut, not because the water has expanded.
 
 Each stage and each effect is timed under its own name in `stage_seconds`.
 """
@@ -340,22 +340,19 @@ class Stepper:
         rows = system.index
         q_rows, report = self.solver.solve(system, x0=(state.p - reference)[rows])
         p_rows = q_rows + reference[rows]
-        iterations, converged = report.iterations, report.converged
         ctx.density_pressure = None
         if separate:
-            density_rows_p, density_report = self.solver.solve_density(system)
             ctx.density_pressure = np.zeros(state.n)
-            ctx.density_pressure[rows] = density_rows_p
-            iterations += density_report.iterations
-            converged = converged and density_report.converged
+            ctx.density_pressure[rows] = self.solver.density_pressure(system)
+            p_rows = p_rows + ctx.density_pressure[rows]  # state.p is the whole pressure
         if self.clamp_negative:
             p_rows = np.maximum(p_rows, 0.0)
         state.p = np.zeros(state.n)
         state.p[rows] = p_rows
         ctx.report.update(
-            ppe_iterations=iterations,
+            ppe_iterations=report.iterations,
             ppe_residual=report.residual,
-            ppe_converged=converged,
+            ppe_converged=report.converged,
             ppe_rebuilt=report.rebuilt_hierarchy,
             ppe_pinned=system.pinned,
         )
@@ -418,11 +415,14 @@ class Stepper:
         moved = 0
         fluid_idx = np.flatnonzero(state.fluid)
         gap = 1e-3 * self.dx
-        for shape in self.walls:
+        for k, shape in enumerate(self.walls):
             inside = fluid_idx[contains(shape, state.x[fluid_idx], self.dim)]
             if inside.size == 0:
                 continue
-            new_x, normal = push_outside(shape, state.x[inside], self.dim, gap, self.periodicity.periodic)
+            others = tuple(self.walls[:k] + self.walls[k + 1 :])
+            new_x, normal = push_outside(
+                shape, state.x[inside], self.dim, gap, self.periodicity.periodic, others=others
+            )
             state.x[inside] = new_x
             u_n = np.einsum("kd,kd->k", state.u[inside], normal)
             into = u_n < 0

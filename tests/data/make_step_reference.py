@@ -1,9 +1,11 @@
 """Write the reference histories of tests/unit/test_step_reference.py.
 
 They were made with the plain step of commit 0fca541 (before the faster-step work of
-issue 7) with the still-water change (hydrostatic reference in the PPE, the density
-term's pressure kept out of the velocity) applied to it as it was first written,
-`still_water_on_0fca541.patch`, from a checkout of that commit:
+issue 7) with the method changes made since applied to it in the plain style of that
+commit, `still_water_on_0fca541.patch` (the hydrostatic reference in the PPE; the density
+term's pressure from one V-cycle, moving particles but kept out of their velocity; the
+wall guard's exits that do not lead into a touching wall), from a checkout of that
+commit:
 
     git worktree add /tmp/plain 0fca541
     git -C /tmp/plain apply $PWD/tests/data/still_water_on_0fca541.patch

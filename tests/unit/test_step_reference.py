@@ -3,7 +3,7 @@
 Reference: every history row of two short runs made with the plain step of commit
 0fca541, before the faster-step work (BLAS on one thread, the V-cycle preconditioner,
 np.take gathers, the symmetric moment matrix, the PPE's components from its own
-matrix), with the still-water change applied to it as first written:
+matrix), with the later method changes applied to it in its own plain style:
 `tests/data/make_step_reference.py` says how they were made.
 
 Tolerances: the PPE is solved to a relative residual of 1e-8 (at 1e-6 a released

@@ -1,0 +1,35 @@
+"""The wall guard's way out of a solid (engine.geometry.push_outside)."""
+
+import numpy as np
+
+from engine.geometry import contains, push_outside
+from engine.scene import Box
+
+FLOOR = Box(lo=[-0.03, -0.03], hi=[0.63, 0.0])
+RIGHT_WALL = Box(lo=[0.6, 0.0], hi=[0.63, 1.0])
+
+
+def test_a_point_in_a_box_leaves_by_the_nearest_face():
+    moved, normal = push_outside(RIGHT_WALL, np.array([[0.605, 0.5]]), 2, 1e-4)
+    np.testing.assert_allclose(moved, [[0.6 - 1e-4, 0.5]])
+    np.testing.assert_allclose(normal, [[-1.0, 0.0]])
+
+
+def test_a_face_that_leads_into_a_touching_solid_is_not_a_way_out():
+    # Just above the floor inside the side wall: the nearest face (the wall's bottom)
+    # leads into the floor; alone, the guard would put the particle there, and the
+    # floor's own guard would then move it out through the tank's outer face.
+    point = np.array([[0.61, 0.001]])
+    alone, _ = push_outside(RIGHT_WALL, point, 2, 1e-4)
+    assert contains(FLOOR, alone, 2).all()
+    moved, normal = push_outside(RIGHT_WALL, point, 2, 1e-4, others=(FLOOR,))
+    np.testing.assert_allclose(moved, [[0.6 - 1e-4, 0.001]])
+    np.testing.assert_allclose(normal, [[-1.0, 0.0]])
+    assert not contains(FLOOR, moved, 2).any() and not contains(RIGHT_WALL, moved, 2).any()
+
+
+def test_when_every_face_leads_into_a_solid_the_nearest_is_taken():
+    enclosed = Box(lo=[0.0, 0.0], hi=[1.0, 1.0])
+    around = Box(lo=[-1.0, -1.0], hi=[2.0, 2.0])
+    moved, _ = push_outside(enclosed, np.array([[0.1, 0.5]]), 2, 1e-4, others=(around,))
+    np.testing.assert_allclose(moved, [[-1e-4, 0.5]])
