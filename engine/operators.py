@@ -215,28 +215,17 @@ def laplacian(pk: PairKernel, coefficients: np.ndarray, f: np.ndarray) -> np.nda
 
 def pressure_pair_forces(pk: PairKernel, p_i: np.ndarray, p_j: np.ndarray, volume: np.ndarray) -> np.ndarray:
     """Per-pair force on i, F_ij = -V_i V_j (p_i + p_j) grad_i W_ij (N, or N/m in 2D), with
-    the pressures seen at each end of the pair given per pair: (m,) gives (m, d); (m, k),
-    k pressure fields at once, gives (m, k, d)."""
-    coef = -(volume[pk.i] * volume[pk.j]).reshape(-1, *([1] * (p_i.ndim - 1))) * (p_i + p_j)
-    return coef[..., None] * pk.grad_w.reshape(pk.grad_w.shape[0], *([1] * (p_i.ndim - 1)), -1)
+    the pressures seen at each end of the pair given per pair."""
+    coef = -volume[pk.i] * volume[pk.j] * (p_i + p_j)
+    return coef[:, None] * pk.grad_w
 
 
 def scatter_pair_forces(pk: PairKernel, pair_force: np.ndarray) -> np.ndarray:
-    """Total force per particle from antisymmetric pair forces (+F on i, -F on j); (m, k, d)
-    forces of k fields give (n, k, d) in one scatter."""
-    m = pair_force.shape[0]
-    flat = pair_force.reshape(m, -1)
-    return _scatter(pk, flat, -flat).reshape(pk.n, *pair_force.shape[1:])
+    """Total force per particle from antisymmetric pair forces (+F on i, -F on j)."""
+    return _scatter(pk, pair_force, -pair_force)
 
 
 def pair_gradient(pk: PairKernel, f_i: np.ndarray, f_j: np.ndarray, volume: np.ndarray) -> np.ndarray:
-    """Difference-form gradient with per-pair end values: sum_j V_j (f_j - f_i) grad_i W_ij.
-    End values (m,) give (n, d); (m, k), k fields at once, give (n, k, d) in one scatter."""
+    """Difference-form gradient with per-pair end values: sum_j V_j (f_j - f_i) grad_i W_ij."""
     df = f_j - f_i
-    if df.ndim == 1:
-        return _scatter(pk, (volume[pk.j] * df)[:, None] * pk.grad_w, (volume[pk.i] * df)[:, None] * pk.grad_w)
-    m, k = df.shape
-    grad_w = pk.grad_w[:, None, :]
-    on_i = ((volume[pk.j][:, None] * df)[:, :, None] * grad_w).reshape(m, -1)
-    on_j = ((volume[pk.i][:, None] * df)[:, :, None] * grad_w).reshape(m, -1)
-    return _scatter(pk, on_i, on_j).reshape(pk.n, k, -1)
+    return _scatter(pk, (volume[pk.j] * df)[:, None] * pk.grad_w, (volume[pk.i] * df)[:, None] * pk.grad_w)

@@ -48,7 +48,6 @@ from .operators import (
     pair_gradient,
     pair_kernel,
     pressure_pair_forces,
-    rows,
     scatter_pair_forces,
 )
 from .pressure import PressureSolver, assemble_ppe
@@ -256,19 +255,23 @@ class Stepper:
         ctx.u_star = state.u.copy()
         ctx.u_star[state.wall] += ctx.dt * self.wall_acceleration
 
-    def _pair_pressures(self, ctx: StepContext, fields: list[tuple[np.ndarray, bool]]):
-        """Pressures seen at both ends of every pair, (m, k) for k fields (p, hydrostatic):
-        a wall end takes the ghost value p_w = p_other + rho0 g.(x_w - x_other) (pressure.py),
-        or p_w = p_other for a field that is not the water's weight (the density part)."""
-        pk = ctx.pk
-        wall = ctx.state.wall
-        wall_i, wall_j = wall[pk.i][:, None], wall[pk.j][:, None]
-        p = np.stack([field for field, _ in fields], axis=1)
-        offset = np.stack(
-            [ctx.pair_hydrostatic if hydro else np.zeros(pk.i.size) for _, hydro in fields], axis=1
-        )
-        at_i, at_j = rows(p, pk.i), rows(p, pk.j)
-        return np.where(wall_i, at_j + offset, at_i), np.where(wall_j, at_i - offset, at_j)
+    def _pair_pressures(
+        self, ctx: StepContext, p: np.ndarray | None = None, hydrostatic: bool = True
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Pressures seen at both ends of every pair: a wall end takes the ghost value
+        p_w = p_other + rho0 g.(x_w - x_other) (pressure.py); without `hydrostatic` (a
+        pressure that is not the water's weight: the density part) p_w = p_other."""
+        state, pk = ctx.state, ctx.pk
+        p = state.p if p is None else p
+        wall = state.wall
+        if hydrostatic:
+            hydro = ctx.pair_hydrostatic
+            p_i = np.where(wall[pk.i], p[pk.j] + hydro, p[pk.i])
+            p_j = np.where(wall[pk.j], p[pk.i] - hydro, p[pk.j])
+        else:
+            p_i = np.where(wall[pk.i], p[pk.j], p[pk.i])
+            p_j = np.where(wall[pk.j], p[pk.i], p[pk.j])
+        return p_i, p_j
 
     def _wet_everywhere(self, ctx: StepContext, unknown: np.ndarray) -> np.ndarray:
         """Without bodies every unknown is water."""
@@ -366,35 +369,31 @@ class Stepper:
             value = np.where(mask, pressure, value)
         return held, value
 
-    # Pressure accelerations, (n, k, d) for k fields (p, hydrostatic), in one pass over the pairs.
-
-    def _symmetric_pressure_acceleration(self, ctx: StepContext, fields) -> np.ndarray:
+    def _symmetric_pressure_acceleration(self, ctx: StepContext, p=None, hydrostatic=True) -> np.ndarray:
         state, pk = ctx.state, ctx.pk
-        p_i, p_j = self._pair_pressures(ctx, fields)
+        p_i, p_j = self._pair_pressures(ctx, p, hydrostatic)
         pair_force = pressure_pair_forces(pk, p_i, p_j, state.volume)
         # Per unit of water-like mass rho0 V: bodies take part in the step as water.
-        return scatter_pair_forces(pk, pair_force) / (self.rho0 * state.volume)[:, None, None]
+        return scatter_pair_forces(pk, pair_force) / (self.rho0 * state.volume)[:, None]
 
-    def _difference_pressure_acceleration(self, ctx: StepContext, fields) -> np.ndarray:
-        p_i, p_j = self._pair_pressures(ctx, fields)
-        return -pair_gradient(ctx.pk, p_i, p_j, ctx.state.volume) / self.rho0
+    def _difference_pressure_acceleration(self, ctx: StepContext, p=None, hydrostatic=True) -> np.ndarray:
+        state = ctx.state
+        p_i, p_j = self._pair_pressures(ctx, p, hydrostatic)
+        return -pair_gradient(ctx.pk, p_i, p_j, state.volume) / self.rho0
 
-    def _corrected_pressure_acceleration(self, ctx: StepContext, fields) -> np.ndarray:
+    def _corrected_pressure_acceleration(self, ctx: StepContext, p=None, hydrostatic=True) -> np.ndarray:
         correction = ctx.gradient_correction()
-        raw = self._difference_pressure_acceleration(ctx, fields)
-        return np.einsum("nab,nkb->nka", correction, raw)
+        raw = self._difference_pressure_acceleration(ctx, p, hydrostatic)
+        return np.einsum("nab,nb->na", correction, raw)
 
     def _correct(self, ctx: StepContext) -> None:
         state = ctx.state
-        fields = [(state.p, True)]
-        if ctx.density_pressure is not None:
-            fields.append((ctx.density_pressure, False))
-        acc = self._pressure_acceleration(ctx, fields)
+        acc = self._pressure_acceleration(ctx)
         moving = ctx.moving
-        state.u[moving] = ctx.u_star[moving] + ctx.dt * acc[moving, 0]
+        state.u[moving] = ctx.u_star[moving] + ctx.dt * acc[moving]
         ctx.density_velocity = None
         if ctx.density_pressure is not None:
-            ctx.density_velocity = ctx.dt * acc[:, 1]
+            ctx.density_velocity = ctx.dt * self._pressure_acceleration(ctx, ctx.density_pressure, False)
             # The density part corrects the water's packing; a rigid body takes no force from it.
             body = state.body
             state.u[body] -= ctx.density_velocity[body]

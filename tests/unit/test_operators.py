@@ -234,14 +234,6 @@ def test_operators_match_direct_sums(cloud):
     # pair_gradient with the particles' own values is the ordinary gradient
     pair_grad = pair_gradient(pk, f[pk.i], f[pk.j], volume)
     np.testing.assert_allclose(pair_grad, grad_f, rtol=1e-10, atol=1e-10)
-    # several fields at once, (m, k) end values -> (n, k, d), are each field on its own
-    fields = np.stack([f, p], axis=1)
-    stacked = pair_gradient(pk, fields[pk.i], fields[pk.j], volume)
-    assert stacked.shape == (n, 2, x.shape[1])
-    np.testing.assert_allclose(stacked[:, 0], grad_f, rtol=1e-10, atol=1e-10)
-    np.testing.assert_allclose(stacked[:, 1], pair_gradient(pk, p[pk.i], p[pk.j], volume), rtol=1e-12, atol=0)
-    stacked_force = scatter_pair_forces(pk, pressure_pair_forces(pk, fields[pk.i], fields[pk.j], volume))
-    np.testing.assert_allclose(stacked_force[:, 1], force, rtol=1e-10, atol=1e-10)
 
 
 def test_kernel_sum_gradient_is_derivative_of_kernel_sum(cloud):
