@@ -4,7 +4,7 @@ that cannot go on with a clear message.
 
 Each case's measured figures (steps, density error, energy, speed) are printed with
 `pytest -s` and listed in docs/stability.md. Cases marked slow run in `make test-all`.
-Two cases fail today and are strict xfails, so that a fix shows up: see their reasons.
+The cases in KNOWN_FAILURES fail today and are strict xfails, so that a fix shows up: see their reasons.
 """
 
 from __future__ import annotations
@@ -31,8 +31,9 @@ KNOWN_FAILURES = {
         "1.4e-3 M g H in 0.4 s (bound 1e-3 M g H); the drops themselves stay finite and fall"
     ),
     "thin_layer_over_a_floor": (
-        "a layer three particles deep gains mechanical energy when it piles up against the end wall "
-        "(0.46 M g H above the energy it had, the bound is 1e-3 M g H)"
+        "the layer runs up the end wall, and a two-particle cluster on the wall face is held up against "
+        "gravity by the wall ghosts' hydrostatic offset along the wall (p_w = p_i + rho0 g.(x_w - x_i)): "
+        "it climbs at a steady 1.2 m/s and leaves the top at t = 0.33 s (energy +0.96 M g H, bound 1e-3)"
     ),
 }
 
