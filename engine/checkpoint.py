@@ -29,7 +29,7 @@ from .errors import ResumeError
 from .state import PER_PARTICLE, BodyState, ParticleState
 
 CHECKPOINT_NAME = "checkpoint.h5"
-LAYOUT = 1  # bump when the saved state changes shape
+LAYOUT = 2  # bump when the saved state changes shape (2: bodies keep no lagged acceleration)
 
 
 def scene_digest(scene_json: str) -> str:

@@ -18,6 +18,7 @@ class StepContext:
     pk: PairKernel | None = None
     lap_coefficients: np.ndarray | None = None
     pair_hydrostatic: np.ndarray | None = None  # rho0 g.(x_i - x_j) per pair, Pa
+    rho: np.ndarray | None = None  # kg/m^3: each particle's density in the projection
     u_star: np.ndarray | None = None
     u_start: np.ndarray | None = None  # velocities at the start of the step
     density_pressure: np.ndarray | None = None  # Pa: the part of p from the density term

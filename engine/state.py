@@ -46,8 +46,6 @@ class BodyState:
     force: np.ndarray | None = None
     force_surface: np.ndarray | None = None
     moment: np.ndarray | None = None
-    acceleration: np.ndarray | None = None  # m/s^2, kept for the lagged added mass of light bodies
-    angular_acceleration: np.ndarray | None = None  # rad/s^2
 
     @property
     def moves(self) -> bool:

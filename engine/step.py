@@ -22,6 +22,14 @@ divergence is the split of the fractional step of Hu & Adams (2007, J. Comput. P
 free-surface particle: nearer the surface the kernel sum is below 1 because the
 support is cut, not because the water has expanded.
 
+Particles of a moving body lighter than the water take part in the projection with their
+own density rho (fictitious domain, Sharma & Patankar 2005, J. Comput. Phys. 205, 439;
+engine/effects/bodies.py): step 2 becomes div((rho0/rho) grad p) = (rho0/dt) div u* + ...,
+the variable-density PPE of Cummins & Rudman (1999, J. Comput. Phys. 152, 584) and
+Shao & Lo (2003, Adv. Water Resour. 26, 787), whose pair factor 8 m_j/(rho_i + rho_j)^2 is
+taken here in its symmetric form, c_ij 2 rho0/(rho_i + rho_j), so that the matrix stays
+symmetric; and step 3 divides by the particle's own rho. Everything else has rho = rho0.
+
 Each stage and each effect is timed under its own name in `stage_seconds`.
 """
 
@@ -248,6 +256,19 @@ class Stepper:
         state = ctx.state
         state.sigma = kernel_sum(ctx.pk, state.volume) / state.sigma_ref
         state.free_surface = ~state.wall & (state.sigma < self.surface_threshold)
+        ctx.rho = self._projection_density(state)
+
+    def _projection_density(self, state: ParticleState) -> np.ndarray:
+        """The density each particle has in the projection, kg/m^3: its own (m/V) for the
+        particles of a moving body lighter than the water, rho0 for the water and every
+        other body (module doc)."""
+        rho = np.full(state.n, self.rho0)
+        for k, body in enumerate(state.bodies):
+            if body.moves:
+                idx = state.body_particles(k)
+                own = state.mass[idx] / state.volume[idx]
+                rho[idx] = np.minimum(own, self.rho0)
+        return rho
 
     def _predict(self, ctx: StepContext) -> None:
         state = ctx.state
@@ -321,9 +342,21 @@ class Stepper:
         reference, boundary = self._hydrostatic_reference(ctx, unknown)
         density_rows = self._density_rows(state, pk)
         separate = self.alpha > 0.0 and bool(density_rows.any())
+        coefficients = ctx.lap_coefficients
+        if np.any(ctx.rho != self.rho0):
+            # Pair coefficient of div((rho0/rho) grad p): the harmonic mean of 1/rho,
+            # 2/(rho_i + rho_j), at the pair's midpoint (module doc).
+            jump = 2.0 * self.rho0 / (ctx.rho[pk.i] + ctx.rho[pk.j]) - 1.0
+            coefficients = ctx.lap_coefficients * (1.0 + jump)
+            # The reference is harmonic for the water alone; where 1/rho jumps,
+            # div((rho0/rho) grad p_h) is not zero, and is a known part of the Laplacian.
+            pair = ctx.lap_coefficients * jump * (reference[pk.j] - reference[pk.i])
+            both = unknown[pk.i] & unknown[pk.j]
+            pair = np.where(both, pair, 0.0)
+            boundary = boundary + np.bincount(pk.i, pair, minlength=pk.n) - np.bincount(pk.j, pair, minlength=pk.n)
         system = assemble_ppe(
             pk,
-            ctx.lap_coefficients,
+            coefficients,
             div_u_star,
             state.sigma,
             unknown,
@@ -373,13 +406,13 @@ class Stepper:
         state, pk = ctx.state, ctx.pk
         p_i, p_j = self._pair_pressures(ctx, p, hydrostatic)
         pair_force = pressure_pair_forces(pk, p_i, p_j, state.volume)
-        # Per unit of water-like mass rho0 V: bodies take part in the step as water.
-        return scatter_pair_forces(pk, pair_force) / (self.rho0 * state.volume)[:, None]
+        # Per unit of the mass the particle has in the projection, rho V (ctx.rho).
+        return scatter_pair_forces(pk, pair_force) / (ctx.rho * state.volume)[:, None]
 
     def _difference_pressure_acceleration(self, ctx: StepContext, p=None, hydrostatic=True) -> np.ndarray:
         state = ctx.state
         p_i, p_j = self._pair_pressures(ctx, p, hydrostatic)
-        return -pair_gradient(ctx.pk, p_i, p_j, state.volume) / self.rho0
+        return -pair_gradient(ctx.pk, p_i, p_j, state.volume) / ctx.rho[:, None]
 
     def _corrected_pressure_acceleration(self, ctx: StepContext, p=None, hydrostatic=True) -> np.ndarray:
         correction = ctx.gradient_correction()

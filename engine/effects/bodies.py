@@ -11,14 +11,18 @@ with its own mass, v_k + dt (g + F_k/m_k), projected onto a rigid motion
 (engine/rigid.py, seed eqs. 5-7), and its particles are placed rigidly from its
 centre and orientation.
 
-A body lighter than the water it displaces makes this explicit exchange unstable (the
-added-mass instability of partitioned coupling, Foerster, Wall & Ramm 2007, CMAME 196:
-the fluid's reaction to the body's acceleration outweighs the body's inertia, and the
-error grows every step). Such a body is given an artificial added mass M_a = rho0 V,
-lagged one step: (M + M_a) a^{n+1} = F + M g + M_a a^n, and likewise for its angular
-acceleration. At a steady acceleration (a^{n+1} = a^n) this is the body's own equation
-of motion, so rest, buoyant equilibrium and free fall are unchanged; it only damps the
-step-to-step oscillation. Bodies at least as dense as the water are left as they are.
+A body lighter than the water it displaces made this explicit exchange unstable when it
+took part in the projection as water (the added-mass instability of partitioned coupling,
+Foerster, Wall & Ramm 2007, CMAME 196: the pressure was solved for the inertia of water,
+rho0 V, and then applied to a body of a fifth of it, and the error grew every step). Such
+a body now takes part in the projection with its own density, as in the fictitious-domain
+method of Sharma & Patankar (2005, J. Comput. Phys. 205, 439): the pressure solve sees its
+inertia (engine/step.py), its particles' projected velocities are then made rigid by the
+momentum-conserving projection, and F_k = m_k ((u_k - v_k)/dt - g). The body's energy then
+changes by the work the pressure does on it: within 0.5% by t = 0.46 s for the 0.2 rho0
+box rising from deep, where taking part as water with the lagged artificial added mass
+this replaces gave 26% more by t = 0.23 s, and the box ran 8.6 mm ahead of the water it
+had been projected with by t = 0.29 s. Bodies at least as dense as the water still take part as water, rho0 V.
 
 A second estimate of the force, the pair sum
 -sum V_k V_j (p_k + p_j) grad W_kj over the body's surface pairs with water, is
@@ -111,8 +115,8 @@ class RigidBodies:
         surface = self._surface_forces(ctx)
         for b, body in enumerate(state.bodies):
             idx = state.body_particles(b)
-            fluid_like = self.rho0 * state.volume[idx]
-            forces = fluid_like[:, None] * ((state.u[idx] - ctx.u_start[idx]) / dt - self.gravity)
+            projected = ctx.rho[idx] * state.volume[idx]  # the particles' mass in the projection
+            forces = projected[:, None] * ((state.u[idx] - ctx.u_start[idx]) / dt - self.gravity)
             r = state.x[idx] - body.centre
             body.force = forces.sum(axis=0)
             body.moment = moment_of(r, forces)
@@ -147,7 +151,6 @@ class RigidBodies:
         r = state.x[idx] - body.centre
         T, omega, _ = project_rigid(r, v, m)
         omega = np.atleast_1d(omega)
-        T, omega = self._with_added_mass(state, body, idx, T, omega, dt)
         T, omega = self._stop_at_walls(state, body, idx, T, omega, dt)
         body.velocity = T
         body.omega = omega
@@ -160,21 +163,6 @@ class RigidBodies:
             momentum = inertia(r, m) @ body.omega
             body.omega = np.linalg.solve(inertia(state.x[idx] - body.centre, m), momentum)
         state.u[idx] = T + cross(body.omega, state.x[idx] - body.centre)
-
-    def _with_added_mass(self, state, body: BodyState, idx, T, omega, dt):
-        """The lagged artificial added mass of a body lighter than the water (module doc)."""
-        added = self.rho0 * float(state.volume[idx].sum())
-        if body.mass >= added:
-            return T, omega
-        acceleration = (T - body.velocity) / dt
-        spin = (omega - body.omega) / dt
-        # the first step has no history to lag behind: it takes its own acceleration
-        previous = body.acceleration if body.acceleration is not None else acceleration
-        previous_spin = body.angular_acceleration if body.angular_acceleration is not None else spin
-        share = body.mass / (body.mass + added)
-        body.acceleration = share * acceleration + (1.0 - share) * previous
-        body.angular_acceleration = share * spin + (1.0 - share) * previous_spin
-        return body.velocity + dt * body.acceleration, body.omega + dt * body.angular_acceleration
 
     def _stop_at_walls(self, state, body: BodyState, idx, T, omega, dt):
         """Inelastic, frictionless contact: if the step would carry body particles into a

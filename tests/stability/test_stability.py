@@ -23,12 +23,14 @@ from engine.step import Stepper
 
 KNOWN_FAILURES = {
     "light_body_rising_from_deep": (
-        "stable since light bodies get a lagged added mass (it rises at up to 0.9 m/s and breaks the "
-        "surface), but the mechanical energy ends 1.0e-2 M g H above the energy released (bound 1e-3)"
+        "stable since light bodies take part in the projection with their own density (it rises at up "
+        "to 1 m/s and breaks the surface), but the water expands in its wake (0.9% by t = 0.4 s) and the "
+        "mechanical energy ends 9.5e-3 M g H above the energy released (bound 1e-3)"
     ),
     "isolated_spray": (
-        "the tank the drops fall into drifts like the long still tank: its mechanical energy rises by "
-        "1.4e-3 M g H in 0.4 s (bound 1e-3 M g H); the drops themselves stay finite and fall"
+        "after the drops land, the pressure step at the disturbed surface makes energy (the frozen "
+        "projection raises kinetic energy 12% per application at t = 0.29 s, on near-surface particles "
+        "not held at p = 0): +1.6e-3 M g H (bound 1e-3 M g H)"
     ),
     "thin_layer_over_a_floor": (
         "the layer runs up the end wall, and a two-particle cluster on the wall face is held up against "

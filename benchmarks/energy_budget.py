@@ -1,0 +1,150 @@
+"""Where a stability case's mechanical energy comes from: a per-step budget by stage and by
+particle class, and the growth of kinetic energy under the frozen pressure projection.
+
+    .venv/bin/python benchmarks/energy_budget.py CASE [--every 20] [--t-end T]
+        [--projection-at T] [--iterations 60]
+
+CASE is a case of tests/stability/cases.py. Every step, each stage of the step (and each
+effect) is wrapped so that the change it makes to E = KE + PE of the moving particles is
+summed under its name; each particle's energy change over the whole step (0.5 m (|u'|^2 -
+|u|^2) + m g (z' - z), the work done on it) is summed by class: bodies, water next to a
+body, free-surface particles, water whose kernel support holds a free-surface particle
+(the cut support: the density term's exclusion, engine/step.py) and the rest. Printed
+every `--every` steps, cumulative, in units of M g H (the harness's scale).
+
+With `--projection-at T`, the case is run to T and the step's projection alone (no gravity,
+no density term, positions frozen) is applied `--iterations` times to a random velocity
+field (power iteration in the kinetic-energy norm): an exact projection never raises the
+kinetic energy, so a growth factor above 1 per application is a mode the step amplifies
+at every step whatever dt; its largest shares are printed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests" / "stability"))
+
+import cases  # noqa: E402
+
+from engine import load_scene  # noqa: E402
+from engine.context import StepContext  # noqa: E402
+from engine.effects import build_effects  # noqa: E402
+from engine.run import _start  # noqa: E402
+from engine.step import Stepper  # noqa: E402
+
+
+def energy(state, g: float, mask=None) -> float:
+    moving = ~state.wall if mask is None else mask
+    m = state.mass[moving]
+    return float(0.5 * np.sum(m * np.sum(state.u[moving] ** 2, axis=1)) + g * np.sum(m * state.x[moving, -1]))
+
+
+def classes(stepper: Stepper, state, pk) -> dict[str, np.ndarray]:
+    fluid, body = state.fluid, state.body
+    near_body = np.zeros(state.n, dtype=bool)
+    near_body[pk.j[body[pk.i]]] = True
+    near_body[pk.i[body[pk.j]]] = True
+    near_body &= fluid
+    cut = fluid & ~stepper._density_rows(state, pk) & ~state.free_surface & ~near_body
+    surface = fluid & state.free_surface & ~near_body
+    return {
+        "body": body,
+        "water by body": near_body,
+        "free surface": surface,
+        "cut support": cut,
+        "interior": fluid & ~near_body & ~surface & ~cut,
+    }
+
+
+def budget(name: str, every: int, t_end: float | None) -> None:
+    scene = getattr(cases, name)()
+    g = next((e.g for e in scene.effects if e.kind == "gravity"), 0.0)
+    state = _start(scene)
+    stepper = Stepper(scene, build_effects(scene))
+    z = state.x[state.fluid, -1]
+    scale = g * float(state.mass[state.fluid].sum()) * float(z.max() - z.min())
+    by_stage: dict[str, float] = {}
+    by_class: dict[str, float] = {}
+    start: dict[str, np.ndarray] = {}
+
+    def wrap(stage_name, fn):
+        def wrapped(ctx):
+            if stage_name == "neighbours":
+                start["x"], start["u"] = ctx.state.x.copy(), ctx.state.u.copy()
+            before = energy(ctx.state, g)
+            fn(ctx)
+            by_stage[stage_name] = by_stage.get(stage_name, 0.0) + energy(ctx.state, g) - before
+            if stage_name == "checks" or (stage_name == "wall_guard" and ctx.state.n != start["x"].shape[0]):
+                return
+            if stage_name == "wall_guard":
+                st = ctx.state
+                m = st.mass
+                work = 0.5 * m * (np.sum(st.u**2, 1) - np.sum(start["u"] ** 2, 1))
+                work += m * g * (st.x[:, -1] - start["x"][:, -1])
+                for key, mask in classes(stepper, st, ctx.pk).items():
+                    by_class[key] = by_class.get(key, 0.0) + float(work[mask].sum())
+
+        return wrapped
+
+    stepper.stages = [(n, wrap(n, f)) for n, f in stepper.stages]
+    t_end = scene.t_end if t_end is None else t_end
+    print(f"{name}: M g H = {scale:.4g} J (/m in 2D); cumulative energy changes in M g H")
+    with threadpool_limits(limits=1, user_api="blas"):
+        while state.t < t_end * (1.0 - 1e-12):
+            stepper.advance(state, stepper.choose_dt(state, scene.t_end))
+            if state.step % every == 0 or state.t >= t_end * (1.0 - 1e-12):
+                stages = " ".join(f"{k}={v / scale:+.2e}" for k, v in by_stage.items() if abs(v) > 1e-12 * scale)
+                kinds = " ".join(f"{k}={v / scale:+.2e}" for k, v in by_class.items())
+                print(f"step {state.step} t={state.t:.3f} | stages: {stages} | work by class: {kinds}")
+
+
+def projection_growth(name: str, t: float, iterations: int) -> None:
+    scene = getattr(cases, name)()
+    state = _start(scene)
+    stepper = Stepper(scene, build_effects(scene))
+    data = scene.model_dump()
+    data["effects"], data["numerics"]["alpha"] = [], 0.0
+    bare = Stepper(load_scene(data), [])
+    with threadpool_limits(limits=1, user_api="blas"):
+        while state.t < t:
+            stepper.advance(state, stepper.choose_dt(state, scene.t_end))
+        moving = ~state.wall
+        state.u[:] = 0.0
+        state.u[moving] = np.random.default_rng(0).standard_normal((int(moving.sum()), state.dim))
+        norm = lambda: float(np.sqrt(np.sum(state.mass[moving] * np.sum(state.u[moving] ** 2, 1))))  # noqa: E731
+        growth = 1.0
+        for k in range(iterations):
+            ctx = StepContext(state=state, dt=1e-3, moving=moving)
+            for stage in (bare._neighbours, bare._density, bare._predict, bare._pressure, bare._correct):
+                stage(ctx)
+            growth = norm()
+            state.u /= growth
+        e = np.where(moving, 0.5 * state.mass * np.sum(state.u**2, 1), 0.0)
+        print(f"{name} at t = {state.t:.3f} s: kinetic-energy-norm growth per projection {growth:.4f}")
+        for key, mask in classes(bare, state, ctx.pk).items():
+            print(f"  share of the mode in {key}: {e[mask].sum() / e.sum():.2f}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("case")
+    parser.add_argument("--every", type=int, default=20)
+    parser.add_argument("--t-end", type=float, default=None)
+    parser.add_argument("--projection-at", type=float, default=None)
+    parser.add_argument("--iterations", type=int, default=60)
+    args = parser.parse_args()
+    if args.projection_at is not None:
+        projection_growth(args.case, args.projection_at, args.iterations)
+    else:
+        budget(args.case, args.every, args.t_end)
+
+
+if __name__ == "__main__":
+    main()
