@@ -153,7 +153,11 @@ class Stepper:
         # The PPE source takes its divergence with the same kernel gradient correction as
         # the pressure gradient (module doc); the symmetric gradient is the adjoint of the
         # plain divergence, so it and the difference form keep the plain one.
-        self.corrected_divergence = num.pressure_gradient == "corrected"
+        self._source_divergence = (
+            self._corrected_source_divergence
+            if num.pressure_gradient == "corrected"
+            else self._plain_source_divergence
+        )
         self.clamp_negative = num.clamp_negative_pressure
         self.open_top = scene.domain.open_top
         self.surface_threshold = num.free_surface_threshold
@@ -349,18 +353,23 @@ class Stepper:
         cut[pk.j[surface[pk.i]]] = True
         return state.fluid & ~cut
 
+    def _plain_source_divergence(self, ctx: StepContext, whole_support: np.ndarray) -> np.ndarray:
+        return divergence(ctx.pk, ctx.u_star, ctx.state.volume)
+
+    def _corrected_source_divergence(self, ctx: StepContext, whole_support: np.ndarray) -> np.ndarray:
+        """The corrected divergence where the kernel support is whole (module doc), the plain
+        one elsewhere: next to a free surface the corrected sum sped the dam-break front up
+        (RMS 0.27 -> 0.44 at L/20)."""
+        corrected = corrected_divergence(ctx.pk, ctx.u_star, ctx.state.volume, ctx.gradient_correction())
+        return np.where(whole_support, corrected, divergence(ctx.pk, ctx.u_star, ctx.state.volume))
+
     def _pressure(self, ctx: StepContext) -> None:
         state = ctx.state
         pk = ctx.pk
-        div_u_star = divergence(pk, ctx.u_star, state.volume)
         unknown = ~state.wall
         reference, boundary = self._hydrostatic_reference(ctx, unknown)
         density_rows = self._density_rows(state, pk)
-        if self.corrected_divergence:
-            # Where the support is whole (module doc): next to a free surface the
-            # corrected sum sped the dam-break front up (RMS 0.27 -> 0.44 at L/20).
-            corrected = corrected_divergence(pk, ctx.u_star, state.volume, ctx.gradient_correction())
-            div_u_star = np.where(density_rows, corrected, div_u_star)
+        div_u_star = self._source_divergence(ctx, density_rows)
         separate = self.alpha > 0.0 and bool(density_rows.any())
         coefficients = ctx.lap_coefficients
         if np.any(ctx.rho != self.rho0):
