@@ -1,7 +1,7 @@
 """Taylor-Green vortex (periodic, L = U = 1, Re = 100) against the analytic decay
 E(t)/E(0) = exp(2 b t), b = -8 pi^2 nu/L^2.
 
-Target: within 20% at every recorded time at dx = 1/32 (measured 7.4%, 7.7% at
+Target: within 20% at every recorded time at dx = 1/32 (measured 8.6%, 8.4% at
 dx = 1/64). It was 23% (49% at 1/64) while the PPE source took the plain SPH
 divergence, which reads the strain around the hyperbolic stagnation points as a
 divergence once the particles there are stretched (engine/step.py); see
