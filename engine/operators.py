@@ -4,7 +4,6 @@ With grad_i W_ij = dW/dr (x_i - x_j)/r and particle volumes V:
 
 - kernel sum (Shepard):   sigma_i = V_i W(0) + sum_j V_j W_ij   (density rho_i = rho0 sigma_i)
 - divergence:             div u_i = sum_j V_j (u_j - u_i) . grad_i W_ij
-  (and corrected_divergence, the same with the kernel gradient correction)
 - gradient:               grad f_i = sum_j V_j (f_j - f_i) grad_i W_ij
 - Laplacian (Morris et al. 1997, J. Comput. Phys. 136, eq. 30; Shao & Lo 2003):
       lap f_i = sum_j c_ij (f_j - f_i),  c_ij = -2 V_ij (r_ij . grad_i W_ij) / (r_ij^2 + eta^2),
@@ -116,23 +115,6 @@ def gradient(pk: PairKernel, f: np.ndarray, volume: np.ndarray) -> np.ndarray:
     on_i = (volume[pk.j] * df)[:, None] * pk.grad_w
     on_j = (volume[pk.i] * df)[:, None] * pk.grad_w  # (f_i - f_j) grad_j W_ji
     return _scatter(pk, on_i, on_j)
-
-
-def corrected_divergence(pk: PairKernel, u: np.ndarray, volume: np.ndarray, correction: np.ndarray) -> np.ndarray:
-    """div u_i = tr(grad u_i), grad u from the kernel-gradient-corrected difference form
-    (Bonet & Lok 1999, CMAME 180, eq. 41; `gradient_correction`, (n, d, d)):
-
-        div u_i = sum_a sum_b L_i,ab sum_j V_j (u_a,j - u_a,i) d_b W_ij
-
-    exact for linear u on any arrangement. The plain `divergence` is tr(M_i grad u) with
-    M_i = sum_j V_j grad_i W_ij (x) (x_j - x_i) the moment matrix, which is I only on an
-    isotropic lattice: where the particles are stretched one way and squeezed the other
-    (M_xx != M_zz), a solenoidal strain (du/dx = -dw/dz) reads as a divergence
-    (M_xx - M_zz) du/dx. (1/s)"""
-    div = np.zeros(pk.n)
-    for a in range(u.shape[1]):
-        div += np.einsum("nb,nb->n", correction[:, a, :], gradient(pk, u[:, a], volume))
-    return div
 
 
 def kernel_sum_gradient(pk: PairKernel, volume: np.ndarray) -> np.ndarray:

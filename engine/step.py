@@ -22,16 +22,6 @@ divergence is the split of the fractional step of Hu & Adams (2007, J. Comput. P
 free-surface particle: nearer the surface the kernel sum is below 1 because the
 support is cut, not because the water has expanded.
 
-With the corrected pressure gradient, div u* in step 2 is corrected the same way
-(Bonet & Lok 1999, CMAME 180, eq. 41; operators.corrected_divergence), exact for linear
-u, in the water whose kernel support holds no free-surface particle (the density term's
-rows). The plain sum is tr(M grad u), M the kernel moment matrix, I only on an isotropic
-lattice; where the flow stretches the particles one way and squeezes them the other
-(around the hyperbolic stagnation points of the Taylor-Green vortex, M_xx - M_zz
-reached 0.3 by t = 0.08 s at dx = 1/64), a solenoidal strain read as a divergence
-(M_xx - M_zz) du/dx, and the projection that removed it put energy into the flow
-(kinetic energy rose from 0.86 to 1.15 E0 around t = 0.16 s).
-
 Particles of a moving body lighter than the water take part in the projection with their
 own density rho (fictitious domain, Sharma & Patankar 2005, J. Comput. Phys. 205, 439;
 engine/effects/bodies.py): step 2 becomes div((rho0/rho) grad p) = (rho0/dt) div u* + ...,
@@ -60,7 +50,6 @@ from .geometry import BODY, WALL, contains, push_outside
 from .kernels import Kernel
 from .neighbours import PairList, Periodicity, find_pairs
 from .operators import (
-    corrected_divergence,
     divergence,
     kernel_sum,
     laplacian_coefficients,
@@ -150,14 +139,6 @@ class Stepper:
             "difference": self._difference_pressure_acceleration,
             "symmetric": self._symmetric_pressure_acceleration,
         }[num.pressure_gradient]
-        # The PPE source takes its divergence with the same kernel gradient correction as
-        # the pressure gradient (module doc); the symmetric gradient is the adjoint of the
-        # plain divergence, so it and the difference form keep the plain one.
-        self._source_divergence = (
-            self._corrected_source_divergence
-            if num.pressure_gradient == "corrected"
-            else self._plain_source_divergence
-        )
         self.clamp_negative = num.clamp_negative_pressure
         self.open_top = scene.domain.open_top
         self.surface_threshold = num.free_surface_threshold
@@ -353,23 +334,13 @@ class Stepper:
         cut[pk.j[surface[pk.i]]] = True
         return state.fluid & ~cut
 
-    def _plain_source_divergence(self, ctx: StepContext, whole_support: np.ndarray) -> np.ndarray:
-        return divergence(ctx.pk, ctx.u_star, ctx.state.volume)
-
-    def _corrected_source_divergence(self, ctx: StepContext, whole_support: np.ndarray) -> np.ndarray:
-        """The corrected divergence where the kernel support is whole (module doc), the plain
-        one elsewhere: next to a free surface the corrected sum sped the dam-break front up
-        (RMS 0.27 -> 0.44 at L/20)."""
-        corrected = corrected_divergence(ctx.pk, ctx.u_star, ctx.state.volume, ctx.gradient_correction())
-        return np.where(whole_support, corrected, divergence(ctx.pk, ctx.u_star, ctx.state.volume))
-
     def _pressure(self, ctx: StepContext) -> None:
         state = ctx.state
         pk = ctx.pk
+        div_u_star = divergence(pk, ctx.u_star, state.volume)
         unknown = ~state.wall
         reference, boundary = self._hydrostatic_reference(ctx, unknown)
         density_rows = self._density_rows(state, pk)
-        div_u_star = self._source_divergence(ctx, density_rows)
         separate = self.alpha > 0.0 and bool(density_rows.any())
         coefficients = ctx.lap_coefficients
         if np.any(ctx.rho != self.rho0):
