@@ -25,7 +25,7 @@ KNOWN_FAILURES = {
     "light_body_rising_from_deep": (
         "stable since light bodies take part in the projection with their own density (it rises at up "
         "to 1 m/s and breaks the surface), but the water expands in its wake (0.9% by t = 0.4 s) and the "
-        "mechanical energy ends 9.5e-3 M g H above the energy released (bound 1e-3)"
+        "mechanical energy ends 1.1e-2 M g H above the energy released (bound 1e-3)"
     ),
     "isolated_spray": (
         "after the drops land, the pressure step at the disturbed surface makes energy (the frozen "
