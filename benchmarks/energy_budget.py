@@ -36,6 +36,7 @@ import cases  # noqa: E402
 from engine import load_scene  # noqa: E402
 from engine.context import StepContext  # noqa: E402
 from engine.effects import build_effects  # noqa: E402
+from engine.operators import touching  # noqa: E402
 from engine.run import _start  # noqa: E402
 from engine.step import Stepper  # noqa: E402
 
@@ -48,10 +49,7 @@ def energy(state, g: float, mask=None) -> float:
 
 def classes(stepper: Stepper, state, pk) -> dict[str, np.ndarray]:
     fluid, body = state.fluid, state.body
-    near_body = np.zeros(state.n, dtype=bool)
-    near_body[pk.j[body[pk.i]]] = True
-    near_body[pk.i[body[pk.j]]] = True
-    near_body &= fluid
+    near_body = fluid & touching(pk, body)
     cut = fluid & ~stepper._density_rows(state, pk) & ~state.free_surface & ~near_body
     surface = fluid & state.free_surface & ~near_body
     return {
@@ -100,7 +98,8 @@ def budget(name: str, every: int, t_end: float | None) -> None:
         while state.t < t_end * (1.0 - 1e-12):
             stepper.advance(state, stepper.choose_dt(state, scene.t_end))
             if state.step % every == 0 or state.t >= t_end * (1.0 - 1e-12):
-                stages = " ".join(f"{k}={v / scale:+.2e}" for k, v in by_stage.items() if abs(v) > 1e-12 * scale)
+                changed = {k: v for k, v in by_stage.items() if abs(v) > 1e-12 * scale}
+                stages = " ".join(f"{k}={v / scale:+.2e}" for k, v in changed.items())
                 kinds = " ".join(f"{k}={v / scale:+.2e}" for k, v in by_class.items())
                 print(f"step {state.step} t={state.t:.3f} | stages: {stages} | work by class: {kinds}")
 
@@ -120,7 +119,7 @@ def projection_growth(name: str, t: float, iterations: int) -> None:
         state.u[moving] = np.random.default_rng(0).standard_normal((int(moving.sum()), state.dim))
         norm = lambda: float(np.sqrt(np.sum(state.mass[moving] * np.sum(state.u[moving] ** 2, 1))))  # noqa: E731
         growth = 1.0
-        for k in range(iterations):
+        for _ in range(iterations):
             ctx = StepContext(state=state, dt=1e-3, moving=moving)
             for stage in (bare._neighbours, bare._density, bare._predict, bare._pressure, bare._correct):
                 stage(ctx)

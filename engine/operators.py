@@ -91,6 +91,15 @@ def _scatter(pk: PairKernel, on_i: np.ndarray, on_j: np.ndarray) -> np.ndarray:
     return to_i @ np.ascontiguousarray(on_i) + to_j @ np.ascontiguousarray(on_j)
 
 
+def touching(pk: PairKernel, mask: np.ndarray) -> np.ndarray:
+    """Particles with a pair to a particle of `mask` (bool per particle): its kernel-support
+    neighbours, not counting the particles of `mask` themselves unless they pair with one."""
+    near = np.zeros(pk.n, dtype=bool)
+    near[pk.i[mask[pk.j]]] = True
+    near[pk.j[mask[pk.i]]] = True
+    return near
+
+
 def kernel_sum(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
     """sigma_i = sum_j V_j W_ij including the particle itself (dimensionless, 1 in the bulk)."""
     return volume * pk.w0 + _scatter(pk, volume[pk.j] * pk.w, volume[pk.i] * pk.w)

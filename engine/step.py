@@ -57,6 +57,7 @@ from .operators import (
     pair_kernel,
     pressure_pair_forces,
     scatter_pair_forces,
+    touching,
 )
 from .pressure import PressureSolver, assemble_ppe
 from .scene import Scene
@@ -115,7 +116,15 @@ class Stepper:
         self.reference_acceleration = np.where(self.periodicity.periodic, 0.0, self.wall_acceleration)
         self.boundary_acceleration = self.wall_acceleration - self.reference_acceleration
         self._wet = self._wet_by_components if scene.bodies else self._wet_everywhere
+        # Bodies lighter than the water take part in the projection with their own density
+        # (module doc); without them the pressure solve is the water's alone.
+        self._light_bodies = [k for k, b in enumerate(scene.bodies) if b.density < self.rho0]
+        self._projection_coefficients = (
+            self._variable_density_coefficients if self._light_bodies else self._water_coefficients
+        )
         self.walls = [w.shape for w in scene.walls]
+        # The walls each wall touches, for the wall guard's way out (geometry.push_outside).
+        self._other_walls = [tuple(self.walls[:k] + self.walls[k + 1 :]) for k in range(len(self.walls))]
         self.stage_seconds: dict[str, float] = {}
         self._pressure_sources = [e for e in effects if hasattr(e, "prescribed_pressure")]
         self._pair_filter = _without_body_wall_pairs if scene.bodies else _all_pairs
@@ -263,11 +272,10 @@ class Stepper:
         particles of a moving body lighter than the water, rho0 for the water and every
         other body (module doc)."""
         rho = np.full(state.n, self.rho0)
-        for k, body in enumerate(state.bodies):
-            if body.moves:
+        for k in self._light_bodies:
+            if state.bodies[k].moves:
                 idx = state.body_particles(k)
-                own = state.mass[idx] / state.volume[idx]
-                rho[idx] = np.minimum(own, self.rho0)
+                rho[idx] = np.minimum(state.mass[idx] / state.volume[idx], self.rho0)
         return rho
 
     def _predict(self, ctx: StepContext) -> None:
@@ -285,13 +293,9 @@ class Stepper:
         state, pk = ctx.state, ctx.pk
         p = state.p if p is None else p
         wall = state.wall
-        if hydrostatic:
-            hydro = ctx.pair_hydrostatic
-            p_i = np.where(wall[pk.i], p[pk.j] + hydro, p[pk.i])
-            p_j = np.where(wall[pk.j], p[pk.i] - hydro, p[pk.j])
-        else:
-            p_i = np.where(wall[pk.i], p[pk.j], p[pk.i])
-            p_j = np.where(wall[pk.j], p[pk.i], p[pk.j])
+        hydro = ctx.pair_hydrostatic if hydrostatic else 0.0
+        p_i = np.where(wall[pk.i], p[pk.j] + hydro, p[pk.i])
+        p_j = np.where(wall[pk.j], p[pk.i] - hydro, p[pk.j])
         return p_i, p_j
 
     def _wet_everywhere(self, ctx: StepContext, unknown: np.ndarray) -> np.ndarray:
@@ -315,7 +319,8 @@ class Stepper:
         with a the wall acceleration along periodic axes (zero without them)."""
         state, pk = ctx.state, ctx.pk
         wet = self._wet(ctx, unknown)
-        reference = np.where(wet, self.rho0 * ((state.x - self.periodicity.lo) @ self.reference_acceleration), 0.0)
+        height = (state.x - self.periodicity.lo) @ self.reference_acceleration  # m^2/s^2
+        reference = np.where(wet, self.rho0 * height, 0.0)
         boundary = np.zeros(state.n)
         if np.any(self.boundary_acceleration != 0.0):
             wall = state.wall
@@ -328,11 +333,25 @@ class Stepper:
     def _density_rows(self, state: ParticleState, pk) -> np.ndarray:
         """Fluid whose kernel support holds no free-surface particle: elsewhere a kernel
         sum below 1 is the cut support, not expanded water."""
-        surface = state.free_surface
-        cut = surface.copy()
-        cut[pk.i[surface[pk.j]]] = True
-        cut[pk.j[surface[pk.i]]] = True
-        return state.fluid & ~cut
+        return state.fluid & ~state.free_surface & ~touching(pk, state.free_surface)
+
+    def _water_coefficients(self, ctx: StepContext, unknown, reference, boundary):
+        """The PPE's pair coefficients and known wall part when every particle has rho0."""
+        return ctx.lap_coefficients, boundary
+
+    def _variable_density_coefficients(self, ctx: StepContext, unknown, reference, boundary):
+        """The pair coefficients of div((rho0/rho) grad p), c_ij 2 rho0/(rho_i + rho_j) (the
+        harmonic mean of 1/rho at the pair's midpoint, module doc), and the known part the
+        reference then leaves: harmonic for the water alone, where 1/rho jumps
+        div((rho0/rho) grad p_h) is not zero."""
+        pk = ctx.pk
+        jump = 2.0 * self.rho0 / (ctx.rho[pk.i] + ctx.rho[pk.j]) - 1.0
+        if not jump.any():  # no light body moving yet
+            return ctx.lap_coefficients, boundary
+        step_of_reference = reference[pk.j] - reference[pk.i]
+        pair = np.where(unknown[pk.i] & unknown[pk.j], ctx.lap_coefficients * jump * step_of_reference, 0.0)
+        known = np.bincount(pk.i, pair, minlength=pk.n) - np.bincount(pk.j, pair, minlength=pk.n)
+        return ctx.lap_coefficients * (1.0 + jump), boundary + known
 
     def _pressure(self, ctx: StepContext) -> None:
         state = ctx.state
@@ -342,18 +361,7 @@ class Stepper:
         reference, boundary = self._hydrostatic_reference(ctx, unknown)
         density_rows = self._density_rows(state, pk)
         separate = self.alpha > 0.0 and bool(density_rows.any())
-        coefficients = ctx.lap_coefficients
-        if np.any(ctx.rho != self.rho0):
-            # Pair coefficient of div((rho0/rho) grad p): the harmonic mean of 1/rho,
-            # 2/(rho_i + rho_j), at the pair's midpoint (module doc).
-            jump = 2.0 * self.rho0 / (ctx.rho[pk.i] + ctx.rho[pk.j]) - 1.0
-            coefficients = ctx.lap_coefficients * (1.0 + jump)
-            # The reference is harmonic for the water alone; where 1/rho jumps,
-            # div((rho0/rho) grad p_h) is not zero, and is a known part of the Laplacian.
-            pair = ctx.lap_coefficients * jump * (reference[pk.j] - reference[pk.i])
-            both = unknown[pk.i] & unknown[pk.j]
-            pair = np.where(both, pair, 0.0)
-            boundary = boundary + np.bincount(pk.i, pair, minlength=pk.n) - np.bincount(pk.j, pair, minlength=pk.n)
+        coefficients, boundary = self._projection_coefficients(ctx, unknown, reference, boundary)
         system = assemble_ppe(
             pk,
             coefficients,
@@ -426,18 +434,18 @@ class Stepper:
         state.u[moving] = ctx.u_star[moving] + ctx.dt * acc[moving]
         ctx.density_velocity = None
         if ctx.density_pressure is not None:
+            # The density part corrects the water's packing: it is not kept in any
+            # particle's velocity (so a rigid body takes no force from it), and moves the water.
             ctx.density_velocity = ctx.dt * self._pressure_acceleration(ctx, ctx.density_pressure, False)
-            # The density part corrects the water's packing; a rigid body takes no force from it.
-            body = state.body
-            state.u[body] -= ctx.density_velocity[body]
+            state.u[moving] -= ctx.density_velocity[moving]
 
     def _move(self, ctx: StepContext) -> None:
         state = ctx.state
         fluid = state.fluid  # bodies are placed rigidly by their own stage
-        state.x[fluid] += ctx.dt * state.u[fluid]
-        if ctx.density_velocity is not None:
-            # The density part moved the particles; the velocity they keep is without it.
-            state.u[fluid] -= ctx.density_velocity[fluid]
+        if ctx.density_velocity is None:
+            state.x[fluid] += ctx.dt * state.u[fluid]
+        else:
+            state.x[fluid] += ctx.dt * (state.u[fluid] + ctx.density_velocity[fluid])
 
     def _wall_guard(self, ctx: StepContext) -> None:
         """Put back any fluid particle whose centre entered a wall and remove its
@@ -452,9 +460,8 @@ class Stepper:
             inside = fluid_idx[contains(shape, state.x[fluid_idx], self.dim)]
             if inside.size == 0:
                 continue
-            others = tuple(self.walls[:k] + self.walls[k + 1 :])
             new_x, normal = push_outside(
-                shape, state.x[inside], self.dim, gap, self.periodicity.periodic, others=others
+                shape, state.x[inside], self.dim, gap, self.periodicity.periodic, others=self._other_walls[k]
             )
             state.x[inside] = new_x
             u_n = np.einsum("kd,kd->k", state.u[inside], normal)
