@@ -118,7 +118,7 @@ class Stepper:
         self._wet = self._wet_by_components if scene.bodies else self._wet_everywhere
         # Bodies lighter than the water take part in the projection with their own density
         # (module doc); without them the pressure solve is the water's alone.
-        self._light_bodies = [k for k, b in enumerate(scene.bodies) if b.density < self.rho0]
+        self._light_bodies = frozenset(k for k, b in enumerate(scene.bodies) if b.density < self.rho0)
         self._projection_coefficients = (
             self._variable_density_coefficients if self._light_bodies else self._water_coefficients
         )
@@ -272,8 +272,9 @@ class Stepper:
         particles of a moving body lighter than the water, rho0 for the water and every
         other body (module doc)."""
         rho = np.full(state.n, self.rho0)
-        for k in self._light_bodies:
-            if state.bodies[k].moves:
+        # A state that has not started (the cost estimate's) has no body states yet.
+        for k, body in enumerate(state.bodies):
+            if k in self._light_bodies and body.moves:
                 idx = state.body_particles(k)
                 rho[idx] = np.minimum(state.mass[idx] / state.volume[idx], self.rho0)
         return rho

@@ -56,3 +56,10 @@ def test_estimate_within_a_factor_two(preset, params):
     assert _within_factor(guess.steps, measured["steps"]), report
     assert _within_factor(guess.wall_seconds, measured["wall"]), report
     assert _within_factor(guess.memory_bytes, measured["peak"]), report
+
+
+def test_estimate_of_a_scene_with_a_light_body_before_any_body_state_exists():
+    # The estimate's state has no body states yet; the step's projection density must
+    # not expect them (a 0.5 rho0 box takes part in the projection with its own density).
+    figures = estimate(build_preset("floating_box", density_ratio=0.5))
+    assert figures.n_body > 0 and figures.steps > 0 and figures.wall_seconds > 0
