@@ -190,7 +190,7 @@ FIELDS = [
     "id", "case", "dim", "sweeps", "dx", "dx_label", "ppe_rtol", "alpha", "kernel", "t_end",
     "status", "error", "t_reached", "n_particles", "n_final", "n_fluid", "steps", "est_steps", "est_dt",
     "wall_seconds", "stepping_seconds", "setup_seconds", "maxrss_bytes", "baseline_bytes", "net_bytes",
-    "est_wall_engine", "est_memory_engine", "ppe_iterations_mean", "retries",
+    "est_wall_engine", "est_memory_engine", "est_unknowns", "est_at_rest", "ppe_iterations_mean", "retries",
     "front_rms", "pressure_error", "pressure_error_top_row", "density_drift", "density_error_end",
     "max_speed_ratio", "velocity_error", "energy_error",
     "impact_time", "peak_fx", "peak_fx_smoothed", "mean_fx", "peak_force_error",
@@ -442,6 +442,8 @@ def spec_row(spec: dict, estimate) -> dict:
         "est_dt": estimate.dt,
         "est_wall_engine": estimate.wall_seconds,
         "est_memory_engine": estimate.memory_bytes,
+        "est_unknowns": estimate.n_fluid + estimate.n_body,
+        "est_at_rest": int(estimate.at_rest),
         "params": json.dumps(params),
     }
 
@@ -458,6 +460,7 @@ def reestimate(rows: list[dict]) -> None:
         est = estimate(make_scene(spec))
         row.update(est_steps=est.steps, est_dt=est.dt)
         row.update(est_wall_engine=est.wall_seconds, est_memory_engine=est.memory_bytes)
+        row.update(est_unknowns=est.n_fluid + est.n_body, est_at_rest=int(est.at_rest))
 
 
 def write_csv(rows: list[dict], path: Path) -> None:
@@ -652,35 +655,41 @@ def finish_rows(rows: list[dict]) -> None:
 FIT_METHODS = ("minimax", "robust")
 
 
-def fit_affine_log(n: np.ndarray, y: np.ndarray, method: str = "minimax") -> tuple[float, float]:
-    """a, b > 0 of y = a + b n, fitted on the log residuals r = log(a + b n) - log(y).
+def fit_log(predict, p0, y: np.ndarray, method: str = "minimax") -> np.ndarray:
+    """Positive parameters p of a model y ~ predict(p), fitted on the log residuals
+    r = log(predict(p)) - log(y), in log p (so p stays positive).
 
     Log residuals are what a factor-of-2 target measures (a ratio, either way). "robust" minimises
     the soft-L1 norm of r with a 10% scale (residuals beyond about 10% count linearly, so one odd
     run - a busy moment of the shared machine - pulls less than in least squares); "minimax"
-    starts there and minimises max |r| (Nelder-Mead on log a, log b), the worst ratio itself, plus
-    1% of the RMS of r, which breaks the ties when a range of (a, b) gives the same worst ratio."""
+    starts there and minimises max |r| (Nelder-Mead), the worst ratio itself, plus 1% of the RMS
+    of r, which breaks the ties when a range of p gives the same worst ratio."""
     from scipy.optimize import least_squares, minimize
 
+    def residual(q):
+        return np.log(predict(np.exp(q))) - np.log(y)
+
+    q = least_squares(residual, x0=np.log(p0), loss="soft_l1", f_scale=0.1).x
+    if method == "minimax":
+        for _ in range(4):  # restarts: the max of |r| is not smooth
+            q = minimize(
+                lambda v: np.max(np.abs(residual(v))) + 0.01 * np.sqrt(np.mean(residual(v) ** 2)),
+                q,
+                method="Nelder-Mead",
+                options={"xatol": 1e-7, "fatol": 1e-10, "maxiter": 8000},
+            ).x
+    return np.exp(q)
+
+
+def fit_affine_log(n: np.ndarray, y: np.ndarray, method: str = "minimax") -> tuple[float, float]:
+    """a, b > 0 of y = a + b n by fit_log."""
     if n.size < 2 or np.ptp(n) == 0:
         return float(np.median(y)) * 0.5, float(np.median(y / n)) * 0.5
     a0, b0 = np.linalg.lstsq(np.c_[1.0 / y, n / y], np.ones_like(y), rcond=None)[0]
     a0 = a0 if a0 > 0 else 0.1 * float(np.min(y))
     b0 = b0 if b0 > 0 else float(np.median(y / n))
-
-    def residual(p):
-        return np.log(np.exp(p[0]) + np.exp(p[1]) * n) - np.log(y)
-
-    p = least_squares(residual, x0=np.log([a0, b0]), loss="soft_l1", f_scale=0.1).x
-    if method == "minimax":
-        for _ in range(3):  # restarts: the max of |r| is not smooth
-            p = minimize(
-                lambda q: np.max(np.abs(residual(q))) + 0.01 * np.sqrt(np.mean(residual(q) ** 2)),
-                p,
-                method="Nelder-Mead",
-                options={"xatol": 1e-6, "fatol": 1e-9, "maxiter": 4000},
-            ).x
-    return float(np.exp(p[0])), float(np.exp(p[1]))
+    a, b = fit_log(lambda p: p[0] + p[1] * n, [a0, b0], y, method)
+    return float(a), float(b)
 
 
 def calibration_rows(rows: list[dict]) -> list[dict]:
@@ -691,54 +700,122 @@ def calibration_rows(rows: list[dict]) -> list[dict]:
         and _finite(r.get("wall_seconds"))
         and r.get("steps", 0) > 0
         and _finite(r.get("maxrss_bytes"))
+        and _finite(r.get("est_unknowns"))
     ]
 
 
+def _iteration_law(k: float, q: float, rest: float) -> dict:
+    return {"ppe_iterations_per_decade": k, "ppe_alpha_factor": q, "ppe_iterations_at_rest": rest}
+
+
+def expected_iterations(constants: dict, row: dict) -> float:
+    """The engine's expected PPE iterations per step for a run (engine.estimate.CostFigures)."""
+    from engine.estimate import expected_ppe_iterations
+
+    return expected_ppe_iterations(
+        row["ppe_rtol"],
+        row["alpha"],
+        bool(row["est_at_rest"]),
+        constants.get("ppe_iterations_per_decade", 0.0),
+        constants.get("ppe_alpha_factor", 0.0),
+        constants.get("ppe_iterations_at_rest", 0.0),
+    )
+
+
+def fit_iterations(rows: list[dict], method: str) -> dict:
+    """The estimate's law of PPE iterations per step (engine/estimate.py), over both dimensions:
+    I_rest the mean over the runs at rest; k and q fitted (fit_log) to the mean iterations of
+    the runs in motion, I = k log10(1/rtol) (1 + q alpha)."""
+    rest = [r["ppe_iterations_mean"] for r in rows if r["est_at_rest"] and _finite(r["ppe_iterations_mean"])]
+    moving = [r for r in rows if not r["est_at_rest"] and r["ppe_iterations_mean"] > 0]
+    decades = np.array([math.log10(1.0 / r["ppe_rtol"]) for r in moving])
+    alpha = np.array([r["alpha"] for r in moving])
+    measured = np.array([r["ppe_iterations_mean"] for r in moving])
+    k, q = fit_log(lambda p: p[0] * decades * (1.0 + p[1] * alpha), [2.0, 1.0], measured, method)
+    return _iteration_law(
+        float(f"{k:.4g}"), float(f"{q:.4g}"), float(f"{np.mean(rest) if rest else 0.0:.4g}")
+    )
+
+
 def fit_cost_model(rows: list[dict], method: str = "minimax") -> dict:
-    """Per dimension, over the complete runs: wall / est_steps = step_seconds +
-    particle_step_seconds N and peak RSS = base_bytes + particle_bytes N, each by fit_affine_log.
-    N is the scene's particles at the start and est_steps the steps of the engine's time-step rule,
-    both as engine.estimate counts them, so the fitted constants make the estimate itself match
-    the measurements (they absorb the rule's systematic difference from the steps taken, which the
-    report gives); wall is the whole run() call, set-up included. The per-stage figures split
-    particle_step_seconds by each stage's share of the stepping time summed over the runs."""
+    """The estimate's constants (engine/estimate.py) from the complete runs.
+
+    First the iteration law (fit_iterations). Then wall / est_steps = step_seconds +
+    particle_step_seconds N + iteration_seconds N_u I, with step_seconds and particle_step_seconds
+    per dimension and iteration_seconds shared (one CG iteration costs the same per unknown in
+    2D and 3D; the few 3D runs alone do not separate it from the per-particle cost), fitted
+    together by fit_log; peak RSS = base_bytes + particle_bytes N per dimension by fit_affine_log.
+    N is the scene's particles at the start, N_u its fluid and body particles, est_steps the steps
+    of the engine's time-step rule, all as engine.estimate counts them, so that the fitted
+    constants make the estimate itself match the measurements (they absorb the rule's systematic
+    difference from the steps taken, which the report gives); wall is the whole run() call, set-up
+    included. The per-stage figures are each stage's seconds over the particle-steps taken, summed
+    over the runs (measured, not fitted)."""
+    sel = calibration_rows(rows)
+    present = [d for d in (2, 3) if sum(1 for r in sel if r["dim"] == d) >= 2]
+    sel = [r for r in sel if r["dim"] in present]
+    if not sel:
+        return {}
+    law = fit_iterations(sel, method)
+    n = np.array([r["n_particles"] for r in sel], dtype=float)
+    work = np.array([r["est_unknowns"] * expected_iterations(law, r) for r in sel])
+    per_step = np.array([r["wall_seconds"] / r["est_steps"] for r in sel])
+    slot = np.array([present.index(r["dim"]) for r in sel])
+
+    def predict(p):
+        a, b = p[0 : 2 * len(present) : 2], p[1 : 2 * len(present) : 2]
+        return a[slot] + b[slot] * n + p[-1] * work
+
+    start = []
+    for d in present:
+        start += [
+            1e-3,
+            float(np.median(per_step[slot == present.index(d)] / n[slot == present.index(d)])) * 0.5,
+        ]
+    p = fit_log(predict, start + [1e-7], per_step, method)
     dims = {}
-    for dim in (2, 3):
-        sel = [r for r in calibration_rows(rows) if r["dim"] == dim]
-        if len(sel) < 2:
-            continue
-        n = np.array([r["n_particles"] for r in sel], dtype=float)
-        per_step = np.array([r["wall_seconds"] / r["est_steps"] for r in sel])
-        memory = np.array([r["maxrss_bytes"] for r in sel], dtype=float)
-        a, b = fit_affine_log(n, per_step, method)
-        m0, m1 = fit_affine_log(n, memory, method)
+    for index, dim in enumerate(present):
+        mine = [r for r in sel if r["dim"] == dim]
+        a, b = p[2 * index], p[2 * index + 1]
         a = a if a >= 1e-6 else 0.0  # the fit sent the fixed cost to zero (log a -> -inf): write 0
+        m0, m1 = fit_affine_log(
+            np.array([r["n_particles"] for r in mine], dtype=float),
+            np.array([r["maxrss_bytes"] for r in mine], dtype=float),
+            method,
+        )
         totals: dict[str, float] = {}
-        for r in sel:
+        for r in mine:
             for stage, secs in json.loads(r["stage_seconds"] or "{}").items():
                 totals[stage] = totals.get(stage, 0.0) + secs
-        whole = sum(totals.values()) or 1.0
+        particle_steps = sum(r["steps"] * r["n_particles"] for r in mine)
         order = sorted(totals, key=lambda s: STAGES_ORDER.index(s) if s in STAGES_ORDER else 99)
         dims[str(dim)] = {
             "step_seconds": float(f"{a:.4g}"),
             "particle_step_seconds": float(f"{b:.4g}"),
+            "iteration_seconds": float(f"{p[-1]:.4g}"),
+            **law,
             "base_bytes": float(f"{m0:.4g}"),
             "particle_bytes": float(f"{m1:.4g}"),
-            "stage_particle_step_seconds": {s: float(f"{b * totals[s] / whole:.3g}") for s in order},
+            "stage_particle_step_seconds": {s: float(f"{totals[s] / particle_steps:.3g}") for s in order},
         }
     return dims
 
 
 def ratios(rows: list[dict], dims: dict) -> list[dict]:
     """Estimated over measured steps, wall seconds and peak memory for every complete run, the
-    estimate being the engine's steps (time-step rule) and N with the constants `dims`."""
+    estimate being the engine's (its steps, N, N_u and scene at rest) with the constants `dims`."""
     out = []
     for r in calibration_rows(rows):
         c = dims.get(str(r["dim"]))
         if c is None:
             continue
         n, steps = r["n_particles"], r["est_steps"]
-        wall = steps * (c["step_seconds"] + c["particle_step_seconds"] * n)
+        iterations = expected_iterations(c, r)
+        wall = steps * (
+            c["step_seconds"]
+            + c["particle_step_seconds"] * n
+            + c.get("iteration_seconds", 0.0) * r["est_unknowns"] * iterations
+        )
         memory = c["base_bytes"] + c["particle_bytes"] * n
         out.append(
             {
@@ -746,6 +823,10 @@ def ratios(rows: list[dict], dims: dict) -> list[dict]:
                 "steps": steps / r["steps"],
                 "wall": wall / r["wall_seconds"],
                 "memory": memory / r["maxrss_bytes"],
+                "iterations": iterations / r["ppe_iterations_mean"]
+                if r["ppe_iterations_mean"] > 0 and not r["est_at_rest"]
+                else math.nan,  # at rest a fraction of an iteration: its ratio says nothing
+                "est_iterations": iterations,
                 "est_wall": wall,
                 "est_memory": memory,
             }
@@ -766,8 +847,8 @@ def write_cost_model(
         f"benchmarks/accuracy_cost.py --calibrate from {csv_path.relative_to(ROOT)} "
         f"({len(calibration_rows(rows))} complete runs of the study of {meta.get('date', '?')}, "
         f"{meta.get('command', '?')}); engine {meta.get('revision', '?')}; {meta.get('machine', machine())}; "
-        f"{method} fit (see fit_affine_log) of the log ratios of wall / estimated steps and of peak RSS "
-        "against the initial particle count; "
+        f"{method} fit (see fit_cost_model) of the log ratios of the PPE iterations, of wall / estimated "
+        "steps and of peak RSS; "
         f"worst estimate/measured ratio over the runs: steps {worst(r['steps'] for r in rs):.2f}, "
         f"wall {worst(r['wall'] for r in rs):.2f}, memory {worst(r['memory'] for r in rs):.2f}"
     )
@@ -1238,15 +1319,13 @@ def why_spread(rows: list[dict]) -> list[str]:
     """What limits the model: the step count, and the spread of seconds per particle-step."""
     out = []
     sel = calibration_rows(rows)
+    perfect = [{**r, "est_steps": r["steps"]} for r in sel]
+    perfect_ratios = ratios(perfect, fit_cost_model(perfect))
     for dim in (2, 3):
         s = [r for r in sel if r["dim"] == dim]
         if len(s) < 2:
             continue
-        n = np.array([r["n_particles"] for r in s], dtype=float)
-        taken = np.array([r["wall_seconds"] / r["steps"] for r in s])
-        a, b = fit_affine_log(n, taken, "minimax")
-        fitted = a + b * n
-        w = float(max(np.max(fitted / taken), np.max(taken / fitted)))
+        w = worst(r["wall"] for r in perfect_ratios if r["row"]["dim"] == dim)
         big = [r for r in s if r["n_particles"] >= 2000]
         text = (
             f"- {dim}D: fitted on the steps actually taken (a perfect step count), the same model's worst "
@@ -1259,7 +1338,8 @@ def why_spread(rows: list[dict]) -> list[str]:
                 f" Over the runs of 2000 particles or more the seconds per particle-step range from "
                 f"{min(per):.1f} us ({lo['id']}, {lo['ppe_iterations_mean']:.1f} PPE iterations per step) "
                 f"to {max(per):.1f} us ({hi['id']}, {hi['ppe_iterations_mean']:.1f}): the PPE iterations, "
-                "which the estimate does not know, and the load of the shared machine set the spread."
+                "which the estimate predicts from the tolerance, alpha and whether the scene is at rest "
+                "but not from the flow itself, and the load of the shared machine set the spread."
             )
         out.append(text)
     return ["", "What limits the model:", ""] + out + [""] if out else []
@@ -1272,11 +1352,17 @@ def cost_section(rows, dims, stored, calibrated: bool, stem: str, method: str) -
     lines = [
         "## Cost model",
         "",
-        "Model (`engine/estimate.py`): wall = steps (step_seconds + particle_step_seconds N), "
-        "memory = base_bytes + particle_bytes N, with N the particles at the start and steps from the "
-        "engine's time-step rule. Fit (`fit_cost_model`, `fit_affine_log`): per dimension, over the "
-        "complete runs, the measured wall time divided by the estimate's steps, and the peak resident "
-        "memory, against N, on the log residuals (each run weighs by its ratio, which is what the factor-2 "
+        "Model (`engine/estimate.py`): wall = steps (step_seconds + particle_step_seconds N + "
+        "iteration_seconds N_u I), memory = base_bytes + particle_bytes N, with N the particles at the "
+        "start, N_u the pressure solve's unknowns (fluid and body particles), steps from the engine's "
+        "time-step rule and I the expected CG iterations per step: I = k log10(1/rtol) (1 + q alpha) "
+        "for a scene in motion, I_rest for one at rest (a level free surface, no inflow, no initial "
+        "velocity, no body, no body force; warm-started, its solve has next to nothing to do). "
+        "Fit (`fit_cost_model`, `fit_iterations`, `fit_log`): k and q on the runs' mean iterations, "
+        "I_rest their mean at rest; then over the complete runs of both dimensions together the "
+        "measured wall time divided by the estimate's steps (step_seconds and particle_step_seconds per "
+        "dimension, iteration_seconds shared), and per dimension the peak resident memory against N; "
+        "all on the log residuals (each run weighs by its ratio, which is what the factor-2 "
         f"target measures), by the **{method}** criterion: "
         + (
             "the largest |log(estimate/measured)| is minimised (Nelder-Mead from the robust fit), since "
@@ -1286,19 +1372,23 @@ def cost_section(rows, dims, stored, calibrated: bool, stem: str, method: str) -
         )
         + "Wall is the whole `run()` call, set-up included; dividing by the estimate's steps rather than "
         "the steps taken makes the estimate as computed match, absorbing the time-step rule's systematic "
-        "over-count (steps column below). The stage figures split particle_step_seconds by each stage's "
-        "share of the stepping time summed over the runs.",
+        "over-count (steps column below). The stage figures are each stage's seconds over the "
+        "particle-steps taken, summed over the runs (measured, not fitted).",
         "",
         "Constants fitted from this CSV"
         + (" (written to `engine/data/cost_model.json` by `--calibrate`):" if calibrated else ":"),
         "",
-        "| dim | step_seconds | particle_step_seconds | base_bytes | particle_bytes | runs |",
-        "|---|---|---|---|---|---|",
+        "| dim | step_seconds | particle_step_seconds | iteration_seconds | k | q | I_rest "
+        "| base_bytes | particle_bytes | runs |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for dim, c in dims.items():
         nrun = sum(1 for r in calibration_rows(rows) if str(r["dim"]) == dim)
         lines.append(
             f"| {dim}D | {c['step_seconds']:.3g} | {c['particle_step_seconds']:.3g} | "
+            f"{c['iteration_seconds']:.3g} | {c['ppe_iterations_per_decade']:.3g} | "
+            f"{c['ppe_alpha_factor']:.3g} | "
+            f"{c['ppe_iterations_at_rest']:.3g} | "
             f"{c['base_bytes'] / 1e6:.0f} MB | {c['particle_bytes'] / 1e3:.1f} kB | {nrun} |"
         )
     lines += ["", "Seconds per particle-step by stage:", ""]
@@ -1316,7 +1406,9 @@ def cost_section(rows, dims, stored, calibrated: bool, stem: str, method: str) -
         "",
         f"Worst estimate/measured ratio (either way) over the {len(rs)} complete runs: steps "
         f"**{w_steps:.2f}**, wall time **{w_wall:.2f}**, memory **{w_mem:.2f}** "
-        f"(target: within a factor 2). The {other} criterion would give wall "
+        f"(target: within a factor 2); PPE iterations per step {worst(r['iterations'] for r in rs):.2f} "
+        "over the runs in motion (an intermediate figure: what matters is the wall time it feeds). The "
+        f"{other} criterion would give wall "
         f"{worst(r['wall'] for r in rs_other):.2f}, memory {worst(r['memory'] for r in rs_other):.2f}.",
     ]
     if stored is not None:
@@ -1335,13 +1427,15 @@ def cost_section(rows, dims, stored, calibrated: bool, stem: str, method: str) -
         "",
         f"![cost model ratios]({figure_link(stem, stem + '_cost.png')})",
         "",
-        "| run | particles | steps est/meas | wall est/meas (s) | ratio | memory est/meas (MB) | ratio |",
-        "|---|---|---|---|---|---|---|",
+        "| run | particles | steps est/meas | PPE it est/meas | wall est/meas (s) | ratio "
+        "| memory est/meas (MB) | ratio |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in rs:
         row = r["row"]
         lines.append(
             f"| {row['id']} | {row['n_particles']} | {row['est_steps']}/{row['steps']} = {r['steps']:.2f} | "
+            f"{r['est_iterations']:.1f}/{row['ppe_iterations_mean']:.1f} | "
             f"{r['est_wall']:.3g}/{row['wall_seconds']:.3g} | {r['wall']:.2f} | "
             f"{r['est_memory'] / 1e6:.0f}/{row['maxrss_bytes'] / 1e6:.0f} | {r['memory']:.2f} |"
         )

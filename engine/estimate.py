@@ -6,9 +6,16 @@ with a velocity scale U = |u_inflow| + sqrt(2 g H), H the drop of the free surfa
 its highest to its lowest particle: a dam-break column's height, zero for still water,
 whose step is then set by the long-wave limit), or the initial flow's largest speed,
 whichever is larger; a fixed dt gives them exactly.
-Wall seconds are steps * (c0 + c1 N), memory is m0 + m1 N, with constants per dimension
+Wall seconds are steps * (c0 + c1 N + c2 N_u I): N particles, N_u the pressure solve's
+unknowns (fluid and body particles), I the expected CG iterations per step,
+
+    I = k log10(1/rtol) (1 + q alpha)    for a scene in motion,
+    I = I_rest                           for water at rest (warm-started, nothing to solve),
+
+rtol the PPE tolerance and alpha the stabilization; memory is m0 + m1 N. The constants are
 calibrated on this engine by the accuracy-cost study (`benchmarks/accuracy_cost.py
---calibrate` writes them to `engine/data/cost_model.json`, read by `cost_figures`).
+--calibrate` writes them to `engine/data/cost_model.json`, read by `cost_figures`): c0, c1,
+m0, m1 per dimension, k, q, I_rest and c2 over both.
 """
 
 from __future__ import annotations
@@ -22,7 +29,7 @@ from importlib import resources
 import numpy as np
 
 from .effects import build_effects
-from .geometry import FLUID, WALL, build_particles
+from .geometry import BODY, FLUID, WALL, build_particles
 from .scene import Scene, SceneError, load_scene
 from .state import initial_state
 from .step import Stepper
@@ -30,13 +37,43 @@ from .step import Stepper
 
 @dataclass(frozen=True)
 class CostFigures:
-    """Cost constants of one dimension: wall = steps (step_seconds + particle_step_seconds N),
-    memory = base_bytes + particle_bytes N."""
+    """Cost constants of one dimension (module doc): wall = steps (step_seconds +
+    particle_step_seconds N + iteration_seconds N_u I), memory = base_bytes + particle_bytes N,
+    I from `ppe_iterations`."""
 
     step_seconds: float
     particle_step_seconds: float
     base_bytes: float
     particle_bytes: float
+    iteration_seconds: float = 0.0  # one CG iteration, per unknown (s)
+    ppe_iterations_per_decade: float = 0.0  # k: iterations per factor 10 of the tolerance
+    ppe_alpha_factor: float = 0.0  # q: the density term's extra iterations per unit alpha
+    ppe_iterations_at_rest: float = 0.0
+
+    def ppe_iterations(self, rtol: float, alpha: float, at_rest: bool) -> float:
+        return expected_ppe_iterations(
+            rtol,
+            alpha,
+            at_rest,
+            self.ppe_iterations_per_decade,
+            self.ppe_alpha_factor,
+            self.ppe_iterations_at_rest,
+        )
+
+
+def expected_ppe_iterations(
+    rtol: float,
+    alpha: float,
+    at_rest: bool,
+    per_decade: float,
+    alpha_factor: float,
+    at_rest_iterations: float,
+) -> float:
+    """Expected CG iterations per step (module doc): I = k log10(1/rtol) (1 + q alpha) in motion,
+    k = per_decade and q = alpha_factor, or at_rest_iterations at rest."""
+    if at_rest:
+        return at_rest_iterations
+    return per_decade * math.log10(1.0 / rtol) * (1.0 + alpha_factor * alpha)
 
 
 @cache
@@ -63,6 +100,8 @@ class Estimate:
     wall_seconds: float
     memory_bytes: float
     velocity_scale: float
+    at_rest: bool  # nothing drives a flow: the pressure solve has next to nothing to do
+    ppe_iterations: float  # expected CG iterations per step
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -70,7 +109,8 @@ class Estimate:
     def describe(self) -> str:
         return (
             f"{self.n_particles} particles ({self.n_fluid} fluid, {self.n_wall} wall, {self.n_body} body), "
-            f"about {self.steps} steps of {self.dt:.3g} s to t = {self.t_end:g} s, "
+            f"about {self.steps} steps of {self.dt:.3g} s to t = {self.t_end:g} s "
+            f"with about {self.ppe_iterations:.0f} PPE iterations each, "
             f"about {_duration(self.wall_seconds)} and {self.memory_bytes / 1e6:.0f} MB"
         )
 
@@ -99,6 +139,12 @@ def velocity_scale(scene: Scene, z_surface: np.ndarray) -> float:
     return scale
 
 
+def at_rest(scene: Scene, scale: float) -> bool:
+    """Nothing drives a flow: no speed in the scene (velocity_scale zero: a level free surface,
+    no inflow, no initial velocity), no bodies and no body force."""
+    return scale == 0.0 and not scene.bodies and not any(e.kind == "body_force" for e in scene.effects)
+
+
 def estimate(scene: Scene | dict) -> Estimate:
     """The cost of running `scene` to its t_end (see the module docstring)."""
     scene = scene if isinstance(scene, Scene) else load_scene(scene)
@@ -121,15 +167,25 @@ def estimate(scene: Scene | dict) -> Estimate:
     steps = max(1, math.ceil(scene.t_end / dt - 1e-9))
     figures = cost_figures()[scene.dim]
     n = state.n
+    n_fluid, n_body = int((state.kind == FLUID).sum()), int((state.kind == BODY).sum())
+    still = at_rest(scene, scale)
+    iterations = figures.ppe_iterations(scene.numerics.ppe_rtol, scene.numerics.alpha, still)
+    step_seconds = (
+        figures.step_seconds
+        + figures.particle_step_seconds * n
+        + figures.iteration_seconds * (n_fluid + n_body) * iterations
+    )
     return Estimate(
         n_particles=n,
-        n_fluid=int((state.kind == FLUID).sum()),
+        n_fluid=n_fluid,
         n_wall=int((state.kind == WALL).sum()),
-        n_body=int(n - (state.kind == FLUID).sum() - (state.kind == WALL).sum()),
+        n_body=n_body,
         dt=float(dt),
         steps=int(steps),
         t_end=float(scene.t_end),
-        wall_seconds=float(steps * (figures.step_seconds + figures.particle_step_seconds * n)),
+        wall_seconds=float(steps * step_seconds),
         memory_bytes=float(figures.base_bytes + figures.particle_bytes * n),
         velocity_scale=float(scale),
+        at_rest=still,
+        ppe_iterations=float(iterations),
     )

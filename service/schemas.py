@@ -49,6 +49,10 @@ class EstimateInfo(BaseModel):
     wall_seconds: float = Field(description="expected wall time, s")
     memory_bytes: float = Field(description="expected peak memory, bytes")
     velocity_scale: float = Field(description="m/s")
+    at_rest: bool | None = Field(
+        None, description="nothing drives a flow, so the pressure solve has next to nothing to do"
+    )
+    ppe_iterations: float | None = Field(None, description="expected pressure-solve iterations per step")
 
 
 class JobInfo(BaseModel):

@@ -3,7 +3,9 @@
 Each run goes in a fresh process so that its peak resident memory is its own; the
 estimate (engine/estimate.py with the constants of engine/data/cost_model.json, fitted
 by benchmarks/accuracy_cost.py --calibrate) must land within a factor 2 of the
-measured steps, wall seconds of the whole run and peak memory.
+measured steps, wall seconds of the whole run and peak memory. The still tank is the
+case where the pressure solve has next to nothing to do (the estimate's scene at rest);
+the dam break at a tight tolerance the case where it does the most of the three.
 """
 
 import json
@@ -28,8 +30,9 @@ print(json.dumps({"status": summary.status, "steps": summary.steps, "wall": wall
 """
 
 RUNS = [
-    ("dam_break", {"dx": 0.146 / 10, "t_end": 0.3}),
+    ("dam_break", {"dx": 0.146 / 10, "t_end": 0.3, "ppe_rtol": 1e-8}),
     ("bridge_washout", {"girder": "fixed", "t_end": 1.5}),
+    ("hydrostatic_tank", {"t_end": 0.5}),
 ]
 
 
@@ -63,3 +66,20 @@ def test_estimate_of_a_scene_with_a_light_body_before_any_body_state_exists():
     # not expect them (a 0.5 rho0 box takes part in the projection with its own density).
     figures = estimate(build_preset("floating_box", density_ratio=0.5))
     assert figures.n_body > 0 and figures.steps > 0 and figures.wall_seconds > 0
+
+
+def test_scene_at_rest_is_recognised_and_costs_fewer_iterations():
+    still = estimate(build_preset("hydrostatic_tank"))
+    assert still.at_rest and still.velocity_scale == 0.0
+    for preset in ("dam_break", "bridge_washout", "floating_box"):
+        assert not estimate(build_preset(preset)).at_rest, preset
+    moving = estimate(build_preset("dam_break"))
+    assert still.ppe_iterations < 0.2 * moving.ppe_iterations
+
+
+def test_tighter_tolerance_costs_more_iterations_and_time():
+    loose = estimate(build_preset("dam_break", ppe_rtol=1e-2))
+    tight = estimate(build_preset("dam_break", ppe_rtol=1e-8))
+    assert loose.steps == tight.steps
+    assert tight.ppe_iterations == pytest.approx(4.0 * loose.ppe_iterations)  # log10(1/rtol): 8 against 2
+    assert tight.wall_seconds > loose.wall_seconds
