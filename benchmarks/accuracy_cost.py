@@ -74,7 +74,7 @@ G = 9.81
 RHO0 = 1000.0
 TG_NU = 0.01  # Taylor-Green preset: U L / Re with U = L = 1, Re = 100 (m^2/s)
 IMPACT_FORCE = 1.0e3  # N/m (2D), N (3D): first |Fx| above this is the impact (benchmarks/washout.py)
-SMOOTH_WINDOW = 0.1  # s, window of the running mean for the smoothed peak force
+SMOOTH_WINDOW = 0.1  # s, window of the running mean for the smoothed peak force (engine.forces)
 
 BASE_RTOL, BASE_ALPHA, BASE_KERNEL = 1e-6, 0.01, "wendland_c2"
 SWEEP_RTOL = (1e-2, 1e-4, 1e-8)
@@ -324,34 +324,25 @@ def taylor_green_metrics(spec, scene, summary) -> dict:
     }
 
 
-def running_mean_peak(t: np.ndarray, f: np.ndarray, window: float) -> float:
-    """Largest mean of f over any time window of the given length (trapezoidal, on the samples)."""
-    if t[-1] - t[0] <= window:
-        return float(np.trapezoid(f, t) / max(t[-1] - t[0], 1e-12))
-    integral = np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(t))])
-    later = t >= t[0] + window
-    before = np.interp(t[later] - window, t, integral)
-    return float(np.max((integral[later] - before) / window))
-
-
 def washout_metrics(spec, scene, summary) -> dict:
+    from engine.forces import force_figures
+
     history = summary.history
-    t = history["time"]
-    fx = history["bodies/girder/force"][:, 0]
-    hit = np.flatnonzero(np.abs(fx) > IMPACT_FORCE)
-    if hit.size == 0 or t[-1] - t[hit[0]] <= 0:
+    figures = force_figures(
+        history["time"], history["bodies/girder/force"][:, 0], IMPACT_FORCE, SMOOTH_WINDOW
+    )
+    if math.isnan(figures.impact_time):
         return {
             "impact_time": math.nan,
             "peak_fx": math.nan,
             "mean_fx": math.nan,
             "peak_fx_smoothed": math.nan,
         }
-    ta, fa = t[hit[0] :], fx[hit[0] :]
     return {
-        "impact_time": float(ta[0]),
-        "peak_fx": float(fa.max()),
-        "peak_fx_smoothed": running_mean_peak(ta, fa, SMOOTH_WINDOW),
-        "mean_fx": float(np.trapezoid(fa, ta) / (ta[-1] - ta[0])),
+        "impact_time": figures.impact_time,
+        "peak_fx": figures.peak,
+        "peak_fx_smoothed": figures.smoothed_peak,
+        "mean_fx": figures.impact_mean,
     }
 
 

@@ -4,7 +4,8 @@ Reads `DIR/results.zarr` (histories, cut to the rows whose time is written, so a
 running store can be plotted) and, when there are any, `DIR/snapshots/snapshots.h5`.
 The plots a run can have (`available_plots`) are, by name:
 
-- `<body>_force`: fluid force on the body (kN/m in 2D, kN in 3D) and its moment
+- `<body>_force`: fluid force on the body (kN/m in 2D, kN in 3D), with the streamwise
+  force's running mean over engine.forces.DESIGN_WINDOW, and its moment
   (kN m/m about y in 2D, kN m for x, y, z in 3D) against time;
 - `<body>_motion`: displacement (m) and rotation (degrees) of the body against time;
 - `diagnostics`: time step, PPE iterations and residual, density error, kinetic
@@ -38,6 +39,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from .forces import DESIGN_WINDOW, running_mean
 from .results import COMPONENT_LABELS, open_store, read_series
 
 PLOT_NAMES = ("<body>_force", "<body>_motion", "diagnostics", "snapshot")
@@ -287,13 +289,21 @@ def _force_figure(run: _Run, body: str) -> Figure:
     fig = Figure(figsize=(8, 6.5))
     top, bottom = fig.subplots(2, 1, sharex=True)
     _lines(top, run.time, force, _shown_components(run.dim, False), "F")
+    finite = np.isfinite(force[:, 0])
+    t_mean, f_mean = running_mean(run.time[finite], force[finite, 0], DESIGN_WINDOW)
+    if t_mean.size:  # drawn at the middle of each window, over the force it averages
+        top.plot(
+            t_mean - DESIGN_WINDOW / 2, f_mean, color="k", lw=1.6, label=f"F_x, {DESIGN_WINDOW:g} s mean"
+        )
     top.set_ylabel(f"force (kN{per})")
     _lines(bottom, run.time, moment, _shown_components(run.dim, True), "M")
     bottom.set_ylabel(("moment about y" if run.dim == 2 else "moment") + f" (kN m{per})")
     _mark_release([top, bottom], _release_time(run, body))
     peak = _peak(run.time, force[:, 0])
     peak_text = "no data" if peak is None else f"{peak[0]:.4g} kN{per} at t = {peak[1]:.3g} s"
-    top.set_title(f"{body}: fluid force and moment (peak streamwise force {peak_text})")
+    if t_mean.size:
+        peak_text += f"; {DESIGN_WINDOW:g} s mean {f_mean.max():.4g} kN{per}"
+    top.set_title(f"{body}: fluid force and moment\n(peak streamwise force {peak_text})", fontsize=10)
     _finish([top, bottom])
     fig.tight_layout()
     return fig

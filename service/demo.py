@@ -19,6 +19,8 @@ from pathlib import Path
 import httpx
 import numpy as np
 
+from engine.forces import DESIGN_WINDOW, force_figures, running_mean
+
 
 def free_port() -> int:
     with socket.socket() as sock:
@@ -76,8 +78,17 @@ def plot(force: dict, displacement: dict, release_time: float | None, path: Path
     t_d = np.array(displacement["time"], dtype=float)
     d = np.array(displacement["values"], dtype=float)
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
-    top.plot(t_f, f[:, 0] / 1e3, label="streamwise $F_x$")
-    top.plot(t_f, f[:, 2] / 1e3, label="vertical $F_z$")
+    top.plot(t_f, f[:, 0] / 1e3, lw=0.8, label="streamwise $F_x$")
+    t_mean, f_mean = running_mean(t_f, f[:, 0], DESIGN_WINDOW)
+    # plotted at the middle of each window, so that it lines up with the force it averages
+    top.plot(
+        t_mean - DESIGN_WINDOW / 2,
+        f_mean / 1e3,
+        color="C3",
+        lw=1.8,
+        label=f"$F_x$, {DESIGN_WINDOW:g} s running mean",
+    )
+    top.plot(t_f, f[:, 2] / 1e3, lw=0.8, label="vertical $F_z$")
     top.set_ylabel("fluid force on girder (kN/m)")
     bottom.plot(t_d, d[:, 0], label="$x$")
     bottom.plot(t_d, d[:, 2], label="$z$")
@@ -135,8 +146,13 @@ def main(argv: list[str] | None = None) -> int:
             times = np.array(released["time"], dtype=float)
             release_time = float(times[np.argmax(flags > 0.5)]) if (flags > 0.5).any() else None
             final_disp = disp["values"][-1]
-            peak_time = force["time"][int(fx.argmax())]
-            print(f"peak streamwise force: {fx.max() / 1e3:.1f} kN/m at t = {peak_time:.3f} s")
+            streamwise = force_figures(np.array(force["time"], dtype=float), fx)
+            print(
+                f"streamwise force on the girder: one-step peak {streamwise.peak / 1e3:.0f} kN/m at "
+                f"t = {streamwise.peak_time:.3f} s; peak of the {streamwise.window:g} s running mean "
+                f"{streamwise.smoothed_peak / 1e3:.0f} kN/m; mean from the impact "
+                f"(t = {streamwise.impact_time:.2f} s) {streamwise.impact_mean / 1e3:.0f} kN/m"
+            )
             print(
                 "bearings: "
                 + (f"gave way at t = {release_time:.3f} s" if release_time is not None else "held to the end")

@@ -20,6 +20,7 @@ from typing import Callable
 
 import numpy as np
 
+from engine.forces import force_figures
 from engine.results import COMPONENT_LABELS, open_store
 
 QUANTITIES = ("displacement", "rotation", "velocity", "force", "force_surface", "moment", "released")
@@ -101,10 +102,12 @@ def _finite(value) -> float | None:
 
 def body_peaks(job_dir: Path) -> dict:
     """What a sweep's summary reports of each body, from the rows written so far:
-    {name: {peak_force_x, peak_uplift, release_time, final_displacement}} with the
-    largest force x and force z over time, the first time `released` is 1 (None if it
-    never was) and the last displacement (x, z in 2D; x, y, z in 3D). None for what
-    the store does not hold yet."""
+    {name: {peak_force_x, smoothed_peak_force_x, impact_mean_force_x, peak_uplift,
+    release_time, final_displacement}} with the largest force x over time, the largest
+    of its running mean over engine.forces.DESIGN_WINDOW and its mean from the impact
+    (engine.forces.force_figures), the largest force z, the first time `released` is 1
+    (None if it never was) and the last displacement (x, z in 2D; x, y, z in 3D). None
+    for what the store does not hold yet."""
     root = _open(job_dir)
     n = root["time"].shape[0]
     time = np.asarray(root["time"][:n])
@@ -115,6 +118,8 @@ def body_peaks(job_dir: Path) -> dict:
         base = f"bodies/{name}"
         row = {
             "peak_force_x": None,
+            "smoothed_peak_force_x": None,
+            "impact_mean_force_x": None,
             "peak_uplift": None,
             "release_time": None,
             "final_displacement": dict.fromkeys(labels),
@@ -124,6 +129,9 @@ def body_peaks(job_dir: Path) -> dict:
             released = np.flatnonzero(np.asarray(root[f"{base}/released"][:n]) == 1.0)
             last = np.asarray(root[f"{base}/displacement"][n - 1])
             row["peak_force_x"] = _finite_max(force[:, 0])
+            streamwise = force_figures(time, force[:, 0])
+            row["smoothed_peak_force_x"] = _finite(streamwise.smoothed_peak)
+            row["impact_mean_force_x"] = _finite(streamwise.impact_mean)
             row["peak_uplift"] = _finite_max(force[:, 2])
             row["release_time"] = _finite(time[released[0]]) if released.size else None
             row["final_displacement"] = {c: _finite(last[k]) for c, k in zip(labels, columns)}

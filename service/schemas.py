@@ -208,6 +208,16 @@ class BodyPeaks(BaseModel):
     peak_force_x: float | None = Field(
         None, description="largest streamwise force (force x) over time, N/m in 2D, N in 3D"
     )
+    smoothed_peak_force_x: float | None = Field(
+        None,
+        description="largest mean of force x over any 0.1 s (engine.forces.DESIGN_WINDOW): the peak without "
+        "the one-step impact spike, N/m in 2D, N in 3D",
+    )
+    impact_mean_force_x: float | None = Field(
+        None,
+        description="mean of force x from the impact (|force x| first above 5% of its largest value) to the "
+        "last row, N/m in 2D, N in 3D",
+    )
     peak_uplift: float | None = Field(None, description="largest force z over time, N/m in 2D, N in 3D")
     release_time: float | None = Field(
         None, description="first time the body was `released` (its bearings gave way), s; null if never"

@@ -26,11 +26,15 @@ from . import results
 # The summary's figures, per body, and their units.
 UNITS = {
     "peak_force_x": "N/m in 2D, N in 3D",
+    "smoothed_peak_force_x": "N/m in 2D, N in 3D",
+    "impact_mean_force_x": "N/m in 2D, N in 3D",
     "peak_uplift": "N/m in 2D, N in 3D",
     "release_time": "s",
     "final_displacement": "m",
     "sim_time": "s",
 }
+# A body's single-valued figures, in the order of the CSV columns.
+_FIGURES = ("peak_force_x", "smoothed_peak_force_x", "impact_mean_force_x", "peak_uplift", "release_time")
 _NAME_CHARACTERS = re.compile(r"[^A-Za-z0-9._=+-]")
 
 
@@ -116,7 +120,7 @@ def summary_row(
     for body in scene.get("bodies", []):
         name = body["name"]
         found = (peaks or {}).get(name)
-        empty = {"peak_force_x": None, "peak_uplift": None, "release_time": None}
+        empty = dict.fromkeys(_FIGURES)
         figures = found or (empty | {"final_displacement": dict.fromkeys(labels)})
         bodies.append({"body": name} | figures)
     return {
@@ -142,14 +146,15 @@ def _body_columns(rows: list[dict]) -> list[tuple[str, str, str | None]]:
         components = {
             c for row in rows for b in row["bodies"] if b["body"] == name for c in b["final_displacement"]
         }
-        columns += [(name, "peak_force_x", None), (name, "peak_uplift", None), (name, "release_time", None)]
+        columns += [(name, figure, None) for figure in _FIGURES]
         columns += [(name, "final_displacement", c) for c in ("x", "y", "z") if c in components]
     return columns
 
 
 def columns(rows: list[dict]) -> list[str]:
     """The header of the CSV form: case, name, the cases' own parameters, status,
-    sim_time, then per body <body>_peak_force_x, _peak_uplift, _release_time and
+    sim_time, then per body <body>_peak_force_x, _smoothed_peak_force_x,
+    _impact_mean_force_x, _peak_uplift, _release_time and
     _final_displacement_x (_y in 3D) and _z."""
     body = ["_".join(p for p in column if p) for column in _body_columns(rows)]
     return ["case", "name", *_parameter_keys(rows), "status", "sim_time", *body]

@@ -16,6 +16,7 @@ import pytest
 import zarr
 from service_helpers import ALICE, BOB, client_for, wait_for
 
+from engine.forces import force_figures, running_mean_peak
 from service.auth import digest
 from service.store import JobStore
 from service.worker import pid_alive
@@ -90,6 +91,14 @@ def test_a_grid_runs_every_case_and_its_summary_matches_each_jobs_histories(make
             _, displacement = _history(client, case["job_id"], "displacement")
             assert math.isfinite(girder["peak_force_x"]) and girder["peak_force_x"] > 0
             assert girder["peak_force_x"] == force[:, 0].max()
+            # the running mean over 0.1 s of the history the job serves, below the one-step peak
+            assert girder["smoothed_peak_force_x"] == pytest.approx(
+                running_mean_peak(time_, force[:, 0], 0.1)
+            )
+            assert 0 < girder["smoothed_peak_force_x"] <= girder["peak_force_x"]
+            assert girder["impact_mean_force_x"] == pytest.approx(
+                force_figures(time_, force[:, 0]).impact_mean
+            )
             assert girder["peak_uplift"] == force[:, 2].max()
             gave_way = np.flatnonzero(released == 1.0)
             assert girder["release_time"] == (time_[gave_way[0]] if gave_way.size else None)
@@ -132,6 +141,8 @@ def test_an_explicit_list_of_cases_and_the_list_of_sweeps(make_settings):
             {
                 "body": "girder",
                 "peak_force_x": None,
+                "smoothed_peak_force_x": None,
+                "impact_mean_force_x": None,
                 "peak_uplift": None,
                 "release_time": None,
                 "final_displacement": {"x": None, "z": None},
@@ -140,7 +151,7 @@ def test_an_explicit_list_of_cases_and_the_list_of_sweeps(make_settings):
         text = client.get(f"/sweeps/{sweep['id']}", params={"format": "csv"}).text
         header, first, _ = text.strip().splitlines()
         assert header.startswith("case,name,inflow_velocity,friction,status,sim_time,girder_peak_force_x")
-        assert first == "0,case00-inflow_velocity=8,8.0,,accepted,0.0,,,,,"
+        assert first == "0,case00-inflow_velocity=8,8.0,,accepted,0.0,,,,,,,"
 
         ids = [sweep["id"]] + [client.post("/sweeps", json=LISTED).json()["id"] for _ in range(2)]
         page = client.get("/sweeps", params={"limit": 2}).json()
@@ -356,6 +367,8 @@ def test_isph_sweep_runs_every_case_and_writes_the_summary(tmp_path):
         "status",
         "sim_time",
         "girder_peak_force_x",
+        "girder_smoothed_peak_force_x",
+        "girder_impact_mean_force_x",
         "girder_peak_uplift",
         "girder_release_time",
         "girder_final_displacement_x",
@@ -366,6 +379,10 @@ def test_isph_sweep_runs_every_case_and_writes_the_summary(tmp_path):
         assert row["status"] == "successful" and float(row["sim_time"]) == pytest.approx(0.2)
         force = np.asarray(store["bodies/girder/force"][:])
         assert float(row["girder_peak_force_x"]) == force[:, 0].max() > 0
+        time_ = np.asarray(store["time"][:])
+        assert float(row["girder_smoothed_peak_force_x"]) == pytest.approx(
+            running_mean_peak(time_, force[:, 0])
+        )
         assert float(row["girder_peak_uplift"]) == force[:, 2].max()
         assert float(row["girder_final_displacement_x"]) == store["bodies/girder/displacement"][-1, 0]
     assert float(rows[1]["girder_peak_force_x"]) > float(rows[0]["girder_peak_force_x"])

@@ -1,0 +1,103 @@
+"""Figures of a force history that an engineer can design with.
+
+A single step's force on a body is an impact spike: in the projection the pressure of the
+water stopped by the body in one step rises as 1/dt and comes from a solve to a tolerance,
+so the largest sampled value changes from run to run. What a structure answers to is the
+force over a time comparable with its own response, so the figures here give, beside the
+raw peak, the peak of the running mean over a window (DESIGN_WINDOW, 0.1 s by default:
+shorter than the natural periods of bridge superstructures on bearings, 0.2 s and up,
+and tens of time steps at the resolutions used) and the mean over the impact.
+
+How far each can be trusted, from the accuracy-cost study (docs/accuracy-cost.md, 2D
+bridge washout with the girder fixed, dx 0.5 m, nine runs over the PPE tolerance, alpha
+and kernel): the one-step peak ranged 286-780 kN/m, the 0.1 s running mean's peak
+181-430 kN/m and the impact mean 117-153 kN/m. Only the impact mean is settled at that
+resolution; the peaks need finer spacing (the dx levels of the study).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+DESIGN_WINDOW = 0.1  # s, the running mean's window for the smoothed peak
+IMPACT_FRACTION = 0.05  # the impact starts where |f| first exceeds this share of its largest value
+
+
+def running_mean(t: np.ndarray, f: np.ndarray, window: float) -> tuple[np.ndarray, np.ndarray]:
+    """Trailing mean of f over `window` seconds at each sample time t_k >= t_0 + window:
+    (1/window) integral of f from t_k - window to t_k, f taken linear between samples
+    (which need not be evenly spaced), so the integral is exact for a piecewise-linear f.
+    Returns (times, means); both empty when the history is shorter than the window."""
+    t, f = np.asarray(t, dtype=float), np.asarray(f, dtype=float)
+    if t.size < 2 or t[-1] - t[0] < window:
+        return np.empty(0), np.empty(0)
+    step = np.diff(t)
+    integral = np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * step)])
+    later = t >= t[0] + window - 1e-12
+    start = np.clip(t[later] - window, t[0], t[-1])
+    j = np.clip(np.searchsorted(t, start, side="right") - 1, 0, t.size - 2)
+    into = start - t[j]
+    slope = (f[j + 1] - f[j]) / np.where(step[j] > 0, step[j], np.inf)
+    before = integral[j] + f[j] * into + 0.5 * slope * into**2
+    return t[later], (integral[later] - before) / window
+
+
+def running_mean_peak(t: np.ndarray, f: np.ndarray, window: float = DESIGN_WINDOW) -> float:
+    """Largest mean of f over any `window` seconds of the history (the whole history's mean
+    when it is shorter than the window; NaN when it has fewer than two samples)."""
+    t, f = np.asarray(t, dtype=float), np.asarray(f, dtype=float)
+    if t.size < 2 or t[-1] <= t[0]:
+        return float("nan")
+    _times, means = running_mean(t, f, window)
+    if means.size == 0:
+        return float(np.trapezoid(f, t) / (t[-1] - t[0]))
+    return float(means.max())
+
+
+@dataclass(frozen=True)
+class ForceFigures:
+    """One force component's history summarised (its units, N/m in 2D or N in 3D)."""
+
+    peak: float  # largest sampled value
+    peak_time: float  # s
+    smoothed_peak: float  # largest running mean over `window`
+    window: float  # s
+    impact_time: float  # s, first sample with |f| above the impact threshold (NaN: never)
+    impact_mean: float  # mean from the impact to the end of the history
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def force_figures(
+    t: np.ndarray, f: np.ndarray, threshold: float | None = None, window: float = DESIGN_WINDOW
+) -> ForceFigures:
+    """Peak, smoothed peak and impact mean of a force history f(t); the impact starts at the
+    first sample with |f| > threshold (default: IMPACT_FRACTION of the largest |f|, which
+    holds for any scale and for N/m or N alike)."""
+    t, f = np.asarray(t, dtype=float), np.asarray(f, dtype=float)
+    finite = np.isfinite(f)
+    t, f = t[finite], f[finite]
+    nan = float("nan")
+    if f.size == 0:
+        return ForceFigures(nan, nan, nan, window, nan, nan)
+    top = int(np.argmax(f))
+    if threshold is None:
+        threshold = IMPACT_FRACTION * float(np.abs(f).max())
+    hit = np.flatnonzero(np.abs(f) > threshold)
+    if hit.size and t[-1] > t[hit[0]]:
+        start = hit[0]
+        impact_time = float(t[start])
+        impact_mean = float(np.trapezoid(f[start:], t[start:]) / (t[-1] - t[start]))
+    else:
+        impact_time, impact_mean = nan, nan
+    return ForceFigures(
+        peak=float(f[top]),
+        peak_time=float(t[top]),
+        smoothed_peak=running_mean_peak(t, f, window),
+        window=window,
+        impact_time=impact_time,
+        impact_mean=impact_mean,
+    )

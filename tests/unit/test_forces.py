@@ -1,0 +1,55 @@
+"""Force-history figures (engine/forces.py) against closed forms."""
+
+import math
+
+import numpy as np
+import pytest
+
+from engine.forces import force_figures, running_mean, running_mean_peak
+
+
+def test_running_mean_of_a_sine_over_half_its_period_peaks_at_two_over_pi():
+    # max over s of (2/T) integral_s^{s+T/2} sin(2 pi t/T) dt = 2/pi, at s = 0
+    period = 0.4
+    t = np.linspace(0.0, 2.0, 20001)
+    assert running_mean_peak(t, np.sin(2 * math.pi * t / period), period / 2) == pytest.approx(
+        2 / math.pi, rel=1e-6
+    )
+
+
+def test_running_mean_on_uneven_samples_is_exact_for_a_linear_force():
+    rng = np.random.default_rng(3)
+    t = np.sort(np.concatenate([[0.0, 1.0], rng.uniform(0.0, 1.0, 400)]))
+    times, means = running_mean(t, 5.0 + 2.0 * t, 0.25)
+    # the trailing mean of a + b t over [t - w, t] is a + b (t - w/2); trapezoids are exact
+    np.testing.assert_allclose(means, 5.0 + 2.0 * (times - 0.125), rtol=1e-12)
+    assert times[0] >= 0.25 - 1e-12
+
+
+def test_a_one_step_spike_is_weighed_by_its_duration():
+    dt, window = 1e-3, 0.1
+    t = np.arange(0.0, 1.0 + dt / 2, dt)
+    f = np.full(t.size, 100.0)
+    f[600] = 5000.0  # one sample: the impact spike of a projection step
+    figures = force_figures(t, f, window=window)
+    assert figures.peak == 5000.0 and figures.peak_time == pytest.approx(0.6)
+    # the spike's triangle has area 4900 dt over the window
+    assert figures.smoothed_peak == pytest.approx(100.0 + 4900.0 * dt / window, rel=1e-9)
+
+
+def test_impact_mean_starts_at_the_threshold():
+    t = np.linspace(0.0, 2.0, 2001)
+    f = np.where(t >= 1.0, 300.0, 0.5)
+    figures = force_figures(t, f, threshold=1.0)
+    assert figures.impact_time == pytest.approx(1.0)
+    assert figures.impact_mean == pytest.approx(300.0)
+
+
+def test_short_or_empty_histories():
+    assert math.isnan(force_figures(np.array([]), np.array([])).peak)
+    one = force_figures(np.array([0.0]), np.array([7.0]))
+    assert one.peak == 7.0 and math.isnan(one.smoothed_peak) and math.isnan(one.impact_mean)
+    short = np.linspace(0.0, 0.05, 11)
+    assert running_mean_peak(short, np.full(11, 4.0), 0.1) == pytest.approx(4.0)
+    nan_rows = force_figures(np.array([0.0, 0.1, 0.2]), np.array([1.0, np.nan, 3.0]))
+    assert nan_rows.peak == 3.0
