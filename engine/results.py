@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import time as _time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -92,7 +93,9 @@ class ResultsWriter:
         they are about to be computed again)."""
         self = cls.__new__(cls)
         self.path = Path(path)
-        self.root = zarr.open_group(store=str(self.path), mode="r+", zarr_format=3)
+        # Not through the consolidated metadata of the run it goes on from, which is about
+        # to be stale; writing the attributes below drops it from the store.
+        self.root = zarr.open_group(store=str(self.path), mode="r+", zarr_format=3, use_consolidated=False)
         self.series = [Series("time", (), (), "s")] + list(series)
         self.arrays = {}
         for s in self.series:
@@ -145,6 +148,18 @@ class ResultsWriter:
         if error is not None:
             final["error"] = error
         self.root.update_attributes(final)
+        consolidate(self.path)
+
+
+def consolidate(path: str | Path) -> None:
+    """Write the consolidated metadata of a store that is no longer written to, so that
+    `xarray.open_zarr(path)` reads it in one file and without a warning. Writing a
+    group's attributes through a group opened without it (`use_consolidated=False`, as
+    every writer here does) drops it again, so it never outlives the rows it lists."""
+    with warnings.catch_warnings():
+        # zarr: consolidated metadata is not yet part of the Zarr v3 specification
+        warnings.simplefilter("ignore", category=UserWarning)
+        zarr.consolidate_metadata(str(path))
 
 
 def open_store(path: str | Path):
@@ -154,7 +169,8 @@ def open_store(path: str | Path):
         store = store / "results.zarr"
     if not (store / "zarr.json").exists():
         raise FileNotFoundError(f"no results store at {store}")
-    return zarr.open_group(store=str(store), mode="r")
+    # The live rows, not the consolidated metadata of a store a resumed run is writing again.
+    return zarr.open_group(store=str(store), mode="r", use_consolidated=False)
 
 
 def read_series(root, path: str) -> np.ndarray:

@@ -161,9 +161,12 @@ def mark_store_failed(job_dir: Path, error: str) -> None:
     try:
         import zarr
 
-        root = zarr.open_group(store=str(path), mode="r+")
+        from engine.results import consolidate
+
+        root = zarr.open_group(store=str(path), mode="r+", use_consolidated=False)
         if root.attrs.get("status") == "running":
             root.update_attributes({"status": "failed", "error": error})  # one write
+            consolidate(path)
     except Exception:  # noqa: BLE001 - the job's state in the database is what matters
         log.exception("could not mark %s failed", path)
 

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import shutil
+import warnings
 
 import numpy as np
 import pytest
@@ -12,7 +14,7 @@ import zarr
 import engine
 from engine.errors import SimulationError
 from engine.presets import build_preset
-from engine.results import open_store, read_series, stored_scene
+from engine.results import ResultsWriter, Series, open_store, read_series, stored_scene
 from engine.run import run
 from engine.scene import load_scene
 from engine.step import Stepper
@@ -186,3 +188,34 @@ def test_failed_run_keeps_rows(tmp_path, monkeypatch):
         assert diag[key].shape == time.shape
         assert np.isfinite(diag[key].values[1:]).all() or key == "front_x"
     assert _open(path, "gauges")["level"].shape[0] == time.size
+
+
+def _consolidated(path) -> bool:
+    return "consolidated_metadata" in json.loads((path / "zarr.json").read_text())
+
+
+def test_a_finished_store_opens_with_xarray_defaults_and_no_warning(complete):
+    _scene, summary, path = complete
+    assert _consolidated(path)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # xarray warns when it falls back from consolidated metadata
+        root = xr.open_zarr(path)
+        diagnostics = xr.open_zarr(path, group="diagnostics")
+    assert root.attrs["status"] == "complete" and root.sizes["time"] == summary.steps + 1
+    assert diagnostics["dt"].shape == (summary.steps + 1,)
+
+
+def test_going_on_from_a_checkpoint_drops_the_stale_consolidated_metadata(complete, tmp_path):
+    _scene, summary, path = complete
+    copy = tmp_path / "results.zarr"
+    shutil.copytree(path, copy)
+    series = [Series("diagnostics/dt", (), (), "s")]
+    writer = ResultsWriter.reopen(copy, series, rows=3)
+    # while the run goes on, readers see the live rows, not the finished run's listing
+    assert not _consolidated(copy)
+    assert open_store(copy)["time"].shape == (3,) and open_store(copy).attrs["status"] == "running"
+    writer.append({"time": 1.0, "diagnostics/dt": 0.1})
+    writer.close("complete")
+    assert _consolidated(copy)
+    reread = xr.open_zarr(copy)
+    assert reread.sizes["time"] == 4 and reread.attrs["status"] == "complete"
