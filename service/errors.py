@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import re
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -23,6 +24,9 @@ TITLES = {
     429: "Too many requests",
     500: "Internal server error",
 }
+
+
+HTTP_METHODS = {"GET", "PUT", "POST", "DELETE", "OPTIONS", "HEAD", "PATCH", "TRACE"}
 
 
 class Problem(BaseModel):
@@ -76,6 +80,20 @@ def split_field(message: str) -> tuple[str | None, str]:
     return None, message
 
 
+def allowed_methods(request: Request) -> list[str]:
+    """Every method the API documents on the request's path, from its OpenAPI paths
+    (Starlette's 405 names only the methods of the first route whose path matched, so
+    GET /jobs hid behind POST /jobs)."""
+    methods: set[str] = set()
+    for template, operations in request.app.openapi().get("paths", {}).items():
+        pattern = re.sub(r"\\\{[^/]+?\\\}", "[^/]+", re.escape(template))
+        if re.fullmatch(pattern, request.url.path):
+            methods |= {m.upper() for m in operations if m.upper() in HTTP_METHODS}
+    if "GET" in methods:
+        methods.add("HEAD")
+    return sorted(methods)
+
+
 def install(app: FastAPI) -> None:
     @app.exception_handler(ApiError)
     async def _api_error(request: Request, exc: ApiError):
@@ -99,9 +117,14 @@ def install(app: FastAPI) -> None:
     @app.exception_handler(StarletteHTTPException)
     async def _http(request: Request, exc: StarletteHTTPException):
         detail = exc.detail if isinstance(exc.detail, str) else str(exc.detail)
+        headers = getattr(exc, "headers", None)
+        allowed = allowed_methods(request) if exc.status_code == 405 else []
+        if allowed:
+            headers = {**(headers or {}), "Allow": ", ".join(allowed)}
+            detail = f"{request.method} is not allowed on {request.url.path}; allowed: {', '.join(allowed)}"
         return problem_response(
             Problem(title=TITLES.get(exc.status_code, "Error"), status=exc.status_code, detail=detail),
-            getattr(exc, "headers", None),
+            headers,
         )
 
     @app.exception_handler(Exception)

@@ -153,6 +153,17 @@ def test_malformed_json_and_unknown_things(make_settings):
         assert client.get("/no/such/path").json()["status"] == 404
 
 
+def test_a_method_not_allowed_names_every_method_the_path_serves(make_settings):
+    # GET and POST /jobs are two routes: the 405 must name both, not only the first found
+    with client_for(make_settings(workers=0)) as client:
+        put = client.put("/jobs", json=SHORT_JOB)
+        assert put.status_code == 405 and put.headers["allow"] == "GET, HEAD, POST"
+        assert put.json()["detail"] == "PUT is not allowed on /jobs; allowed: GET, HEAD, POST"
+        post = client.post("/jobs/0123456789abcdef")
+        assert post.status_code == 405 and post.headers["allow"] == "DELETE, GET, HEAD"
+        assert client.delete("/presets").headers["allow"] == "GET, HEAD"
+
+
 def test_unknown_body_in_a_finished_job(make_settings):
     from service_helpers import finished, wait_for
 

@@ -12,7 +12,8 @@ methods) and random valid and invalid (negative) data. Every response must pass 
   `text/event-stream` of GET /jobs/{job_id}/events, schemathesis reads the documented schema
   as the schema of each event, as Open API before 3.2 has it).
 
-Stricter checks (positive data accepted, Allow header on 405, ...) are not asserted: a
+Stricter checks (positive data accepted, ...) are not asserted (the Allow header of a 405 is
+tested in test_access_limits_errors.py): a
 schema-valid JobRequest can still name an unknown preset, and that 422 is by design.
 
 Random job ids only ever give 404s, so three groups of tests run:
