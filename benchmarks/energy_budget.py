@@ -2,7 +2,7 @@
 particle class, and the growth of kinetic energy under the frozen pressure projection.
 
     .venv/bin/python benchmarks/energy_budget.py CASE [--every 20] [--t-end T]
-        [--projection-at T] [--iterations 60]
+        [--projection-at T] [--iterations 60] [--power] [--ensemble CFLS --drop-speeds U]
 
 CASE is a case of tests/stability/cases.py. Every step, each stage of the step (and each
 effect) is wrapped so that the change it makes to E = KE + PE of the moving particles is
@@ -17,6 +17,18 @@ no density term, positions frozen) is applied `--iterations` times to a random v
 field (power iteration in the kinetic-energy norm): an exact projection never raises the
 kinetic energy, so a growth factor above 1 per application is a mode the step amplifies
 at every step whatever dt; its largest shares are printed.
+
+With `--power`, the energy a step makes is written as dE = dt sum m a_p.u' - 1/2 sum m |u' - u|^2
+(u' the corrected velocity, a_p the divergence pressure's acceleration; the second term never
+adds energy), and the pressure power is split into the power of the divergence's negative
+adjoint, -D^T p = -V_i sum_j V_j (p_i + p_j) grad_i W_ij with a wall pair taking p_i once (which
+is sum V p div u': zero for an exact projection), and what the step's gradient adds to it: the
+own-pressure term of the difference form (2 V_i p_i sum_j V_j grad_i W_ij) and the kernel
+gradient correction (corrected minus difference), each by particle class, cumulative.
+
+With `--ensemble`, the case is run under the stability watch for every cfl of CFLS and every
+horizontal speed of U (m/s) given to the blocks after the first (the drops of isolated_spray),
+and the watch's energy excess is printed: how far a figure at one cfl is luck.
 """
 
 from __future__ import annotations
@@ -36,7 +48,11 @@ import cases  # noqa: E402
 from engine import load_scene  # noqa: E402
 from engine.context import StepContext  # noqa: E402
 from engine.effects import build_effects  # noqa: E402
-from engine.operators import touching  # noqa: E402
+from engine.operators import (  # noqa: E402
+    pressure_pair_forces,
+    scatter_pair_forces,
+    touching,
+)
 from engine.run import _start  # noqa: E402
 from engine.step import Stepper  # noqa: E402
 
@@ -131,6 +147,89 @@ def projection_growth(name: str, t: float, iterations: int) -> None:
             print(f"  share of the mode in {key}: {e[mask].sum() / e.sum():.2f}")
 
 
+def pressure_power(name: str, every: int, t_end: float | None) -> None:
+    scene = getattr(cases, name)()
+    g = next((e.g for e in scene.effects if e.kind == "gravity"), 0.0)
+    state = _start(scene)
+    stepper = Stepper(scene, build_effects(scene))
+    z = state.x[state.fluid, -1]
+    scale = g * float(state.mass[state.fluid].sum()) * float(z.max() - z.min())
+    total: dict[str, float] = {}
+
+    def add(key: str, value: float) -> None:
+        total[key] = total.get(key, 0.0) + value
+
+    correct = stepper._correct
+
+    def watched_correct(ctx):
+        correct(ctx)
+        st, pk = ctx.state, ctx.pk
+        p = st.p if ctx.density_pressure is None else st.p - ctx.density_pressure
+        moving = ~st.wall
+        mass = np.where(moving, st.mass, 0.0)[:, None]
+        used = mass * stepper._pressure_acceleration(ctx, p)
+        plain = mass * stepper._difference_pressure_acceleration(ctx, p)
+        wall = st.wall
+        p_i = np.where(wall[pk.i], 0.0, p[pk.i])
+        p_j = np.where(wall[pk.j], 0.0, p[pk.j])
+        adjoint = scatter_pair_forces(pk, pressure_pair_forces(pk, p_i, p_j, st.volume))
+        adjoint = np.where(moving[:, None], adjoint, 0.0)
+        power = {
+            "adjoint": np.einsum("nd,nd->n", adjoint, st.u),
+            "own pressure": np.einsum("nd,nd->n", plain - adjoint, st.u),
+            "correction": np.einsum("nd,nd->n", used - plain, st.u),
+        }
+        for key, mask in classes(stepper, st, pk).items():
+            for part, values in power.items():
+                add(f"{part}/{key}", ctx.dt * float(values[mask].sum()))
+        change = st.u - ctx.u_start
+        add("dissipation", -0.5 * float(np.sum(mass[:, 0] * np.sum(change**2, axis=1))))
+
+    stepper.stages = [(n, watched_correct if n == "correct" else f) for n, f in stepper.stages]
+    t_end = scene.t_end if t_end is None else t_end
+    print(f"{name}: pressure power of the correct stage, cumulative, in M g H = {scale:.4g} J")
+    with threadpool_limits(limits=1, user_api="blas"):
+        while state.t < t_end * (1.0 - 1e-12):
+            stepper.advance(state, stepper.choose_dt(state, scene.t_end))
+            if state.step % every == 0 or state.t >= t_end * (1.0 - 1e-12):
+                parts = {}
+                for key, value in total.items():
+                    part = key.split("/")[0]
+                    parts[part] = parts.get(part, 0.0) + value
+                line = " ".join(f"{k}={v / scale:+.2e}" for k, v in parts.items())
+                print(f"step {state.step} t={state.t:.3f} | {line}")
+    for part in ("adjoint", "own pressure", "correction"):
+        mine = {k.split("/")[1]: v for k, v in total.items() if k.startswith(part)}
+        shares = " ".join(f"{k}={v / scale:+.2e}" for k, v in mine.items())
+        print(f"  {part} by class: {shares}")
+
+
+def ensemble(name: str, cfls: list[float], speeds: list[float]) -> None:
+    from harness import watched_run
+
+    scene = getattr(cases, name)()
+    passed, figures = 0, []
+    for cfl in cfls:
+        row = []
+        for speed in speeds:
+            data = scene.model_dump()
+            data["numerics"]["cfl"] = cfl
+            for k, block in enumerate(data["blocks"][1:]):
+                block["velocity"] = [speed * (-1) ** k] + [0.0] * (scene.dim - 1)
+            case = next(c for c in cases.CASES if c.name == name)
+            summary, watch = watched_run(load_scene(data), case.density_bound)
+            try:
+                assert summary.status == "complete", summary.error
+                watch.verify()
+                passed += 1
+                row.append(f"{max(watch.max_energy_excess, 0.0):.1e}")
+            except AssertionError:
+                row.append(f"FAIL({max(watch.max_energy_excess, 0.0):.1e})")
+            figures.append(watch.max_energy_excess)
+        print(f"cfl {cfl}: " + " ".join(row), flush=True)
+    print(f"{name}: {passed}/{len(figures)} pass, median energy excess {np.median(figures):.2e} M g H")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("case")
@@ -138,8 +237,16 @@ def main() -> None:
     parser.add_argument("--t-end", type=float, default=None)
     parser.add_argument("--projection-at", type=float, default=None)
     parser.add_argument("--iterations", type=int, default=60)
+    parser.add_argument("--power", action="store_true")
+    parser.add_argument("--ensemble", default=None, help="comma-separated cfl values")
+    parser.add_argument("--drop-speeds", default="0,0.001,0.03,-0.07,0.12", help="m/s, comma-separated")
     args = parser.parse_args()
-    if args.projection_at is not None:
+    if args.ensemble is not None:
+        floats = lambda text: [float(v) for v in text.split(",")]  # noqa: E731
+        ensemble(args.case, floats(args.ensemble), floats(args.drop_speeds))
+    elif args.power:
+        pressure_power(args.case, args.every, args.t_end)
+    elif args.projection_at is not None:
         projection_growth(args.case, args.projection_at, args.iterations)
     else:
         budget(args.case, args.every, args.t_end)
