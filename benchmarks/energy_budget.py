@@ -2,7 +2,7 @@
 particle class, and the growth of kinetic energy under the frozen pressure projection.
 
     .venv/bin/python benchmarks/energy_budget.py CASE [--every 20] [--t-end T]
-        [--projection-at T] [--iterations 60]
+        [--projection-at T] [--iterations 60] [--non-adjoint]
 
 CASE is a case of tests/stability/cases.py. Every step, each stage of the step (and each
 effect) is wrapped so that the change it makes to E = KE + PE of the moving particles is
@@ -11,6 +11,15 @@ summed under its name; each particle's energy change over the whole step (0.5 m 
 body, free-surface particles, water whose kernel support holds a free-surface particle
 (the cut support: the density term's exclusion, engine/step.py) and the rest. Printed
 every `--every` steps, cumulative, in units of M g H (the harness's scale).
+
+With `--non-adjoint`, also the work the step's pressure gradient does beyond the one that
+is the negative adjoint of the SPH divergence (the symmetric pair form, Monaghan 1992),
+for the same pressure (less the density part): with that form the pressure does no work
+on a divergence-free motion, so what is printed is the energy the gradient's choice puts
+in. Water: dt m u_mid . (a - a_adjoint), u_mid the mean of u* and the projected velocity;
+moving bodies: dt (V_mid . (F - F_adjoint) + Omega_mid (M - M_adjoint)), F the pressure
+force the rigid-body stage takes, F_adjoint the pair sum over the body's pairs with other
+particles.
 
 With `--projection-at T`, the case is run to T and the step's projection alone (no gravity,
 no density term, positions frozen) is applied `--iterations` times to a random velocity
@@ -37,6 +46,7 @@ from engine import load_scene  # noqa: E402
 from engine.context import StepContext  # noqa: E402
 from engine.effects import build_effects  # noqa: E402
 from engine.operators import touching  # noqa: E402
+from engine.rigid import moment_of  # noqa: E402
 from engine.run import _start  # noqa: E402
 from engine.step import Stepper  # noqa: E402
 
@@ -61,7 +71,28 @@ def classes(stepper: Stepper, state, pk) -> dict[str, np.ndarray]:
     }
 
 
-def budget(name: str, every: int, t_end: float | None) -> None:
+def non_adjoint_work(stepper: Stepper, ctx: StepContext) -> tuple[np.ndarray, list[np.ndarray]]:
+    """After the correct stage: the water's work per particle beyond the adjoint gradient,
+    and per body the generalised force (force, moment) beyond the adjoint pair force."""
+    state = ctx.state
+    p = state.p if ctx.density_pressure is None else state.p - ctx.density_pressure
+    a_step = stepper._pressure_acceleration(ctx, p)
+    a_adjoint = stepper._symmetric_pressure_acceleration(ctx, p)
+    middle = 0.5 * (ctx.u_star + state.u)
+    work = ctx.dt * state.mass * np.einsum("nd,nd->n", middle, a_step - a_adjoint)
+    work[~state.fluid] = 0.0
+    rho = getattr(ctx, "rho", None)
+    projected = (stepper.rho0 if rho is None else rho) * state.volume
+    excess = projected[:, None] * (a_step - a_adjoint)  # internal pairs cancel in sums and moments
+    bodies = []
+    for k, body in enumerate(state.bodies):
+        idx = state.body_particles(k)
+        r = state.x[idx] - body.centre
+        bodies.append(np.concatenate([excess[idx].sum(axis=0), moment_of(r, excess[idx])]))
+    return work, bodies
+
+
+def budget(name: str, every: int, t_end: float | None, non_adjoint: bool = False) -> None:
     scene = getattr(cases, name)()
     g = next((e.g for e in scene.effects if e.kind == "gravity"), 0.0)
     state = _start(scene)
@@ -71,14 +102,29 @@ def budget(name: str, every: int, t_end: float | None) -> None:
     by_stage: dict[str, float] = {}
     by_class: dict[str, float] = {}
     start: dict[str, np.ndarray] = {}
+    beyond: dict[str, float] = {}
+    pending: dict[str, object] = {}
 
     def wrap(stage_name, fn):
         def wrapped(ctx):
             if stage_name == "neighbours":
                 start["x"], start["u"] = ctx.state.x.copy(), ctx.state.u.copy()
+            if non_adjoint and stage_name == "bodies":
+                pending["before"] = [np.concatenate([b.velocity, b.omega]) for b in ctx.state.bodies]
             before = energy(ctx.state, g)
             fn(ctx)
             by_stage[stage_name] = by_stage.get(stage_name, 0.0) + energy(ctx.state, g) - before
+            if non_adjoint and stage_name == "correct":
+                work, pending["bodies"] = non_adjoint_work(stepper, ctx)
+                for key, mask in classes(stepper, ctx.state, ctx.pk).items():
+                    if key != "body":
+                        beyond[key] = beyond.get(key, 0.0) + float(work[mask].sum())
+            if non_adjoint and stage_name == "bodies":
+                for k, body in enumerate(ctx.state.bodies):
+                    if body.moves:
+                        middle = 0.5 * (pending["before"][k] + np.concatenate([body.velocity, body.omega]))
+                        work = ctx.dt * float(middle @ pending["bodies"][k])
+                        beyond["body"] = beyond.get("body", 0.0) + work
             if stage_name == "checks" or (stage_name == "wall_guard" and ctx.state.n != start["x"].shape[0]):
                 return
             if stage_name == "wall_guard":
@@ -101,7 +147,11 @@ def budget(name: str, every: int, t_end: float | None) -> None:
                 changed = {k: v for k, v in by_stage.items() if abs(v) > 1e-12 * scale}
                 stages = " ".join(f"{k}={v / scale:+.2e}" for k, v in changed.items())
                 kinds = " ".join(f"{k}={v / scale:+.2e}" for k, v in by_class.items())
-                print(f"step {state.step} t={state.t:.3f} | stages: {stages} | work by class: {kinds}")
+                line = f"step {state.step} t={state.t:.3f} | stages: {stages} | work by class: {kinds}"
+                if non_adjoint:
+                    extra = " ".join(f"{k}={v / scale:+.2e}" for k, v in beyond.items())
+                    line += f" | beyond the adjoint gradient: {extra}"
+                print(line)
 
 
 def projection_growth(name: str, t: float, iterations: int) -> None:
@@ -138,11 +188,12 @@ def main() -> None:
     parser.add_argument("--t-end", type=float, default=None)
     parser.add_argument("--projection-at", type=float, default=None)
     parser.add_argument("--iterations", type=int, default=60)
+    parser.add_argument("--non-adjoint", action="store_true", help="the work beyond the adjoint gradient")
     args = parser.parse_args()
     if args.projection_at is not None:
         projection_growth(args.case, args.projection_at, args.iterations)
     else:
-        budget(args.case, args.every, args.t_end)
+        budget(args.case, args.every, args.t_end, args.non_adjoint)
 
 
 if __name__ == "__main__":

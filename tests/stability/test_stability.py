@@ -24,8 +24,10 @@ from engine.step import Stepper
 KNOWN_FAILURES = {
     "light_body_rising_from_deep": (
         "stable since light bodies take part in the projection with their own density (it rises at up "
-        "to 1 m/s and breaks the surface), but the water expands in its wake (0.9% by t = 0.4 s) and the "
-        "mechanical energy ends 1.1e-2 M g H above the energy released (bound 1e-3)"
+        "to 1 m/s and breaks the surface), but the mechanical energy rises to 1.06e-2 M g H above the energy "
+        "released (bound 1e-3): the corrected pressure gradient is not the adjoint of the divergence, and "
+        "the box's force from it does 3.4e-2 M g H more work by t = 0.68 s than the adjoint pair force "
+        "(energy_budget.py --non-adjoint), blind to the gap the water leaves under it"
     ),
     "isolated_spray": (
         "after the drops land, the pressure step at the disturbed surface makes energy (the frozen "
