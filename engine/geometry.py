@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from matplotlib.path import Path
+from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from .scene import Box, Circle, Polygon, Scene, SceneError
@@ -124,6 +125,46 @@ def push_outside(
         normal[use] = 0.0
         normal[use, 1] = sign
     return moved, normal
+
+
+def wall_normals(
+    shapes: list, points: np.ndarray, lo: np.ndarray, hi: np.ndarray, dx: float, dim: int, reach: float
+) -> np.ndarray:
+    """Outward unit normals (k, dim) at wall particles `points` (points of the global lattice
+    lo + (k + 1/2) dx): towards the nearest lattice points that lie in no wall, within
+    `reach` (m; build_particles keeps the wall layers within the kernel support of open
+    space), averaged over those equally near. On a face that is the face normal; at a
+    corner the diagonal (a floor particle under a side wall: to the inner corner, where
+    the nearest face of push_outside would lead into the other wall or out of the domain;
+    a box's outer corner: between its two faces). Where open space is as near on
+    opposite sides (the middle layer of a thin wall) one of the two is taken: the wall
+    ghosts' offsets (engine/step.py) do not depend on the normal's sign."""
+    counts = np.floor((hi - lo) / dx + 1e-9).astype(int)
+    cell = np.clip(np.rint((points - lo) / dx - 0.5).astype(int), 0, counts - 1)
+    occupied = np.zeros(tuple(counts), dtype=bool)
+    occupied[tuple(cell.T)] = True
+    # The lattice points within `reach` of a wall particle along every axis; of those, the
+    # ones in no wall are the candidates (far fewer than the domain's lattice).
+    size = 2 * int(np.ceil(reach / dx)) + 1
+    near = ndimage.maximum_filter(occupied, size=size, mode="constant") & ~occupied
+    candidates = lo + (np.argwhere(near) + 0.5) * dx
+    solid = np.zeros(candidates.shape[0], dtype=bool)
+    for shape in shapes:
+        solid |= contains(shape, candidates, dim)
+    return _towards_nearest(candidates[~solid], points)
+
+
+def _towards_nearest(open_points: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Unit vectors from each point to the nearest of `open_points`, averaged over ties."""
+    distance, nearest = cKDTree(open_points).query(points, k=8)
+    tie = distance <= distance[:, :1] * (1.0 + 1e-9)
+    offset = open_points[nearest] - points[:, None, :]  # (k, 8, dim)
+    unit = offset / distance[:, :, None]
+    mean = np.sum(np.where(tie[:, :, None], unit, 0.0), axis=1)
+    length = np.linalg.norm(mean, axis=1)
+    opposite = length < 0.5  # opposite faces as near: take the first
+    mean[opposite] = unit[opposite, 0]
+    return mean / np.linalg.norm(mean, axis=1)[:, None]
 
 
 def lattice(lo: np.ndarray, hi: np.ndarray, dx: float) -> np.ndarray:

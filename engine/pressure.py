@@ -16,6 +16,24 @@ rest on a wall feels exactly its weight and any velocity into a wall raises the
 pressure that stops it. The wall pairs' Laplacian terms are then known and go to
 the right-hand side.
 
+The pressure gradient (engine/step.py, _with_wall_support) takes the ghost of
+Marrone et al. (2011, Comput. Methods Appl. Mech. Eng. 200, 1526: the water's own
+pressure at the mirror point, with the hydrostatic correction along the wall's
+normal only), pairwise: the offset's part along the normal n, rho0 (g.n)(n.(x_w - x_i)),
+always; its part along the wall, rho0 (g - (g.n) n).(x_w - x_i), times s_i in [0, 1],
+the share of that hydrostatic gradient the water at i shows itself. Water at rest
+has s = 1 (still water stays exact); a film or a few particles on a wall face, at
+p ~ 0, have s ~ 0, where the whole offset held them up as if a column of water
+stood below them (on a vertical face they fell at 0.51-0.89 g). Only water within a
+kernel support of the free surface takes s; deeper water keeps s = 1, the offset
+this solve assumes. The solve keeps the whole offset: along a straight wall the part
+along the wall enters the pair Laplacian only through sum_w c_iw (x_w - x_i) along
+the wall, which vanishes by symmetry, so that there the solve and the gradient see
+the same wall. Water on a wall face whose kernel sum the wall lifts above the
+free-surface threshold, in a set that reaches no free surface, is held at p = 0
+as free surface (step.py, _hidden_surface): pinned instead, with the reference below
+its pressure was hydrostatic and it hung on the wall.
+
 The unknown is the pressure less a reference field whose Laplacian is exactly zero,
 the hydrostatic pressure rho0 g.x (the stepper passes it as `reference`): the PPE is
 linear, so lap p = lap(p - p_ref), and only the part of the pressure that differs

@@ -30,6 +30,13 @@ Shao & Lo (2003, Adv. Water Resour. 26, 787), whose pair factor 8 m_j/(rho_i + r
 taken here in its symmetric form, c_ij 2 rho0/(rho_i + rho_j), so that the matrix stays
 symmetric; and step 3 divides by the particle's own rho. Everything else has rho = rho0.
 
+Walls (pressure.py): the pressure solve takes each wall ghost's whole hydrostatic offset;
+the pressure gradient keeps its part along the wall's normal and scales its part along
+the wall by the share of it that the water near the free surface shows itself
+(_with_wall_support, the mirror-point ghost of Marrone et al. 2011 taken pairwise), and
+water on a wall face whose free surface the wall hides from the kernel sum is held at
+p = 0 (_hidden_surface).
+
 Each stage and each effect is timed under its own name in `stage_seconds`.
 """
 
@@ -46,7 +53,7 @@ from scipy.sparse.csgraph import connected_components
 from .context import StepContext
 from .effects import EffectImpl
 from .errors import SimulationError
-from .geometry import BODY, WALL, contains, push_outside
+from .geometry import BODY, WALL, contains, push_outside, wall_normals
 from .kernels import Kernel
 from .neighbours import PairList, Periodicity, find_pairs
 from .operators import (
@@ -123,6 +130,10 @@ class Stepper:
             self._variable_density_coefficients if self._light_bodies else self._water_coefficients
         )
         self.walls = [w.shape for w in scene.walls]
+        # Walls that mirror an acceleration (gravity) split its offset along their normal
+        # (_wall_offsets); their outward normals are computed once, when first needed.
+        self._mirrors_gravity = bool(np.any(self.wall_acceleration != 0.0)) and bool(self.walls)
+        self._normals: np.ndarray | None = None
         # The walls each wall touches, for the wall guard's way out (geometry.push_outside).
         self._other_walls = [tuple(self.walls[:k] + self.walls[k + 1 :]) for k in range(len(self.walls))]
         self.stage_seconds: dict[str, float] = {}
@@ -257,15 +268,92 @@ class Stepper:
         pairs = self._pair_filter(state, find_pairs(state.x, self.kernel.support, self.periodicity))
         ctx.pk = pair_kernel(pairs, self.kernel)
         ctx.lap_coefficients = laplacian_coefficients(ctx.pk, state.volume)
-        # rho0 g.(x_i - x_j) per pair: the wall ghosts' pressure offset, used by the
-        # pressure solve and again by the pressure gradient.
+        # rho0 g.(x_i - x_j) per pair: the wall ghosts' pressure offset, whose part along
+        # each wall (_wall_offsets) the pressure gradient scales by the water's own support.
         ctx.pair_hydrostatic = self.rho0 * (pairs.r_vec @ self.wall_acceleration)
+        if self._mirrors_gravity:
+            self._wall_offsets(ctx)
+
+    def _wall_offsets(self, ctx: StepContext) -> None:
+        """The pairs with one wall end (ctx.wall_pairs), their other end, and the part of
+        their offset rho0 a.(x_i - x_j) along the wall, rho0 (a - (a.n) n).(x_i - x_j) with
+        n the wall particle's outward normal (Pa); the rest, rho0 (a.n) n.(x_i - x_j), is the
+        hydrostatic correction along the normal of the mirror-point ghost (Marrone et al.
+        2011, Comput. Methods Appl. Mech. Eng. 200, 1526, sec. 3)."""
+        state, pairs = ctx.state, ctx.pk.pairs
+        wall = state.wall
+        k = np.flatnonzero(wall[pairs.i] != wall[pairs.j])
+        wall_at_i = wall[pairs.i[k]]
+        wall_end = np.where(wall_at_i, pairs.i[k], pairs.j[k])
+        rank = np.cumsum(wall) - 1  # position of each wall particle in state.x[state.wall]
+        n = self._wall_normals(state).take(rank[wall_end], axis=0)
+        a = self.wall_acceleration
+        along = a[None, :] - (n @ a)[:, None] * n
+        ctx.wall_pairs = k
+        ctx.wall_pair_water = np.where(wall_at_i, pairs.j[k], pairs.i[k])
+        ctx.wall_pair_wall = wall_end
+        ctx.tangential_hydrostatic = self.rho0 * np.einsum("kd,kd->k", along, pairs.r_vec[k])
+
+    def _wall_normals(self, state: ParticleState) -> np.ndarray:
+        """Outward unit normals of the wall particles, in the order of state.x[state.wall]
+        (geometry.wall_normals); the walls do not move and keep their particles, so once."""
+        count = int(state.wall.sum())
+        if self._normals is None or self._normals.shape[0] != count:
+            lo, hi, reach = self.periodicity.lo, self.periodicity.hi, self.kernel.support + self.dx
+            self._normals = wall_normals(self.walls, state.x[state.wall], lo, hi, self.dx, self.dim, reach)
+        return self._normals
 
     def _density(self, ctx: StepContext) -> None:
         state = ctx.state
         state.sigma = kernel_sum(ctx.pk, state.volume) / state.sigma_ref
         state.free_surface = ~state.wall & (state.sigma < self.surface_threshold)
+        if self._mirrors_gravity:
+            state.free_surface |= self._hidden_surface(ctx)
         ctx.rho = self._projection_density(state)
+
+    def _hidden_surface(self, ctx: StepContext) -> np.ndarray:
+        """Water on a wall face that the kernel sum does not see as free surface: a connected
+        set of particles next to walls (with a wall pair) and neither at nor next to a free
+        surface (or a prescribed pressure), whose pairs lead to no other moving particle.
+        The wall fills its kernel sum (two particles on a face have 0.92-0.98, above the
+        threshold 0.9), so that as unknowns with no Dirichlet neighbour they were pinned, and
+        the hydrostatic reference made their pressure hydrostatic, which held them up on the
+        wall. They are spray and are held at p = 0 like the free surface. Water that reaches
+        beyond the walls' kernel support (a vessel filled to its lid) keeps its pin."""
+        state, pk = ctx.state, ctx.pk
+        anchor = state.free_surface.copy()
+        held = self._prescribed_pressure(state)
+        if held is not None:
+            anchor |= held[0]
+        hidden = np.zeros(state.n, dtype=bool)
+        if not anchor.any() or ctx.wall_pairs is None:
+            return hidden
+        candidate = np.zeros(state.n, dtype=bool)
+        candidate[ctx.wall_pair_water] = True
+        candidate &= ~anchor
+        # Only the pairs of candidates matter; those next to an anchor are anchored.
+        near = np.flatnonzero(candidate[pk.i] | candidate[pk.j])
+        i, j = pk.i[near], pk.j[near]
+        candidate[i[anchor[j]]] = False
+        candidate[j[anchor[i]]] = False
+        members = np.flatnonzero(candidate)
+        if members.size == 0:
+            return hidden
+        local = np.full(state.n, -1)
+        local[members] = np.arange(members.size)
+        inside = candidate[i] & candidate[j]
+        graph = sp.csr_matrix(
+            (np.ones(int(inside.sum()), dtype=np.int8), (local[i[inside]], local[j[inside]])),
+            shape=(members.size, members.size),
+        )
+        count, label = connected_components(graph, directed=False)
+        # A set with a pair to a moving particle outside the candidates is the edge of more water.
+        moving = ~state.wall
+        leaks = np.zeros(count, dtype=bool)
+        leaks[label[local[i[candidate[i] & moving[j] & ~candidate[j]]]]] = True
+        leaks[label[local[j[candidate[j] & moving[i] & ~candidate[i]]]]] = True
+        hidden[members[~leaks[label]]] = True
+        return hidden
 
     def _projection_density(self, state: ParticleState) -> np.ndarray:
         """The density each particle has in the projection, kg/m^3: its own (m/V) for the
@@ -286,18 +374,89 @@ class Stepper:
         ctx.u_star[state.wall] += ctx.dt * self.wall_acceleration
 
     def _pair_pressures(
-        self, ctx: StepContext, p: np.ndarray | None = None, hydrostatic: bool = True
+        self,
+        ctx: StepContext,
+        p: np.ndarray | None = None,
+        hydrostatic: bool = True,
+        support: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Pressures seen at both ends of every pair: a wall end takes the ghost value
-        p_w = p_other + rho0 g.(x_w - x_other) (pressure.py); without `hydrostatic` (a
-        pressure that is not the water's weight: the density part) p_w = p_other."""
+        p_w = p_other + rho0 g.(x_w - x_other) (pressure.py), whose part along the wall is
+        scaled by `support` (per particle, of the water end; none: 1); without
+        `hydrostatic` (a pressure that is not the water's weight: the density part)
+        p_w = p_other."""
         state, pk = ctx.state, ctx.pk
         p = state.p if p is None else p
         wall = state.wall
         hydro = ctx.pair_hydrostatic if hydrostatic else 0.0
+        if hydrostatic and support is not None:
+            hydro = hydro.copy()
+            hydro[ctx.wall_pairs] -= (1.0 - support[ctx.wall_pair_water]) * ctx.tangential_hydrostatic
         p_i = np.where(wall[pk.i], p[pk.j] + hydro, p[pk.i])
         p_j = np.where(wall[pk.j], p[pk.i] - hydro, p[pk.j])
         return p_i, p_j
+
+    def _raw_pressure_gradient(self, ctx: StepContext, p=None, hydrostatic=True) -> np.ndarray:
+        """sum_j V_j (p_j - p_i) grad_i W_ij with the wall ghosts of _pair_pressures, their
+        offset along the wall scaled by the water's own support (_with_wall_support)."""
+        state, pk = ctx.state, ctx.pk
+        p_i, p_j = self._pair_pressures(ctx, p, hydrostatic)
+        raw = pair_gradient(pk, p_i, p_j, state.volume)
+        if hydrostatic and ctx.wall_pairs is not None:
+            raw = self._with_wall_support(ctx, raw)
+        return raw
+
+    def _with_wall_support(self, ctx: StepContext, raw: np.ndarray) -> np.ndarray:
+        """The sums `raw` with each wall ghost's offset along the wall scaled by s_i, the
+        share of it that the water at particle i shows itself (ctx.wall_support, in [0, 1]).
+
+        The ghost of Marrone et al. (2011, Comput. Methods Appl. Mech. Eng. 200, 1526,
+        sec. 3) takes the water's own pressure at the wall particle's mirror point and adds
+        the hydrostatic correction along the wall's normal only, so that along a wall the
+        ghost varies as the water does. Taken pairwise, as here (the matrix of the pressure
+        solve stays symmetric), it is
+            p_w = p_i + rho0 (a.n)(n.(x_w - x_i)) + s_i rho0 (a - (a.n) n).(x_w - x_i),
+        with s_i the share of the hydrostatic gradient along a that particle i's corrected
+        gradient has when its walls vary so: the solution of
+            a.L_i (raw_n + s raw_t) = s rho0 |a|^2,
+        raw_n the sums with the normal offsets alone, raw_t what the offsets along the
+        walls add. Water at rest has s = 1 and keeps the whole offset of Adami, Hu & Adams
+        (2012, J. Comput. Phys. 231, eq. 27), on any arrangement: s is taken as 1 from
+        0.95 up (the still tank's pressure breathes by 2e-4 of hydrostatic with the solve
+        and the density term), and never above (an impact's gradient is the water's own;
+        the wall adds no more than a column of water would). A sheet or a few particles on
+        a wall face, at p ~ 0, have s ~ 0: the wall no longer holds them up as if a column
+        of water stood below them.
+
+        Only water within a kernel support of the free surface (the free surface and the
+        particles whose support holds one: the cut support of the density term) takes s_i;
+        films, jets and spray on a wall face are all there. Deeper water keeps s = 1, the
+        offset its pressure solve assumed (its wall rows take the ghost as the hydrostatic
+        reference's own): taken everywhere, s raised the density error of the released
+        girder from 0.20-0.51 to 0.50-0.71 over five runs at perturbed cfl and tolerance,
+        and the light body's energy excess from 1.1e-2 to 1.8e-2 M g H, where the water
+        that runs down the tank's side walls behind it is not hydrostatic."""
+        state, pk = ctx.state, ctx.pk
+        n = state.n
+        ctx.wall_support = np.ones(n)
+        surface = state.free_surface | touching(pk, state.free_surface)
+        pick = np.flatnonzero(surface[ctx.wall_pair_water])
+        if pick.size == 0:
+            return raw
+        k, water = ctx.wall_pairs[pick], ctx.wall_pair_water[pick]
+        # What the offsets along the walls add to the sums, on the water end.
+        pair = -(state.volume[ctx.wall_pair_wall[pick]] * ctx.tangential_hydrostatic[pick])[:, None]
+        pair = pair * pk.grad_w.take(k, axis=0)
+        along = np.stack([np.bincount(water, pair[:, d], minlength=n) for d in range(self.dim)], axis=1)
+        rows = np.flatnonzero(np.bincount(water, minlength=n))
+        correction = ctx.gradient_correction().take(rows, axis=0)
+        a = self.wall_acceleration
+        weight = self.rho0 * float(a @ a)
+        full = np.einsum("kab,kb->ka", correction, raw.take(rows, axis=0)) @ a
+        walls = np.einsum("kab,kb->ka", correction, along.take(rows, axis=0)) @ a
+        share = (full - walls) / np.maximum(weight - walls, 0.05 * weight)
+        ctx.wall_support[rows] = np.clip(share / 0.95, 0.0, 1.0)
+        return raw - (1.0 - ctx.wall_support)[:, None] * along
 
     def _wet_everywhere(self, ctx: StepContext, unknown: np.ndarray) -> np.ndarray:
         """Without bodies every unknown is water."""
@@ -413,15 +572,17 @@ class Stepper:
 
     def _symmetric_pressure_acceleration(self, ctx: StepContext, p=None, hydrostatic=True) -> np.ndarray:
         state, pk = ctx.state, ctx.pk
-        p_i, p_j = self._pair_pressures(ctx, p, hydrostatic)
+        support = None
+        if hydrostatic and ctx.wall_pairs is not None:
+            self._raw_pressure_gradient(ctx, p, hydrostatic)  # for ctx.wall_support
+            support = ctx.wall_support
+        p_i, p_j = self._pair_pressures(ctx, p, hydrostatic, support)
         pair_force = pressure_pair_forces(pk, p_i, p_j, state.volume)
         # Per unit of the mass the particle has in the projection, rho V (ctx.rho).
         return scatter_pair_forces(pk, pair_force) / (ctx.rho * state.volume)[:, None]
 
     def _difference_pressure_acceleration(self, ctx: StepContext, p=None, hydrostatic=True) -> np.ndarray:
-        state = ctx.state
-        p_i, p_j = self._pair_pressures(ctx, p, hydrostatic)
-        return -pair_gradient(ctx.pk, p_i, p_j, state.volume) / ctx.rho[:, None]
+        return -self._raw_pressure_gradient(ctx, p, hydrostatic) / ctx.rho[:, None]
 
     def _corrected_pressure_acceleration(self, ctx: StepContext, p=None, hydrostatic=True) -> np.ndarray:
         correction = ctx.gradient_correction()

@@ -4,8 +4,9 @@ They were made with the plain step of commit 0fca541 (before the faster-step wor
 issue 7) with the method changes made since applied to it in the plain style of that
 commit, `still_water_on_0fca541.patch` (the hydrostatic reference in the PPE; the density
 term's pressure from one V-cycle, moving particles but kept out of their velocity; the
-wall guard's exits that do not lead into a touching wall), from a checkout of that
-commit:
+wall guard's exits that do not lead into a touching wall; the wall ghosts' offset along
+the wall scaled in the pressure gradient by the water's own share of it near the free
+surface, and spray on a wall face held at p = 0), from a checkout of that commit:
 
     git worktree add /tmp/plain 0fca541
     git -C /tmp/plain apply $PWD/tests/data/still_water_on_0fca541.patch

@@ -33,9 +33,13 @@ KNOWN_FAILURES = {
         "not held at p = 0): +1.6e-3 M g H (bound 1e-3 M g H)"
     ),
     "thin_layer_over_a_floor": (
-        "the layer runs up the end wall, and a two-particle cluster on the wall face is held up against "
-        "gravity by the wall ghosts' hydrostatic offset along the wall (p_w = p_i + rho0 g.(x_w - x_i)): "
-        "it climbs at a steady 1.2 m/s and leaves the top at t = 0.33 s (energy +0.96 M g H, bound 1e-3)"
+        "the wall no longer holds water up along it (the ghosts take the water's own share of the "
+        "hydrostatic offset near the free surface, spray on a wall face is free surface): the pair that "
+        "climbed the end wall at 1.2 m/s and left the top at 0.33 s now falls back, and the run completes; "
+        "but the energy excess passes the bound at t = 0.055 s (0.059 s before), in the run-up, whatever "
+        "the offset along the wall (+0.013 M g H at 0.06 s, +0.015 with none at all), and reaches "
+        "+0.90 M g H, +0.84 of it work of the fluid pairs' pressure in the pile-up (the walls' +0.06; "
+        "+0.21 by 0.30 s before); the density error reaches 0.52 (bound 0.5)"
     ),
 }
 

@@ -1,8 +1,8 @@
-"""The wall guard's way out of a solid (engine.geometry.push_outside)."""
+"""The wall guard's way out of a solid (engine.geometry.push_outside) and the wall normals."""
 
 import numpy as np
 
-from engine.geometry import contains, push_outside
+from engine.geometry import contains, push_outside, wall_normals
 from engine.scene import Box
 
 FLOOR = Box(lo=[-0.03, -0.03], hi=[0.63, 0.0])
@@ -33,3 +33,28 @@ def test_when_every_face_leads_into_a_solid_the_nearest_is_taken():
     around = Box(lo=[-1.0, -1.0], hi=[2.0, 2.0])
     moved, _ = push_outside(enclosed, np.array([[0.1, 0.5]]), 2, 1e-4, others=(around,))
     np.testing.assert_allclose(moved, [[-1e-4, 0.5]])
+
+
+def test_wall_normals_point_to_the_nearest_open_space_and_a_corner_takes_the_diagonal():
+    """engine.geometry.wall_normals on a 0.6 m tank's floor and walls (dx = 0.01 m, three
+    wall layers): on each face its normal, at the inner corners the diagonal, at a pier's
+    outer corner the diagonal between its faces."""
+    dx = 0.01
+    pier = Box(lo=[0.2, 0.3], hi=[0.25, 0.35])
+    shapes = [FLOOR, Box(lo=[-0.03, 0.0], hi=[0.0, 1.0]), RIGHT_WALL, pier]
+    lo, hi = np.array([-0.03, -0.03]), np.array([0.63, 1.0])
+    points = np.array(
+        [
+            [0.305, -0.005],  # floor
+            [-0.015, 0.505],  # left wall
+            [0.625, 0.505],  # right wall, third layer
+            [-0.005, -0.005],  # the left inner corner
+            [0.605, -0.015],  # under the right wall
+            [0.205, 0.305],  # the pier's lower left outer corner
+        ]
+    )
+    normals = wall_normals(shapes, points, lo, hi, dx, 2, reach=0.036)
+    d = np.sqrt(0.5)
+    np.testing.assert_allclose(
+        normals, [[0, 1], [1, 0], [-1, 0], [d, d], [-1 / np.sqrt(5), 2 / np.sqrt(5)], [-d, -d]], atol=1e-12
+    )
