@@ -153,12 +153,9 @@ def estimate(scene: Scene | dict) -> Estimate:
     state = initial_state(particles, scene.numerics.dx, scene.fluid.rho0, body_density)
     stepper = Stepper(scene, build_effects(scene))
     z_surface = state.x[stepper.free_surface(state) & (state.kind == FLUID), -1]
-    with np.errstate(over="ignore", invalid="ignore"):  # absurd speeds are refused below
+    with np.errstate(over="ignore", invalid="ignore"):  # absurd speeds and forces are refused below
         scale = velocity_scale(scene, z_surface)
-    if scene.numerics.dt is not None:
-        dt = scene.numerics.dt
-    else:
-        dt = stepper.stable_dt(state, scale)
+        dt = scene.numerics.dt if scene.numerics.dt is not None else stepper.stable_dt(state, scale)
     if not (math.isfinite(dt) and dt > 0) or scene.t_end / dt > 1e12:
         raise SceneError(
             f"numerics: the time-step rule gives dt = {dt:.3g} s (velocity scale {scale:.3g} m/s), "
