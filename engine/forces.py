@@ -8,11 +8,14 @@ raw peak, the peak of the running mean over a window (DESIGN_WINDOW, 0.1 s by de
 shorter than the natural periods of bridge superstructures on bearings, 0.2 s and up,
 and tens of time steps at the resolutions used) and the mean over the impact.
 
-How far each can be trusted, from the accuracy-cost study (docs/accuracy-cost.md, 2D
-bridge washout with the girder fixed, dx 0.5 m, nine runs over the PPE tolerance, alpha
-and kernel): the one-step peak ranged 286-780 kN/m, the 0.1 s running mean's peak
-181-430 kN/m and the impact mean 117-153 kN/m. Only the impact mean is settled at that
-resolution; the peaks need finer spacing (the dx levels of the study).
+How far each can be trusted, from the accuracy-cost study (docs/accuracy-cost.md, study of
+2026-12-13 21:55, 2D bridge washout with the girder fixed): at dx 0.5 m, over nine runs
+that differ only in the PPE tolerance, alpha and kernel, the one-step peak ranged 237-895
+kN/m, the 0.1 s running mean's peak 158-430 kN/m and the impact mean 112-144 kN/m; over
+dx 1, 0.5, 0.25 and 0.125 m the impact mean went 48, 144, 133, 118 kN/m (its error against
+the finest falling at every refinement) and the smoothed peak 76, 430, 183, 138 kN/m.
+At 0.5 m only the impact mean is settled; the peaks need finer spacing (at 0.25 m the
+smoothed peak is still 33% above the 0.125 m run's).
 """
 
 from __future__ import annotations

@@ -153,6 +153,12 @@ def main(argv: list[str] | None = None) -> int:
                 f"{streamwise.smoothed_peak / 1e3:.0f} kN/m; mean from the impact "
                 f"(t = {streamwise.impact_time:.2f} s) {streamwise.impact_mean / 1e3:.0f} kN/m"
             )
+            if args.dx > 0.25:
+                print(
+                    f"  at dx = {args.dx:g} m the peaks move by a factor of about 3 with the solver settings "
+                    "and only the impact mean is settled (engine/forces.py, docs/accuracy-cost.md); "
+                    "a design peak needs a finer --dx"
+                )
             print(
                 "bearings: "
                 + (f"gave way at t = {release_time:.3f} s" if release_time is not None else "held to the end")
