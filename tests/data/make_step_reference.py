@@ -12,8 +12,10 @@ surface, and spray on a wall face held at p = 0), from a checkout of that commit
     git -C /tmp/plain apply $PWD/tests/data/still_water_on_0fca541.patch
     PYTHONPATH=/tmp/plain .venv/bin/python tests/data/make_step_reference.py
 
-Both runs solve the PPE to 1e-8, so that what the comparison sees of the solver's
-error (which the second, density, solve doubles) stays well inside its tolerances.
+The dam break solves the PPE to 1e-8 and the washout to 1e-10, so that what the
+comparison sees of the solver's error (which the second, density, solve doubles) stays
+well inside its tolerances; after the girder's release the washout is sensitive to
+round-off and is compared only over a window (tests/unit/test_step_reference.py).
 
 Each case is a short run (CASES) whose every history row is stored, so that a later
 engine can be compared with it row by row.
@@ -31,7 +33,7 @@ HERE = Path(__file__).parent
 
 CASES = {
     "step_reference_dam_break": ("dam_break", {"dx": 0.146 / 10, "t_end": 0.3, "ppe_rtol": 1e-8}),
-    "step_reference_washout": ("bridge_washout", {"girder": "bearing", "t_end": 1.7, "ppe_rtol": 1e-8}),
+    "step_reference_washout": ("bridge_washout", {"girder": "bearing", "t_end": 1.7, "ppe_rtol": 1e-10}),
 }
 
 

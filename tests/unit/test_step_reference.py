@@ -6,10 +6,18 @@ np.take gathers, the symmetric moment matrix, the PPE's components from its own
 matrix), with the later method changes applied to it in its own plain style:
 `tests/data/make_step_reference.py` says how they were made.
 
-Tolerances: the PPE is solved to a relative residual of 1e-8 (at 1e-6 a released
-girder's position drifted 1.6e-6 of its scale from the reference in 0.1 s, at 1e-8
-1.4e-7: the difference is the solver's), and round-off
-differences between the two steps change the last digits of every pressure. Compared
+Tolerances: the PPE is solved to a relative residual of 1e-8 in the dam break and 1e-10
+in the washout, and round-off differences between the two steps change the last digits
+of every pressure. After the bearings give way the sliding girder's path is sensitive to
+round-off: nudging the engine's own positions by 1e-14 m (2 ulp) moved its post-release
+force by 8e-4 to 0.28 of its scale at ppe_rtol 1e-8 (2e-5 and a displacement of 1.2e-6
+on e0b7ccb, already at the 1e-6 tolerance), and at 1e-10 by up to 1e-5 and 1.8e-6 late in
+the run; at 1e-10 the fast and plain steps agreed to 3.4e-7 in force over the whole run
+(docs/validation.md, Taylor-Green second look). So the washout is solved to 1e-10 and
+compared up to AFTER_RELEASE rows after the release, where the comparison still tests
+the step rather than round-off (measured at c97a159: displacement 2.4e-7 and force 2.0e-6
+of their scale there, 5.0e-6 and 2.5e-5 over the whole run). Scales are the largest
+values over the whole reference run. Compared
 row by row: times and positions to 1e-6 of their scale, pressures and forces to 1e-4
 of their largest value, the bearings' release in the same row; in the washout a
 particle of the inflow or the sink may cross its threshold one step apart, so the
@@ -24,6 +32,7 @@ import pytest
 from engine import build_preset, run
 
 DATA = Path(__file__).parent.parent / "data"
+AFTER_RELEASE = 20  # washout rows compared after the bearings give way (about 0.07 s)
 
 
 def _history(preset, **params):
@@ -37,9 +46,10 @@ def _reference(name):
         return {key.replace("__", "/"): saved[key] for key in saved.files}
 
 
-def _close(new, old, key, relative):
+def _close(new, old, key, relative, rows=slice(None)):
+    """new and old agree on `rows` within `relative` of old's largest value over the run."""
     scale = max(float(np.nanmax(np.abs(old))), 1e-30)
-    difference = float(np.nanmax(np.abs(np.asarray(new) - old)))
+    difference = float(np.nanmax(np.abs(np.asarray(new)[rows] - old[rows])))
     assert difference <= relative * scale, (
         f"{key}: differs by {difference:.3g}, {difference / scale:.2g} of its scale"
     )
@@ -58,16 +68,27 @@ def test_dam_break_matches_the_plain_step():
 
 def test_washout_on_bearings_matches_the_plain_step():
     reference = _reference("step_reference_washout")
-    history = _history("bridge_washout", girder="bearing", t_end=1.7, ppe_rtol=1e-8)
-    assert len(history["time"]) == len(reference["time"])
+    history = _history("bridge_washout", girder="bearing", t_end=1.7, ppe_rtol=1e-10)
+    released = np.flatnonzero(reference["bodies/girder/released"] == 1.0)
+    assert released.size, "the reference girder must be released"
+    # Compared up to AFTER_RELEASE rows past the release: beyond that the sliding girder's
+    # path is set by round-off (module doc), not by the step.
+    rows = slice(0, int(released[0]) + AFTER_RELEASE + 1)
+    assert len(history["time"]) >= rows.stop and len(reference["time"]) >= rows.stop
     for key in ("time", "bodies/girder/displacement", "bodies/girder/rotation"):
-        _close(history[key], reference[key], key, 1e-6)
+        _close(history[key], reference[key], key, 1e-6, rows)
     for key in ("bodies/girder/force", "bodies/girder/moment", "bodies/girder/velocity", "probes/pressure"):
-        _close(history[key], reference[key], key, 1e-4)
-    np.testing.assert_array_equal(history["bodies/girder/released"], reference["bodies/girder/released"])
-    _close(history["diagnostics/n_fluid"], reference["diagnostics/n_fluid"], "n_fluid", 5e-3)
+        _close(history[key], reference[key], key, 1e-4, rows)
+    np.testing.assert_array_equal(
+        history["bodies/girder/released"][rows], reference["bodies/girder/released"][rows]
+    )
+    _close(history["diagnostics/n_fluid"], reference["diagnostics/n_fluid"], "n_fluid", 5e-3, rows)
     _close(
-        history["diagnostics/kinetic_energy"], reference["diagnostics/kinetic_energy"], "kinetic energy", 1e-2
+        history["diagnostics/kinetic_energy"],
+        reference["diagnostics/kinetic_energy"],
+        "kinetic energy",
+        1e-2,
+        rows,
     )
 
 
