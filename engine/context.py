@@ -22,7 +22,7 @@ class StepContext:
     wall_pair_water: np.ndarray | None = None  # their other end
     wall_pair_wall: np.ndarray | None = None  # their wall end
     tangential_hydrostatic: np.ndarray | None = None  # Pa: the part of their offset along the wall
-    wall_support: np.ndarray | None = None  # 1 per particle: the share of it the gradient applied
+    prescribed: tuple[np.ndarray, np.ndarray] | None = None  # rows held by effects, their Pa
     rho: np.ndarray | None = None  # kg/m^3: each particle's density in the projection
     u_star: np.ndarray | None = None
     u_start: np.ndarray | None = None  # velocities at the start of the step

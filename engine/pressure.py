@@ -16,7 +16,7 @@ rest on a wall feels exactly its weight and any velocity into a wall raises the
 pressure that stops it. The wall pairs' Laplacian terms are then known and go to
 the right-hand side.
 
-The pressure gradient (engine/step.py, _with_wall_support) takes the ghost of
+The pressure gradient (engine/step.py, _wall_support) takes the ghost of
 Marrone et al. (2011, Comput. Methods Appl. Mech. Eng. 200, 1526: the water's own
 pressure at the mirror point, with the hydrostatic correction along the wall's
 normal only), pairwise: the offset's part along the normal n, rho0 (g.n)(n.(x_w - x_i)),

@@ -33,7 +33,7 @@ symmetric; and step 3 divides by the particle's own rho. Everything else has rho
 Walls (pressure.py): the pressure solve takes each wall ghost's whole hydrostatic offset;
 the pressure gradient keeps its part along the wall's normal and scales its part along
 the wall by the share of it that the water near the free surface shows itself
-(_with_wall_support, the mirror-point ghost of Marrone et al. 2011 taken pairwise), and
+(_wall_support, the mirror-point ghost of Marrone et al. 2011 taken pairwise), and
 water on a wall face whose free surface the wall hides from the kernel sum is held at
 p = 0 (_hidden_surface).
 
@@ -307,6 +307,8 @@ class Stepper:
         state = ctx.state
         state.sigma = kernel_sum(ctx.pk, state.volume) / state.sigma_ref
         state.free_surface = ~state.wall & (state.sigma < self.surface_threshold)
+        # Held pressures depend on positions alone, which do not change before the solve.
+        ctx.prescribed = self._prescribed_pressure(state)
         if self._mirrors_gravity:
             state.free_surface |= self._hidden_surface(ctx)
         ctx.rho = self._projection_density(state)
@@ -322,9 +324,8 @@ class Stepper:
         beyond the walls' kernel support (a vessel filled to its lid) keeps its pin."""
         state, pk = ctx.state, ctx.pk
         anchor = state.free_surface.copy()
-        held = self._prescribed_pressure(state)
-        if held is not None:
-            anchor |= held[0]
+        if ctx.prescribed is not None:
+            anchor |= ctx.prescribed[0]
         hidden = np.zeros(state.n, dtype=bool)
         if not anchor.any() or ctx.wall_pairs is None:
             return hidden
@@ -398,17 +399,20 @@ class Stepper:
 
     def _raw_pressure_gradient(self, ctx: StepContext, p=None, hydrostatic=True) -> np.ndarray:
         """sum_j V_j (p_j - p_i) grad_i W_ij with the wall ghosts of _pair_pressures, their
-        offset along the wall scaled by the water's own support (_with_wall_support)."""
+        offset along the wall scaled by the water's own support (_wall_support)."""
         state, pk = ctx.state, ctx.pk
         p_i, p_j = self._pair_pressures(ctx, p, hydrostatic)
         raw = pair_gradient(pk, p_i, p_j, state.volume)
         if hydrostatic and ctx.wall_pairs is not None:
-            raw = self._with_wall_support(ctx, raw)
+            support, along = self._wall_support(ctx, raw)
+            raw = raw - (1.0 - support)[:, None] * along
         return raw
 
-    def _with_wall_support(self, ctx: StepContext, raw: np.ndarray) -> np.ndarray:
-        """The sums `raw` with each wall ghost's offset along the wall scaled by s_i, the
-        share of it that the water at particle i shows itself (ctx.wall_support, in [0, 1]).
+    def _wall_support(self, ctx: StepContext, raw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """s_i in [0, 1] per particle, the share of each wall ghost's offset along the wall
+        that the water at particle i shows itself, and `along` (n, d), what those offsets add
+        to the difference sums `raw` (sum_j V_j (p_j - p_i) grad_i W_ij with whole offsets),
+        so that raw - (1 - s) along are the sums with the offsets along the walls scaled by s.
 
         The ghost of Marrone et al. (2011, Comput. Methods Appl. Mech. Eng. 200, 1526,
         sec. 3) takes the water's own pressure at the wall particle's mirror point and adds
@@ -438,11 +442,11 @@ class Stepper:
         that runs down the tank's side walls behind it is not hydrostatic."""
         state, pk = ctx.state, ctx.pk
         n = state.n
-        ctx.wall_support = np.ones(n)
+        support = np.ones(n)
         surface = state.free_surface | touching(pk, state.free_surface)
         pick = np.flatnonzero(surface[ctx.wall_pair_water])
         if pick.size == 0:
-            return raw
+            return support, np.zeros_like(raw)
         k, water = ctx.wall_pairs[pick], ctx.wall_pair_water[pick]
         # What the offsets along the walls add to the sums, on the water end.
         pair = -(state.volume[ctx.wall_pair_wall[pick]] * ctx.tangential_hydrostatic[pick])[:, None]
@@ -455,8 +459,8 @@ class Stepper:
         full = np.einsum("kab,kb->ka", correction, raw.take(rows, axis=0)) @ a
         walls = np.einsum("kab,kb->ka", correction, along.take(rows, axis=0)) @ a
         share = (full - walls) / np.maximum(weight - walls, 0.05 * weight)
-        ctx.wall_support[rows] = np.clip(share / 0.95, 0.0, 1.0)
-        return raw - (1.0 - ctx.wall_support)[:, None] * along
+        support[rows] = np.clip(share / 0.95, 0.0, 1.0)
+        return support, along
 
     def _wet_everywhere(self, ctx: StepContext, unknown: np.ndarray) -> np.ndarray:
         """Without bodies every unknown is water."""
@@ -534,7 +538,7 @@ class Stepper:
             ctx.dt,
             self.alpha,
             density_rows=density_rows,
-            prescribed=self._prescribed_pressure(state),
+            prescribed=ctx.prescribed,
             reference=reference,
             separate_density=separate,
         )
@@ -574,8 +578,9 @@ class Stepper:
         state, pk = ctx.state, ctx.pk
         support = None
         if hydrostatic and ctx.wall_pairs is not None:
-            self._raw_pressure_gradient(ctx, p, hydrostatic)  # for ctx.wall_support
-            support = ctx.wall_support
+            # s from the difference sums with whole offsets, as the other forms take it
+            whole = pair_gradient(pk, *self._pair_pressures(ctx, p, hydrostatic), state.volume)
+            support, _along = self._wall_support(ctx, whole)
         p_i, p_j = self._pair_pressures(ctx, p, hydrostatic, support)
         pair_force = pressure_pair_forces(pk, p_i, p_j, state.volume)
         # Per unit of the mass the particle has in the projection, rho V (ctx.rho).
