@@ -109,13 +109,19 @@ def non_adjoint_work(stepper: Stepper, ctx: StepContext) -> tuple[np.ndarray, li
     return work, bodies
 
 
-def budget(name: str, every: int, t_end: float | None, non_adjoint: bool = False) -> None:
+def start_case(name: str):
+    """A stability case at its start: (scene, g in m/s^2, state, stepper, M g H in J or J/m),
+    M the water's mass and H its initial height, the harness's energy scale."""
     scene = getattr(cases, name)()
     g = next((e.g for e in scene.effects if e.kind == "gravity"), 0.0)
     state = _start(scene)
-    stepper = Stepper(scene, build_effects(scene))
     z = state.x[state.fluid, -1]
     scale = g * float(state.mass[state.fluid].sum()) * float(z.max() - z.min())
+    return scene, g, state, Stepper(scene, build_effects(scene)), scale
+
+
+def budget(name: str, every: int, t_end: float | None, non_adjoint: bool = False) -> None:
+    scene, g, state, stepper, scale = start_case(name)
     by_stage: dict[str, float] = {}
     by_class: dict[str, float] = {}
     start: dict[str, np.ndarray] = {}
@@ -172,9 +178,7 @@ def budget(name: str, every: int, t_end: float | None, non_adjoint: bool = False
 
 
 def projection_growth(name: str, t: float, iterations: int) -> None:
-    scene = getattr(cases, name)()
-    state = _start(scene)
-    stepper = Stepper(scene, build_effects(scene))
+    scene, _g, state, stepper, _scale = start_case(name)
     data = scene.model_dump()
     data["effects"], data["numerics"]["alpha"] = [], 0.0
     bare = Stepper(load_scene(data), [])
@@ -199,12 +203,7 @@ def projection_growth(name: str, t: float, iterations: int) -> None:
 
 
 def pressure_power(name: str, every: int, t_end: float | None) -> None:
-    scene = getattr(cases, name)()
-    g = next((e.g for e in scene.effects if e.kind == "gravity"), 0.0)
-    state = _start(scene)
-    stepper = Stepper(scene, build_effects(scene))
-    z = state.x[state.fluid, -1]
-    scale = g * float(state.mass[state.fluid].sum()) * float(z.max() - z.min())
+    scene, g, state, stepper, scale = start_case(name)
     total: dict[str, float] = {}
 
     def add(key: str, value: float) -> None:

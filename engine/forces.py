@@ -47,6 +47,13 @@ def running_mean(t: np.ndarray, f: np.ndarray, window: float) -> tuple[np.ndarra
     return t[later], (integral[later] - before) / window
 
 
+def centred_running_mean(t: np.ndarray, f: np.ndarray, window: float = DESIGN_WINDOW):
+    """running_mean with each mean placed at the middle of its window (t_k - window/2), so
+    that a plot lines it up with the force it averages."""
+    times, means = running_mean(t, f, window)
+    return times - 0.5 * window, means
+
+
 def running_mean_peak(t: np.ndarray, f: np.ndarray, window: float = DESIGN_WINDOW) -> float:
     """Largest mean of f over any `window` seconds of the history (the whole history's mean
     when it is shorter than the window; NaN when it has fewer than two samples)."""

@@ -39,7 +39,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .forces import DESIGN_WINDOW, running_mean
+from .forces import DESIGN_WINDOW, centred_running_mean
 from .results import COMPONENT_LABELS, open_store, read_series
 
 PLOT_NAMES = ("<body>_force", "<body>_motion", "diagnostics", "snapshot")
@@ -290,11 +290,9 @@ def _force_figure(run: _Run, body: str) -> Figure:
     top, bottom = fig.subplots(2, 1, sharex=True)
     _lines(top, run.time, force, _shown_components(run.dim, False), "F")
     finite = np.isfinite(force[:, 0])
-    t_mean, f_mean = running_mean(run.time[finite], force[finite, 0], DESIGN_WINDOW)
-    if t_mean.size:  # drawn at the middle of each window, over the force it averages
-        top.plot(
-            t_mean - DESIGN_WINDOW / 2, f_mean, color="k", lw=1.6, label=f"F_x, {DESIGN_WINDOW:g} s mean"
-        )
+    t_mean, f_mean = centred_running_mean(run.time[finite], force[finite, 0])
+    if t_mean.size:
+        top.plot(t_mean, f_mean, color="k", lw=1.6, label=f"F_x, {DESIGN_WINDOW:g} s mean")
     top.set_ylabel(f"force (kN{per})")
     _lines(bottom, run.time, moment, _shown_components(run.dim, True), "M")
     bottom.set_ylabel(("moment about y" if run.dim == 2 else "moment") + f" (kN m{per})")

@@ -19,7 +19,7 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from engine.forces import DESIGN_WINDOW, force_figures, running_mean
+from engine.forces import DESIGN_WINDOW, centred_running_mean, force_figures
 
 
 def free_port() -> int:
@@ -79,10 +79,9 @@ def plot(force: dict, displacement: dict, release_time: float | None, path: Path
     d = np.array(displacement["values"], dtype=float)
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     top.plot(t_f, f[:, 0] / 1e3, lw=0.8, label="streamwise $F_x$")
-    t_mean, f_mean = running_mean(t_f, f[:, 0], DESIGN_WINDOW)
-    # plotted at the middle of each window, so that it lines up with the force it averages
+    t_mean, f_mean = centred_running_mean(t_f, f[:, 0])
     top.plot(
-        t_mean - DESIGN_WINDOW / 2,
+        t_mean,
         f_mean / 1e3,
         color="C3",
         lw=1.8,

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from engine.forces import force_figures, running_mean, running_mean_peak
+from engine.forces import centred_running_mean, force_figures, running_mean, running_mean_peak
 
 
 def test_running_mean_of_a_sine_over_half_its_period_peaks_at_two_over_pi():
@@ -53,3 +53,10 @@ def test_short_or_empty_histories():
     assert running_mean_peak(short, np.full(11, 4.0), 0.1) == pytest.approx(4.0)
     nan_rows = force_figures(np.array([0.0, 0.1, 0.2]), np.array([1.0, np.nan, 3.0]))
     assert nan_rows.peak == 3.0
+
+
+def test_the_centred_mean_of_a_linear_force_is_the_force_itself():
+    t = np.linspace(0.0, 1.0, 501)
+    times, means = centred_running_mean(t, 5.0 + 2.0 * t, 0.2)
+    np.testing.assert_allclose(means, 5.0 + 2.0 * times, rtol=1e-12)
+    assert times[0] == pytest.approx(0.1) and times[-1] == pytest.approx(0.9)
