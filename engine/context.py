@@ -17,8 +17,12 @@ class StepContext:
     moving: np.ndarray  # particles advanced by the fluid step (fluid now; bodies later)
     pk: PairKernel | None = None
     lap_coefficients: np.ndarray | None = None
-    pair_hydrostatic: np.ndarray | None = None  # rho0 g.(x_i - x_j) per pair, Pa
+    walled: np.ndarray | None = None  # pairs with a wall end (either or both)
+    walled_i: np.ndarray | None = None  # their i and j ends
+    walled_j: np.ndarray | None = None
+    walled_hydrostatic: np.ndarray | None = None  # rho0 g.(x_i - x_j) on them, Pa
     wall_pairs: np.ndarray | None = None  # pairs with one wall end (with gravity)
+    wall_pairs_walled: np.ndarray | None = None  # their positions in `walled`
     wall_pair_water: np.ndarray | None = None  # their other end
     wall_pair_wall: np.ndarray | None = None  # their wall end
     tangential_hydrostatic: np.ndarray | None = None  # Pa: the part of their offset along the wall

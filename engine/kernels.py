@@ -22,27 +22,36 @@ SUPPORT_RADIUS_IN_H = 2.0
 
 
 def _wendland_c2_shape(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Dimensionless shape f(q) and df/dq of Wendland C2 on q in [0, 2]."""
-    s = np.clip(1.0 - 0.5 * q, 0.0, None)
-    s3 = s * s * s
-    f = s3 * s * (2.0 * q + 1.0)
-    dfdq = -5.0 * q * s3
-    return f, dfdq
+    """Dimensionless shape f(q) and (df/dq)/q of Wendland C2 on q in [0, 2]:
+    f = s^4 (2q + 1), df/dq = -5 q s^3 with s = 1 - q/2, so (df/dq)/q = -5 s^3, regular at
+    q = 0. Written in place: on a million pairs each temporary costs about a millisecond."""
+    s = np.multiply(q, -0.5)
+    s += 1.0
+    np.maximum(s, 0.0, out=s)
+    s3 = s * s
+    s3 *= s
+    f = np.multiply(q, 2.0)
+    f += 1.0
+    f *= s3
+    f *= s
+    s3 *= -5.0
+    return f, s3
 
 
 def _cubic_spline_shape(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Dimensionless shape f(q) and df/dq of the M4 cubic spline on q in [0, 2]."""
+    """Dimensionless shape f(q) and (df/dq)/q of the M4 cubic spline on q in [0, 2]
+    (df/dq = -3q + 2.25 q^2 inside q < 1, -0.75 (2 - q)^2 outside)."""
     inner = q < 1.0
     outer = (q >= 1.0) & (q < 2.0)
     f = np.zeros_like(q)
-    dfdq = np.zeros_like(q)
+    dfdq_over_q = np.zeros_like(q)
     qi = q[inner]
     f[inner] = 1.0 - 1.5 * qi**2 + 0.75 * qi**3
-    dfdq[inner] = -3.0 * qi + 2.25 * qi**2
-    qo = 2.0 - q[outer]
-    f[outer] = 0.25 * qo**3
-    dfdq[outer] = -0.75 * qo**2
-    return f, dfdq
+    dfdq_over_q[inner] = -3.0 + 2.25 * qi
+    qo = q[outer]
+    f[outer] = 0.25 * (2.0 - qo) ** 3
+    dfdq_over_q[outer] = -0.75 * (2.0 - qo) ** 2 / qo
+    return f, dfdq_over_q
 
 
 _SHAPES: dict[str, tuple[Callable, dict[int, float]]] = {
@@ -83,8 +92,18 @@ class Kernel:
 
     def w_and_dwdr(self, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """W(r) (1/m^dim) and dW/dr (1/m^(dim+1)), which is <= 0."""
-        f, dfdq = _SHAPES[self.name][0](np.asarray(r, dtype=np.float64) / self.h)
-        return self._norm * f, (self._norm / self.h) * dfdq
+        q = np.asarray(r, dtype=np.float64) / self.h
+        f, dfdq_over_q = _SHAPES[self.name][0](q)
+        return self._norm * f, (self._norm / self.h) * q * dfdq_over_q
+
+    def w_and_dwdr_over_r(self, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """W(r) (1/m^dim) and (dW/dr)/r (1/m^(dim+2)), <= 0 and finite at r = 0, so that
+        grad_i W_ij = (dW/dr)/r (x_i - x_j) needs no division by the distance."""
+        q = np.multiply(r, 1.0 / self.h)
+        f, dfdq_over_q = _SHAPES[self.name][0](q)
+        f *= self._norm
+        dfdq_over_q *= self._norm / self.h**2
+        return f, dfdq_over_q
 
     def w0(self) -> float:
         """Self contribution W(0)."""

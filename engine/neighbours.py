@@ -84,5 +84,6 @@ def find_pairs(x: np.ndarray, cutoff: float, periodicity: Periodicity | None = N
     r_vec -= x.take(j, axis=0)
     if periodicity is not None and periodicity.any:
         r_vec = periodicity.minimum_image(r_vec)
-    r = np.sqrt(np.einsum("md,md->m", r_vec, r_vec))
+    r = np.einsum("md,md->m", r_vec, r_vec)
+    np.sqrt(r, out=r)
     return PairList(i=i, j=j, r_vec=r_vec, r=r, n=n)

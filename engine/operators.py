@@ -56,39 +56,55 @@ class PairKernel:
         return self.pairs.n
 
     @cached_property
-    def incidence(self) -> tuple[sp.csc_matrix, sp.csc_matrix]:
-        """(n, m) matrices with a 1 at (i_k, k), and at (j_k, k): S_i @ values sums per-pair
-        values onto the pairs' i ends. For (m, d) values one CSC product does all d
-        columns in a single pass, about twice as fast as d bincounts."""
+    def _ends(self) -> tuple[np.ndarray, np.ndarray]:
+        """The (n, m) structure with a 1 at (i_k, k) and at (j_k, k), as CSC index arrays:
+        row indices [i_0, j_0, i_1, j_1, ...] (int32, what scipy would convert them to)
+        and column pointers 0, 2, 4, ..."""
         m = self.i.size
-        # int32 indices (what scipy would convert them to) and one shared data array
-        # and column pointer keep the two matrices at 16 bytes per pair.
-        columns = np.arange(m + 1, dtype=np.int32)
-        ones = np.ones(m)
-        return (
-            sp.csc_matrix((ones, self.i.astype(np.int32), columns), shape=(self.n, m), copy=False),
-            sp.csc_matrix((ones, self.j.astype(np.int32), columns), shape=(self.n, m), copy=False),
-        )
+        rows = np.empty(2 * m, dtype=np.int32)
+        rows[0::2] = self.i
+        rows[1::2] = self.j
+        return rows, np.arange(0, 2 * m + 1, 2, dtype=np.int32)
+
+    def pair_matrix(self, on_i: np.ndarray | float, on_j: np.ndarray | float) -> sp.csc_matrix:
+        """(n, m) matrix S with S[i_k, k] = on_i[k] and S[j_k, k] = on_j[k] (numbers or per
+        pair): S @ v sums on_i v onto the pairs' i ends and on_j v onto their j ends, all
+        d columns of an (m, d) v in one pass."""
+        rows, columns = self._ends
+        data = np.empty(rows.size)
+        data[0::2] = on_i
+        data[1::2] = on_j
+        return sp.csc_matrix((data, rows, columns), shape=(self.n, self.i.size), copy=False)
+
+
+def end_volumes(pk: PairKernel, volume: np.ndarray) -> tuple[np.ndarray | float, np.ndarray | float]:
+    """(V_i, V_j) per pair; one number each where every particle has the same volume (as
+    on a lattice of one spacing, the usual case), which spares two gathers over the pairs."""
+    if volume.size and volume.min() == volume.max():
+        return float(volume[0]), float(volume[0])
+    return volume.take(pk.i), volume.take(pk.j)
 
 
 def pair_kernel(pairs: PairList, kernel: Kernel) -> PairKernel:
-    w, dwdr = kernel.w_and_dwdr(pairs.r)
-    # dW/dr / r, zero for coincident particles (whose direction is undefined).
-    dwdr_over_r = np.divide(dwdr, pairs.r, out=np.zeros_like(dwdr), where=pairs.r > 0.0)
+    w, dwdr_over_r = kernel.w_and_dwdr_over_r(pairs.r)
+    # Coincident particles (r = 0) have no direction: their grad W is zero through r_vec.
     grad_w = pairs.r_vec * dwdr_over_r[:, None]
     eta2 = 0.01 * kernel.h**2
-    lap_weight = -2.0 * pairs.r * dwdr / (pairs.r**2 + eta2)
+    # -2 r dW/dr / (r^2 + eta^2) = -2 r^2 ((dW/dr)/r) / (r^2 + eta^2)
+    r2 = pairs.r * pairs.r
+    lap_weight = dwdr_over_r * r2
+    lap_weight *= -2.0
+    r2 += eta2
+    lap_weight /= r2
     return PairKernel(
         pairs=pairs, w=w, grad_w=grad_w, lap_weight=lap_weight, w0=kernel.w0(), dwdr_over_r=dwdr_over_r
     )
 
 
 def _scatter(pk: PairKernel, on_i: np.ndarray, on_j: np.ndarray) -> np.ndarray:
-    """Sum per-pair contributions onto both ends: result[i] += on_i, result[j] += on_j."""
-    if on_i.ndim == 1:
-        return np.bincount(pk.i, on_i, minlength=pk.n) + np.bincount(pk.j, on_j, minlength=pk.n)
-    to_i, to_j = pk.incidence
-    return to_i @ np.ascontiguousarray(on_i) + to_j @ np.ascontiguousarray(on_j)
+    """Sum per-pair scalars onto both ends: result[i] += on_i, result[j] += on_j (vector
+    sums go through PairKernel.pair_matrix, which needs no (m, d) products)."""
+    return np.bincount(pk.i, on_i, minlength=pk.n) + np.bincount(pk.j, on_j, minlength=pk.n)
 
 
 def touching(pk: PairKernel, mask: np.ndarray) -> np.ndarray:
@@ -102,7 +118,8 @@ def touching(pk: PairKernel, mask: np.ndarray) -> np.ndarray:
 
 def kernel_sum(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
     """sigma_i = sum_j V_j W_ij including the particle itself (dimensionless, 1 in the bulk)."""
-    return volume * pk.w0 + _scatter(pk, volume[pk.j] * pk.w, volume[pk.i] * pk.w)
+    v_i, v_j = end_volumes(pk, volume)
+    return volume * pk.w0 + _scatter(pk, v_j * pk.w, v_i * pk.w)
 
 
 def neighbour_count(pk: PairKernel) -> np.ndarray:
@@ -114,21 +131,20 @@ def divergence(pk: PairKernel, u: np.ndarray, volume: np.ndarray) -> np.ndarray:
     """div u_i = sum_j V_j (u_j - u_i) . grad_i W_ij (1/s for u in m/s)."""
     du_dot = np.einsum("md,md->m", rows(u, pk.j) - rows(u, pk.i), pk.grad_w)
     # For the j end grad_j W_ji = -grad_i W_ij and u_i - u_j = -(u_j - u_i): same product.
-    return _scatter(pk, volume[pk.j] * du_dot, volume[pk.i] * du_dot)
+    v_i, v_j = end_volumes(pk, volume)
+    return _scatter(pk, v_j * du_dot, v_i * du_dot)
 
 
 def gradient(pk: PairKernel, f: np.ndarray, volume: np.ndarray) -> np.ndarray:
     """grad f_i = sum_j V_j (f_j - f_i) grad_i W_ij (difference form; on a lattice about 2.6%
     low for h = 1.3 dx, exact for linear f after `gradient_correction`)."""
-    df = f[pk.j] - f[pk.i]
-    on_i = (volume[pk.j] * df)[:, None] * pk.grad_w
-    on_j = (volume[pk.i] * df)[:, None] * pk.grad_w  # (f_i - f_j) grad_j W_ji
-    return _scatter(pk, on_i, on_j)
+    return pair_gradient(pk, f.take(pk.i), f.take(pk.j), volume)
 
 
 def kernel_sum_gradient(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
     """grad sigma_i = sum_j V_j grad_i W_ij: points towards denser packing (1/m)."""
-    return _scatter(pk, volume[pk.j][:, None] * pk.grad_w, -volume[pk.i][:, None] * pk.grad_w)
+    v_i, v_j = end_volumes(pk, volume)
+    return pk.pair_matrix(v_j, -v_i) @ pk.grad_w
 
 
 def gradient_correction(pk: PairKernel, volume: np.ndarray, min_eigenvalue: float = 0.2) -> np.ndarray:
@@ -144,16 +160,15 @@ def gradient_correction(pk: PairKernel, volume: np.ndarray, min_eigenvalue: floa
     d = pk.grad_w.shape[1]
     # grad_i W_ij is parallel to x_i - x_j, so the moment matrix is symmetric:
     # M_ab = -sum_j V_j (dW/dr / r) r_a r_b; only its upper triangle is summed.
-    v_j = -volume.take(pk.j) * pk.dwdr_over_r
-    v_i = -volume.take(pk.i) * pk.dwdr_over_r
+    vol_i, vol_j = end_volumes(pk, volume)
+    v_j = -vol_j * pk.dwdr_over_r
+    v_i = -vol_i * pk.dwdr_over_r
     upper = [(a, b) for a in range(d) for b in range(a, d)]
     r_vec = pk.pairs.r_vec
     products = np.stack([r_vec[:, a] * r_vec[:, b] for a, b in upper], axis=1)  # (m, components)
-    # The volume weights go into the incidence matrices' data rather than into two more
+    # The volume weights go into the pair matrix's data rather than into two more
     # (m, components) arrays: in 3D those were 0.3 GB at 84k particles.
-    to_i, to_j = pk.incidence
-    summed = sp.csc_matrix((v_j, to_i.indices, to_i.indptr), shape=to_i.shape, copy=False) @ products
-    summed += sp.csc_matrix((v_i, to_j.indices, to_j.indptr), shape=to_j.shape, copy=False) @ products
+    summed = pk.pair_matrix(v_j, v_i) @ products
     moment = np.empty((pk.n, d, d))
     for k, (a, b) in enumerate(upper):
         moment[:, a, b] = moment[:, b, a] = summed[:, k]
@@ -212,29 +227,34 @@ def inverse_3x3(a: np.ndarray) -> np.ndarray:
 
 def laplacian_coefficients(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
     """Symmetric c_ij >= 0 of lap f_i = sum_j c_ij (f_j - f_i) (1/m^2)."""
-    return 0.5 * (volume[pk.i] + volume[pk.j]) * pk.lap_weight
+    v_i, v_j = end_volumes(pk, volume)
+    return 0.5 * (v_i + v_j) * pk.lap_weight
 
 
 def laplacian(pk: PairKernel, coefficients: np.ndarray, f: np.ndarray) -> np.ndarray:
     """lap f_i = sum_j c_ij (f_j - f_i) for scalar (n,) or vector (n, d) fields."""
     df = rows(f, pk.j) - rows(f, pk.i)
-    contrib = coefficients[:, None] * df if df.ndim == 2 else coefficients * df
+    if df.ndim == 2:  # on i: c (f_j - f_i); on j: c (f_i - f_j)
+        return pk.pair_matrix(coefficients, -coefficients) @ df
+    contrib = coefficients * df
     return _scatter(pk, contrib, -contrib)
 
 
 def pressure_pair_forces(pk: PairKernel, p_i: np.ndarray, p_j: np.ndarray, volume: np.ndarray) -> np.ndarray:
     """Per-pair force on i, F_ij = -V_i V_j (p_i + p_j) grad_i W_ij (N, or N/m in 2D), with
     the pressures seen at each end of the pair given per pair."""
-    coef = -volume[pk.i] * volume[pk.j] * (p_i + p_j)
+    v_i, v_j = end_volumes(pk, volume)
+    coef = -(v_i * v_j) * (p_i + p_j)
     return coef[:, None] * pk.grad_w
 
 
 def scatter_pair_forces(pk: PairKernel, pair_force: np.ndarray) -> np.ndarray:
     """Total force per particle from antisymmetric pair forces (+F on i, -F on j)."""
-    return _scatter(pk, pair_force, -pair_force)
+    return pk.pair_matrix(1.0, -1.0) @ pair_force
 
 
 def pair_gradient(pk: PairKernel, f_i: np.ndarray, f_j: np.ndarray, volume: np.ndarray) -> np.ndarray:
     """Difference-form gradient with per-pair end values: sum_j V_j (f_j - f_i) grad_i W_ij."""
     df = f_j - f_i
-    return _scatter(pk, (volume[pk.j] * df)[:, None] * pk.grad_w, (volume[pk.i] * df)[:, None] * pk.grad_w)
+    v_i, v_j = end_volumes(pk, volume)
+    return pk.pair_matrix(v_j * df, v_i * df) @ pk.grad_w

@@ -117,8 +117,8 @@ def assemble_ppe(
     m = index.size
     local = np.full(pk.n, -1)
     local[index] = np.arange(m)
-    both = unknown[pk.i] & unknown[pk.j]
-    li, lj, c = local[pk.i[both]], local[pk.j[both]], coefficients[both]
+    both = np.flatnonzero(unknown.take(pk.i) & unknown.take(pk.j))
+    li, lj, c = local.take(pk.i.take(both)), local.take(pk.j.take(both)), coefficients.take(both)
 
     offset = np.zeros(m) if reference is None else reference[index]
     dirichlet = free_surface[index].copy()
@@ -219,11 +219,14 @@ def _matrix(
     m = diag.size
     scale = _dirichlet_scale(diag, dirichlet)
     diag = np.where(dirichlet | (diag <= 0.0), scale, diag)
-    ci, cj, cv = li[free_pair], lj[free_pair], -c[free_pair]
-    rows = np.concatenate([ci, cj, np.arange(m)])
-    cols = np.concatenate([cj, ci, np.arange(m)])
+    keep = np.flatnonzero(free_pair)
+    ci, cj, cv = li.take(keep), lj.take(keep), -c.take(keep)
+    # int32 indices (what scipy would convert them to) written as the arrays are joined
+    diagonal = np.arange(m)
+    rows = np.concatenate([ci, cj, diagonal], dtype=np.int32, casting="same_kind")
+    cols = np.concatenate([cj, ci, diagonal], dtype=np.int32, casting="same_kind")
     vals = np.concatenate([cv, cv, diag])
-    coo = sp.coo_matrix((vals, (rows.astype(np.int32), cols.astype(np.int32))), shape=(m, m))
+    coo = sp.coo_matrix((vals, (rows, cols)), shape=(m, m))
     # Pairs are unique, so there are no duplicates to sum: skipping that pass (a sort of
     # every row) halves the conversion. Rows stay unsorted; pyamg sorts what it needs.
     coo.has_canonical_format = True

@@ -268,9 +268,14 @@ class Stepper:
         pairs = self._pair_filter(state, find_pairs(state.x, self.kernel.support, self.periodicity))
         ctx.pk = pair_kernel(pairs, self.kernel)
         ctx.lap_coefficients = laplacian_coefficients(ctx.pk, state.volume)
-        # rho0 g.(x_i - x_j) per pair: the wall ghosts' pressure offset, whose part along
-        # each wall (_wall_offsets) the pressure gradient scales by the water's own support.
-        ctx.pair_hydrostatic = self.rho0 * (pairs.r_vec @ self.wall_acceleration)
+        wall = state.wall
+        # The pairs with a wall end, where the pressure seen is a ghost's (_pair_pressures),
+        # and their offset rho0 g.(x_i - x_j), whose part along each wall (_wall_offsets)
+        # the pressure gradient scales by the water's own support.
+        walled = np.flatnonzero(wall.take(pairs.i) | wall.take(pairs.j))
+        ctx.walled = walled
+        ctx.walled_i, ctx.walled_j = pairs.i.take(walled), pairs.j.take(walled)
+        ctx.walled_hydrostatic = self.rho0 * (pairs.r_vec.take(walled, axis=0) @ self.wall_acceleration)
         if self._mirrors_gravity:
             self._wall_offsets(ctx)
 
@@ -282,7 +287,8 @@ class Stepper:
         2011, Comput. Methods Appl. Mech. Eng. 200, 1526, sec. 3)."""
         state, pairs = ctx.state, ctx.pk.pairs
         wall = state.wall
-        k = np.flatnonzero(wall[pairs.i] != wall[pairs.j])
+        local = np.flatnonzero(wall.take(ctx.walled_i) != wall.take(ctx.walled_j))
+        k = ctx.walled[local]
         wall_at_i = wall[pairs.i[k]]
         wall_end = np.where(wall_at_i, pairs.i[k], pairs.j[k])
         rank = np.cumsum(wall) - 1  # position of each wall particle in state.x[state.wall]
@@ -290,6 +296,7 @@ class Stepper:
         a = self.wall_acceleration
         along = a[None, :] - (n @ a)[:, None] * n
         ctx.wall_pairs = k
+        ctx.wall_pairs_walled = local
         ctx.wall_pair_water = np.where(wall_at_i, pairs.j[k], pairs.i[k])
         ctx.wall_pair_wall = wall_end
         ctx.tangential_hydrostatic = self.rho0 * np.einsum("kd,kd->k", along, pairs.r_vec[k])
@@ -388,13 +395,17 @@ class Stepper:
         p_w = p_other."""
         state, pk = ctx.state, ctx.pk
         p = state.p if p is None else p
-        wall = state.wall
-        hydro = ctx.pair_hydrostatic if hydrostatic else 0.0
+        p_i, p_j = p.take(pk.i), p.take(pk.j)
+        if ctx.walled.size == 0:
+            return p_i, p_j
+        hydro = ctx.walled_hydrostatic if hydrostatic else 0.0
         if hydrostatic and support is not None:
             hydro = hydro.copy()
-            hydro[ctx.wall_pairs] -= (1.0 - support[ctx.wall_pair_water]) * ctx.tangential_hydrostatic
-        p_i = np.where(wall[pk.i], p[pk.j] + hydro, p[pk.i])
-        p_j = np.where(wall[pk.j], p[pk.i] - hydro, p[pk.j])
+            hydro[ctx.wall_pairs_walled] -= (1.0 - support[ctx.wall_pair_water]) * ctx.tangential_hydrostatic
+        wall = state.wall
+        at_i, at_j = p.take(ctx.walled_i), p.take(ctx.walled_j)
+        p_i[ctx.walled] = np.where(wall.take(ctx.walled_i), at_j + hydro, at_i)
+        p_j[ctx.walled] = np.where(wall.take(ctx.walled_j), at_i - hydro, at_j)
         return p_i, p_j
 
     def _raw_pressure_gradient(self, ctx: StepContext, p=None, hydrostatic=True) -> np.ndarray:
