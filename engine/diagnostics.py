@@ -78,7 +78,7 @@ class Recorder:
     def diagnostics(self, state: ParticleState, report: dict, dt: float, wall: float) -> dict:
         fluid = state.fluid
         u = state.u[fluid]
-        speed2 = np.sum(u**2, axis=1)
+        speed2 = np.einsum("nd,nd->n", u, u)
         interior = fluid & ~state.free_surface
         density_error = float(np.max(np.abs(state.sigma[interior] - 1.0))) if interior.any() else 0.0
         near_floor = state.x[fluid, -1] <= self.floor + 2.0 * self.dx

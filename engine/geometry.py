@@ -34,14 +34,19 @@ def _in_span(points: np.ndarray, shape: Polygon | Circle, dim: int) -> np.ndarra
 def contains(shape: Box | Polygon | Circle, points: np.ndarray, dim: int) -> np.ndarray:
     """Boolean mask of points inside the shape (boundary counts as inside)."""
     if isinstance(shape, Box):
-        lo, hi = np.asarray(shape.lo), np.asarray(shape.hi)
-        return np.all((points >= lo) & (points <= hi), axis=1)
+        lo, hi = shape.lo, shape.hi
+        # Axis by axis: a reduction along the short axis of (n, d) is ten times slower.
+        inside = (points[:, 0] >= lo[0]) & (points[:, 0] <= hi[0])
+        for axis in range(1, points.shape[1]):
+            inside &= (points[:, axis] >= lo[axis]) & (points[:, axis] <= hi[axis])
+        return inside
     plane = _plane(points, dim)
     if isinstance(shape, Polygon):
         inside = Path(np.asarray(shape.vertices)).contains_points(plane, radius=1e-12)
         inside |= Path(np.asarray(shape.vertices)[::-1]).contains_points(plane, radius=1e-12)
     else:
-        inside = np.sum((plane - np.asarray(shape.centre)) ** 2, axis=1) <= shape.radius**2
+        offset = plane - np.asarray(shape.centre)
+        inside = np.einsum("nd,nd->n", offset, offset) <= shape.radius**2
     return inside & _in_span(points, shape, dim)
 
 

@@ -16,6 +16,7 @@ All functions are pure; none loops over particles.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -24,6 +25,13 @@ import scipy.sparse as sp
 
 from .kernels import Kernel
 from .neighbours import PairList
+
+
+def max_speed(u: np.ndarray, mask: np.ndarray) -> float:
+    """The largest |u| (m/s) over the particles of `mask` (bool per particle), 0 for none."""
+    if not mask.any():
+        return 0.0
+    return math.sqrt(float(np.max(np.einsum("nd,nd->n", u, u), where=mask, initial=0.0)))
 
 
 def rows(a: np.ndarray, index: np.ndarray) -> np.ndarray:

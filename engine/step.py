@@ -60,6 +60,7 @@ from .operators import (
     divergence,
     kernel_sum,
     laplacian_coefficients,
+    max_speed,
     pair_gradient,
     pair_kernel,
     pressure_pair_forces,
@@ -205,7 +206,7 @@ class Stepper:
             dt = num.dt
         else:
             moving = state.fluid
-            u_max = float(np.sqrt(np.max(np.sum(state.u[moving] ** 2, axis=1)))) if moving.any() else 0.0
+            u_max = max_speed(state.u, moving)
             if state.bodies:
                 u_max = max(u_max, max(float(np.linalg.norm(b.velocity)) for b in state.bodies))
             dt = self.stable_dt(state, u_max)
@@ -619,11 +620,12 @@ class Stepper:
 
     def _move(self, ctx: StepContext) -> None:
         state = ctx.state
-        fluid = state.fluid  # bodies are placed rigidly by their own stage
-        if ctx.density_velocity is None:
-            state.x[fluid] += ctx.dt * state.u[fluid]
-        else:
-            state.x[fluid] += ctx.dt * (state.u[fluid] + ctx.density_velocity[fluid])
+        # Bodies are placed rigidly by their own stage, walls stay; the whole arrays are
+        # added with those rows zeroed, which is faster than masked gathers and stores.
+        velocity = state.u if ctx.density_velocity is None else state.u + ctx.density_velocity
+        displacement = velocity * ctx.dt
+        displacement[~state.fluid] = 0.0
+        state.x += displacement
 
     def _wall_guard(self, ctx: StepContext) -> None:
         """Put back any fluid particle whose centre entered a wall and remove its
@@ -659,9 +661,9 @@ class Stepper:
                 "ppe_maxiter, or a looser ppe_rtol",
                 retryable=True,
             )
-        bad = ~np.isfinite(state.x).all(axis=1) | ~np.isfinite(state.u).all(axis=1)
-        bad |= ~np.isfinite(state.p)
-        if bad.any():
+        if not (np.isfinite(state.x).all() and np.isfinite(state.u).all() and np.isfinite(state.p).all()):
+            bad = ~np.isfinite(state.x).all(axis=1) | ~np.isfinite(state.u).all(axis=1)
+            bad |= ~np.isfinite(state.p)
             k = int(np.flatnonzero(bad)[0])
             raise SimulationError(
                 f"non-finite value at {where}: particle {k} ({bad.sum()} in all); "
@@ -675,6 +677,8 @@ class Stepper:
             if spray.any():
                 state.keep(~spray)
                 state.counters["escaped"] = state.counters.get("escaped", 0) + int(spray.sum())
+        if state.n and np.all(state.x.min(axis=0) >= lo) and np.all(state.x.max(axis=0) <= hi):
+            return
         outside = np.any((state.x < lo) | (state.x > hi), axis=1)
         carried = outside & (state.kind == BODY)
         if carried.any():
@@ -702,7 +706,7 @@ class Stepper:
         moving = ~state.wall
         if not moving.any():
             return
-        u_max = float(np.sqrt(np.max(np.sum(state.u[moving] ** 2, axis=1))))
+        u_max = max_speed(state.u, moving)
         courant = u_max * ctx.dt / self.kernel.h
         if courant <= self.CFL_LIMIT:
             return

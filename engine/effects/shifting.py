@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from ..operators import kernel_sum_gradient
+from ..operators import kernel_sum_gradient, max_speed
 from ..scene import Shifting
 
 
@@ -37,7 +37,7 @@ class ShiftingEffect:
     def __call__(self, ctx) -> None:
         state = ctx.state
         fluid = state.fluid
-        u_max = float(np.sqrt(np.max(np.sum(state.u[fluid] ** 2, axis=1)))) if fluid.any() else 0.0
+        u_max = max_speed(state.u, fluid)
         if u_max == 0.0:
             return
         grad_sigma = kernel_sum_gradient(ctx.pk, state.volume)
@@ -46,7 +46,7 @@ class ShiftingEffect:
         shift[~fluid | state.free_surface] = 0.0
         dx = state.volume[0] ** (1.0 / self.dim)
         cap = self.max_fraction * dx
-        length = np.sqrt(np.sum(shift**2, axis=1))
+        length = np.sqrt(np.einsum("nd,nd->n", shift, shift))
         too_long = length > cap
         shift[too_long] *= (cap / length[too_long])[:, None]
         state.x += shift

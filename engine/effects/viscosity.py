@@ -29,7 +29,8 @@ class ViscosityEffect:
         u = state.u.copy()
         wall = state.wall
         if wall.any():
-            u[wall] = 2.0 * state.u[wall] - _fluid_average_at_walls(pk, state.u, state.fluid, wall)[wall]
+            average = _fluid_average_at_walls(pk, ctx.walled, state.u, state.fluid, wall)
+            u[wall] = 2.0 * state.u[wall] - average[wall]
         lap_u = laplacian(pk, ctx.lap_coefficients, u)
         moving = ctx.moving
         ctx.u_star[moving] += (ctx.dt * self.nu) * lap_u[moving]
@@ -39,11 +40,13 @@ class ViscosityEffect:
         return 0.125 * self.h**2 / self.nu
 
 
-def _fluid_average_at_walls(pk, u: np.ndarray, fluid: np.ndarray, wall: np.ndarray) -> np.ndarray:
+def _fluid_average_at_walls(pk, walled, u: np.ndarray, fluid: np.ndarray, wall: np.ndarray) -> np.ndarray:
     """Shepard average sum_f W_wf u_f / sum_f W_wf of the fluid velocity at every wall
-    particle (zero where no fluid is near), from the wall-fluid pairs only (m/s)."""
-    wall_i = np.flatnonzero(wall[pk.i] & fluid[pk.j])  # pairs (wall i, fluid j)
-    wall_j = np.flatnonzero(fluid[pk.i] & wall[pk.j])  # pairs (fluid i, wall j)
+    particle (zero where no fluid is near), from the wall-fluid pairs only (m/s); `walled`
+    holds the pairs with a wall end."""
+    i, j = pk.i.take(walled), pk.j.take(walled)
+    wall_i = walled[wall.take(i) & fluid.take(j)]  # pairs (wall i, fluid j)
+    wall_j = walled[fluid.take(i) & wall.take(j)]  # pairs (fluid i, wall j)
     walls = np.concatenate([pk.i[wall_i], pk.j[wall_j]])
     fluids = np.concatenate([pk.j[wall_i], pk.i[wall_j]])
     w = np.concatenate([pk.w[wall_i], pk.w[wall_j]])
