@@ -17,6 +17,7 @@ class StepContext:
     moving: np.ndarray  # particles advanced by the fluid step (fluid now; bodies later)
     pk: PairKernel | None = None
     lap_coefficients: np.ndarray | None = None
+    body_pairs: np.ndarray | None = None  # pairs with a body end (scenes with bodies)
     walled: np.ndarray | None = None  # pairs with a wall end (either or both)
     walled_i: np.ndarray | None = None  # their i and j ends
     walled_j: np.ndarray | None = None

@@ -74,17 +74,33 @@ from .state import ParticleState
 Stage = tuple[str, Callable[[StepContext], None]]
 
 
-def _all_pairs(state: ParticleState, pairs: PairList) -> PairList:
-    return pairs
+def _all_pairs(state: ParticleState, pairs: PairList) -> tuple[PairList, None]:
+    """Without bodies every pair is kept, and there are no body pairs."""
+    return pairs, None
 
 
-def _without_body_wall_pairs(state: ParticleState, pairs: PairList) -> PairList:
-    """Bodies and walls do not interact through the water's operators: a girder resting
-    on its pier would otherwise be held up by a 'pressure' as if it were water, which
-    would be counted as fluid force. Their contact is the rigid-body stage's constraint."""
-    body, wall = state.kind == BODY, state.kind == WALL
-    keep = ~((body[pairs.i] & wall[pairs.j]) | (wall[pairs.i] & body[pairs.j]))
-    return PairList(i=pairs.i[keep], j=pairs.j[keep], r_vec=pairs.r_vec[keep], r=pairs.r[keep], n=pairs.n)
+def _without_body_wall_pairs(state: ParticleState, pairs: PairList) -> tuple[PairList, np.ndarray]:
+    """The pairs less those between a body and a wall, and the positions of the pairs
+    with a body end among them. Bodies and walls do not interact through the water's
+    operators: a girder resting on its pier would otherwise be held up by a 'pressure' as
+    if it were water, which would be counted as fluid force. Their contact is the
+    rigid-body stage's constraint."""
+    kind = state.kind
+    # FLUID, WALL, BODY = 0, 1, 2: only a wall and a body add up to 3.
+    ends = kind.take(pairs.i) + kind.take(pairs.j)
+    body_wall = ends == WALL + BODY
+    if body_wall.any():
+        keep = np.flatnonzero(~body_wall)
+        pairs = PairList(
+            i=pairs.i.take(keep),
+            j=pairs.j.take(keep),
+            r_vec=pairs.r_vec.take(keep, axis=0),
+            r=pairs.r.take(keep),
+            n=pairs.n,
+        )
+    body = state.kind == BODY
+    with_body = np.flatnonzero(body.take(pairs.i) | body.take(pairs.j))
+    return pairs, with_body
 
 
 class Stepper:
@@ -266,7 +282,7 @@ class Stepper:
 
     def _neighbours(self, ctx: StepContext) -> None:
         state = ctx.state
-        pairs = self._pair_filter(state, find_pairs(state.x, self.kernel.support, self.periodicity))
+        pairs, ctx.body_pairs = self._pair_filter(state, find_pairs(state.x, self.kernel.support, self.periodicity))
         ctx.pk = pair_kernel(pairs, self.kernel)
         ctx.lap_coefficients = laplacian_coefficients(ctx.pk, state.volume)
         wall = state.wall
@@ -482,12 +498,20 @@ class Stepper:
         """Unknowns in a connected set that holds water: a body alone in the air keeps
         p = 0, not the pressure of water it is not in."""
         state, pk = ctx.state, ctx.pk
-        both = np.flatnonzero(unknown[pk.i] & unknown[pk.j])
-        graph = sp.csr_matrix(
-            (np.ones(both.size, dtype=np.int8), (pk.i[both], pk.j[both])), shape=(state.n, state.n)
+        # Bodies are connected sets of particles, so the graph that decides is small: one
+        # node per body and one for all the water, joined where a pair of unknowns joins them.
+        count = len(state.bodies)
+        node = np.where(state.body, state.group, count)
+        k = ctx.body_pairs
+        i, j = pk.i.take(k), pk.j.take(k)
+        joined = unknown.take(i) & unknown.take(j)
+        graph = sp.coo_matrix(
+            (np.ones(int(joined.sum()), dtype=np.int8), (node.take(i[joined]), node.take(j[joined]))),
+            shape=(count + 1, count + 1),
         )
-        _count, label = connected_components(graph, directed=False)
-        return unknown & (np.bincount(label, state.fluid.astype(float))[label] > 0)
+        _count, label = connected_components(graph.tocsr(), directed=False)
+        wet_body = label[:count] == label[count]
+        return unknown & (state.fluid | (state.body & wet_body[np.where(state.body, state.group, 0)]))
 
     def _hydrostatic_reference(self, ctx: StepContext, unknown: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The reference p_h = rho0 g.(x - lo) over the wet unknowns (pressure.py), Pa, and

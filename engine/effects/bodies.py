@@ -136,12 +136,15 @@ class RigidBodies:
         state, pk = ctx.state, ctx.pk
         fluid = state.fluid
         body_of = np.where(state.body, state.group, -1)
-        coef = -state.volume[pk.i] * state.volume[pk.j] * (state.p[pk.i] + state.p[pk.j])
-        pair = coef[:, None] * pk.grad_w  # force on i from j
+        k = ctx.body_pairs  # only pairs with a body end can be body-fluid pairs
+        i, j = pk.i.take(k), pk.j.take(k)
+        coef = -state.volume.take(i) * state.volume.take(j) * (state.p.take(i) + state.p.take(j))
+        pair = coef[:, None] * pk.grad_w.take(k, axis=0)  # force on i from j
+        body_i, body_j, fluid_i, fluid_j = body_of.take(i), body_of.take(j), fluid.take(i), fluid.take(j)
         out = []
         for b in range(len(state.bodies)):
-            on_i = (body_of[pk.i] == b) & fluid[pk.j]
-            on_j = (body_of[pk.j] == b) & fluid[pk.i]
+            on_i = (body_i == b) & fluid_j
+            on_j = (body_j == b) & fluid_i
             out.append(pair[on_i].sum(axis=0) - pair[on_j].sum(axis=0))
         return out
 
