@@ -173,7 +173,9 @@ def gradient_correction(pk: PairKernel, volume: np.ndarray, min_eigenvalue: floa
     v_i = -vol_i * pk.dwdr_over_r
     upper = [(a, b) for a in range(d) for b in range(a, d)]
     r_vec = pk.pairs.r_vec
-    products = np.stack([r_vec[:, a] * r_vec[:, b] for a, b in upper], axis=1)  # (m, components)
+    products = np.empty((r_vec.shape[0], len(upper)))  # (m, components), written in place
+    for k, (a, b) in enumerate(upper):
+        np.multiply(r_vec[:, a], r_vec[:, b], out=products[:, k])
     # The volume weights go into the pair matrix's data rather than into two more
     # (m, components) arrays: in 3D those were 0.3 GB at 84k particles.
     summed = pk.pair_matrix(v_j, v_i) @ products

@@ -633,14 +633,14 @@ class Stepper:
     def _correct(self, ctx: StepContext) -> None:
         state = ctx.state
         acc = self._pressure_acceleration(ctx)
-        moving = ctx.moving
-        state.u[moving] = ctx.u_star[moving] + ctx.dt * acc[moving]
+        moving = ctx.moving[:, None]  # whole-array selections: faster than masked gathers
+        state.u = np.where(moving, ctx.u_star + ctx.dt * acc, state.u)
         ctx.density_velocity = None
         if ctx.density_pressure is not None:
             # The density part corrects the water's packing: it is not kept in any
             # particle's velocity (so a rigid body takes no force from it), and moves the water.
             ctx.density_velocity = ctx.dt * self._pressure_acceleration(ctx, ctx.density_pressure, False)
-            state.u[moving] -= ctx.density_velocity[moving]
+            state.u = np.where(moving, state.u - ctx.density_velocity, state.u)
 
     def _move(self, ctx: StepContext) -> None:
         state = ctx.state
