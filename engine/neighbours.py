@@ -60,6 +60,65 @@ class PairList:
         return int(self.i.size)
 
 
+def _pair_list(x: np.ndarray, i: np.ndarray, j: np.ndarray, periodicity: Periodicity | None) -> PairList:
+    """The pair list of index arrays i, j (int64), with separations and distances."""
+    r_vec = x.take(i, axis=0)
+    r_vec -= x.take(j, axis=0)
+    if periodicity is not None and periodicity.any:
+        r_vec = periodicity.minimum_image(r_vec)
+    r = np.einsum("md,md->m", r_vec, r_vec)
+    np.sqrt(r, out=r)
+    return PairList(i=i, j=j, r_vec=r_vec, r=r, n=x.shape[0])
+
+
+class PairSearch:
+    """Pairs within `cutoff` (m) but none between two fixed particles (walls): nothing
+    the step computes for a wall particle is read, so those pairs were work for nothing
+    (5% of the pairs of a 2D dam break, 69% of a 3D one, whose walls are 79% of its
+    particles). The fixed particles do not move, so their KD-tree is built once and
+    kept while their positions stay the same; the moving particles get a tree each step,
+    queried for their pairs among themselves and with the fixed tree.
+
+    With periodic axes the boxes of the two trees would have to agree whatever the data's
+    extent, so there all pairs are searched (find_pairs) and the fixed-fixed ones dropped."""
+
+    def __init__(self, cutoff: float, periodicity: Periodicity | None = None) -> None:
+        self.cutoff = cutoff
+        self.periodicity = periodicity
+        self._fixed_x: np.ndarray | None = None
+        self._fixed_tree: cKDTree | None = None
+
+    def _tree_of_fixed(self, fixed_x: np.ndarray) -> cKDTree:
+        if self._fixed_x is None or not np.array_equal(self._fixed_x, fixed_x):
+            self._fixed_x = fixed_x.copy()
+            self._fixed_tree = cKDTree(fixed_x, balanced_tree=False, compact_nodes=False)
+        return self._fixed_tree
+
+    def pairs(self, x: np.ndarray, fixed: np.ndarray) -> PairList:
+        """Unique pairs (i < j) of the particles at x (n, d) within the cut-off, less those
+        with both ends in `fixed` (bool per particle)."""
+        if self.periodicity is not None and self.periodicity.any:
+            every = find_pairs(x, self.cutoff, self.periodicity)
+            keep = np.flatnonzero(~(fixed.take(every.i) & fixed.take(every.j)))
+            return _pair_list(x, every.i.take(keep), every.j.take(keep), self.periodicity)
+        moving = np.flatnonzero(~fixed)
+        still = np.flatnonzero(fixed)
+        tree = cKDTree(x.take(moving, axis=0), balanced_tree=False, compact_nodes=False)
+        among = tree.query_pairs(self.cutoff, output_type="ndarray")
+        # `moving` is increasing, so local pairs a < b stay i < j
+        i_parts, j_parts = [moving.take(among[:, 0])], [moving.take(among[:, 1])]
+        if still.size and moving.size:
+            across = tree.sparse_distance_matrix(
+                self._tree_of_fixed(x.take(still, axis=0)), self.cutoff, output_type="ndarray"
+            )
+            mover, wall = moving.take(across["i"]), still.take(across["j"])
+            i_parts.append(np.minimum(mover, wall))
+            j_parts.append(np.maximum(mover, wall))
+        i = np.concatenate(i_parts).astype(np.int64, copy=False)
+        j = np.concatenate(j_parts).astype(np.int64, copy=False)
+        return _pair_list(x, i, j, None)
+
+
 def find_pairs(x: np.ndarray, cutoff: float, periodicity: Periodicity | None = None) -> PairList:
     """All pairs within `cutoff` (m), vectorised through cKDTree.query_pairs.
 
@@ -79,11 +138,4 @@ def find_pairs(x: np.ndarray, cutoff: float, periodicity: Periodicity | None = N
         # An unbalanced, non-compact tree builds twice as fast and queries no slower.
         tree = cKDTree(x, balanced_tree=False, compact_nodes=False)
     ij = np.array(tree.query_pairs(cutoff, output_type="ndarray").T, dtype=np.int64, order="C")
-    i, j = ij[0], ij[1]
-    r_vec = x.take(i, axis=0)
-    r_vec -= x.take(j, axis=0)
-    if periodicity is not None and periodicity.any:
-        r_vec = periodicity.minimum_image(r_vec)
-    r = np.einsum("md,md->m", r_vec, r_vec)
-    np.sqrt(r, out=r)
-    return PairList(i=i, j=j, r_vec=r_vec, r=r, n=n)
+    return _pair_list(x, ij[0], ij[1], periodicity)

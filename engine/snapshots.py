@@ -2,7 +2,8 @@
 
 `DIR/snapshots.h5` has a group per snapshot, `/snapshot_000012/`, holding
 `position` (n, 3) m (2D sections have y = 0), `velocity` (n, 3) m/s, `pressure` Pa,
-`density` kg/m3 (the particle's own density times its normalised kernel sum),
+`density` kg/m3 (the particle's own density times its normalised kernel sum; wall
+particles, whose pairs with other walls are not searched, show their own density),
 `kind` (0 fluid, 1 wall, 2 body) and `body` (the body's index, -1 for others), with
 the time in its attributes. `DIR/snapshots.xdmf` is rewritten after each snapshot:
 a temporal collection of Polyvertex grids (XDMF 3) pointing at those datasets, so

@@ -55,7 +55,7 @@ from .effects import EffectImpl
 from .errors import SimulationError
 from .geometry import BODY, WALL, contains, push_outside, wall_normals
 from .kernels import Kernel
-from .neighbours import PairList, Periodicity, find_pairs
+from .neighbours import PairList, PairSearch, Periodicity
 from .operators import (
     divergence,
     kernel_sum,
@@ -156,6 +156,7 @@ class Stepper:
         self.stage_seconds: dict[str, float] = {}
         self._pressure_sources = [e for e in effects if hasattr(e, "prescribed_pressure")]
         self._pair_filter = _without_body_wall_pairs if scene.bodies else _all_pairs
+        self._pair_search = PairSearch(self.kernel.support, self.periodicity)
         self._first_dt: float | None = None
         self.stages: list[Stage] = (
             [
@@ -282,7 +283,7 @@ class Stepper:
 
     def _neighbours(self, ctx: StepContext) -> None:
         state = ctx.state
-        pairs, ctx.body_pairs = self._pair_filter(state, find_pairs(state.x, self.kernel.support, self.periodicity))
+        pairs, ctx.body_pairs = self._pair_filter(state, self._pair_search.pairs(state.x, state.wall))
         ctx.pk = pair_kernel(pairs, self.kernel)
         ctx.lap_coefficients = laplacian_coefficients(ctx.pk, state.volume)
         wall = state.wall
@@ -330,6 +331,9 @@ class Stepper:
     def _density(self, ctx: StepContext) -> None:
         state = ctx.state
         state.sigma = kernel_sum(ctx.pk, state.volume) / state.sigma_ref
+        # A wall particle has no pairs with other walls (neighbours.PairSearch): its kernel
+        # sum is not computed, and it keeps the lattice's value (snapshots show rho0).
+        state.sigma[state.wall] = 1.0
         state.free_surface = ~state.wall & (state.sigma < self.surface_threshold)
         # Held pressures depend on positions alone, which do not change before the solve.
         ctx.prescribed = self._prescribed_pressure(state)

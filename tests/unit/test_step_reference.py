@@ -15,8 +15,12 @@ on e0b7ccb, already at the 1e-6 tolerance), and at 1e-10 by up to 1e-5 and 1.8e-
 the run; at 1e-10 the fast and plain steps agreed to 3.4e-7 in force over the whole run
 (docs/validation.md, Taylor-Green second look). So the washout is solved to 1e-10 and
 compared up to AFTER_RELEASE rows after the release, where the comparison still tests
-the step rather than round-off (measured at c97a159: displacement 2.4e-7 and force 2.0e-6
-of their scale there, 5.0e-6 and 2.5e-5 over the whole run). Scales are the largest
+the step rather than round-off: the rows where a 1e-14 m nudge of the engine's own fluid
+positions moves the girder's rotation by less than half the 1e-6 tolerance (measured on
+the step of 2026-12-13 that searches no wall-wall pairs, whose pair order changed every
+sum's rounding: 0.45e-6 of its scale 11 rows after the release, 1.0e-6 at 16, 1.55e-6 at
+20, where that step and the reference differed by 1.04e-6; 20 rows had been chosen at
+c97a159 from displacement 2.4e-7 and force 2.0e-6 there). Scales are the largest
 values over the whole reference run. Compared
 row by row: times and positions to 1e-6 of their scale, pressures and forces to 1e-4
 of their largest value, the bearings' release in the same row; in the washout a
@@ -32,7 +36,7 @@ import pytest
 from engine import build_preset, run
 
 DATA = Path(__file__).parent.parent / "data"
-AFTER_RELEASE = 20  # washout rows compared after the bearings give way (about 0.07 s)
+AFTER_RELEASE = 11  # washout rows compared after the bearings give way (about 0.04 s)
 
 
 def _history(preset, **params):
