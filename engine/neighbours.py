@@ -99,8 +99,16 @@ class PairSearch:
         with both ends in `fixed` (bool per particle)."""
         if self.periodicity is not None and self.periodicity.any:
             every = find_pairs(x, self.cutoff, self.periodicity)
+            if not fixed.any():
+                return every
             keep = np.flatnonzero(~(fixed.take(every.i) & fixed.take(every.j)))
-            return _pair_list(x, every.i.take(keep), every.j.take(keep), self.periodicity)
+            return PairList(
+                i=every.i.take(keep),
+                j=every.j.take(keep),
+                r_vec=every.r_vec.take(keep, axis=0),
+                r=every.r.take(keep),
+                n=every.n,
+            )
         moving = np.flatnonzero(~fixed)
         still = np.flatnonzero(fixed)
         tree = cKDTree(x.take(moving, axis=0), balanced_tree=False, compact_nodes=False)

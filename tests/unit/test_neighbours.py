@@ -7,7 +7,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from engine.neighbours import Periodicity, find_pairs
+from engine.neighbours import PairSearch, Periodicity, find_pairs
 
 
 def brute_force(x, cutoff, lo=None, hi=None, periodic=None):
@@ -103,6 +103,40 @@ def test_periodic_box_smaller_than_data_on_open_axis():
     rng = np.random.default_rng(3)
     x = np.column_stack([rng.uniform(0.0, 1.0, 200), rng.uniform(-3.0, 5.0, 200)])
     check_against_brute_force(x, 0.25, per)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("periodic_axis", [None, 0])
+def test_pair_search_gives_every_pair_but_fixed_fixed_ones(dim, periodic_axis):
+    """PairSearch (the step's search) finds the brute force's pairs less those between two
+    fixed particles, over several steps with the fixed ones still and the others moving,
+    and after a fixed particle has been moved (its cached tree must then be rebuilt)."""
+    rng = np.random.default_rng(11 + dim)
+    lo, hi = np.zeros(dim), np.full(dim, 1.5)
+    periodic = np.zeros(dim, dtype=bool)
+    if periodic_axis is not None:
+        periodic[periodic_axis] = True
+    per = Periodicity(lo=lo, hi=hi, periodic=periodic)
+    x = rng.uniform(lo, hi, size=(400, dim))
+    fixed = rng.random(400) < 0.4
+    search = PairSearch(0.3, per)
+    for step in range(4):
+        if step == 3:
+            moved = np.flatnonzero(fixed)[:5]  # walls do not move, but if they did
+            x[moved] = per.wrap(x[moved] + 0.05)
+        else:
+            x[~fixed] = per.wrap(x[~fixed] + rng.normal(0.0, 0.02, size=(int((~fixed).sum()), dim)))
+        pairs = search.pairs(x, fixed)
+        expected, on_cutoff = brute_force(x, 0.3, lo, hi, periodic)
+        expected = {k: v for k, v in expected.items() if not (fixed[k[0]] and fixed[k[1]])}
+        got = list(zip(pairs.i.tolist(), pairs.j.tolist(), strict=True))
+        assert np.all(pairs.i < pairs.j) and len(got) == len(set(got))
+        assert set(expected) <= set(got) <= set(expected) | on_cutoff
+        assert not np.any(fixed[pairs.i] & fixed[pairs.j])
+        known = [k for k, key in enumerate(got) if key in expected]
+        np.testing.assert_allclose(pairs.r_vec[known], [expected[got[k]] for k in known], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(pairs.r, np.linalg.norm(pairs.r_vec, axis=1), rtol=1e-14, atol=0)
+        assert sum(fixed[i] != fixed[j] for i, j in got) > 20  # fixed-moving pairs are there
 
 
 def test_no_pairs():
