@@ -56,11 +56,15 @@ multigrid (pyamg); the hierarchy is reused across steps while it stays effective
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
 import pyamg
+import scipy.linalg
 import scipy.sparse as sp
+from pyamg import amg_core
+from pyamg.relaxation import relaxation
 from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import LinearOperator, cg
 
@@ -233,32 +237,88 @@ def _matrix(
     return coo.tocsr()
 
 
+COARSE_DENSE_LIMIT = 2000  # coarsest levels up to this size are solved by a dense inverse
+
+
+def _direct_smoother(smoother, A: sp.csr_matrix):
+    """pyamg's Gauss-Seidel smoother as direct amg_core sweeps over A's arrays: the
+    wrapper checks and converts its arguments on every call (about 30 us of a 110 us
+    symmetric sweep on 5k rows, three times per symmetric sweep), which on the small
+    levels of a hierarchy is most of the cost. Any other smoother is returned as it is."""
+    if not (
+        isinstance(smoother, functools.partial)
+        and smoother.func is relaxation.gauss_seidel
+        and set(smoother.keywords) <= {"iterations", "sweep"}
+        and sp.issparse(A)
+        and A.format == "csr"
+        and A.dtype == np.float64
+        and A.indices.dtype == np.int32
+        and A.indptr.dtype == np.int32
+    ):
+        return smoother
+    n = A.shape[0]
+    forward, backward = (0, n, 1), (n - 1, -1, -1)
+    sweep = smoother.keywords.get("sweep", "forward")
+    passes = {"forward": [forward], "backward": [backward], "symmetric": [forward, backward]}[sweep]
+    passes = passes * int(smoother.keywords.get("iterations", 1))
+    indptr, indices, data = A.indptr, A.indices, A.data
+
+    def relax(_A, x, b):
+        for start, stop, step in passes:
+            amg_core.gauss_seidel(indptr, indices, data, x, b, start, stop, step)
+
+    return relax
+
+
+def _coarse_solve(ml: pyamg.multilevel.MultilevelSolver):
+    """The coarsest level's solve: its dense inverse (by Cholesky, the level being SPD)
+    applied as a matrix product when the level is small, about 5 us against pyamg's
+    sparse LU behind a wrapper at about 100 us for 155 unknowns; pyamg's own solver when
+    the level is large or not positive definite."""
+    A = ml.levels[-1].A
+    if A.shape[0] <= COARSE_DENSE_LIMIT:
+        try:
+            factor = scipy.linalg.cho_factor(A.toarray(), check_finite=False)
+        except np.linalg.LinAlgError:
+            factor = None
+        if factor is not None:
+            inverse = scipy.linalg.cho_solve(factor, np.eye(A.shape[0]), check_finite=False)
+            return lambda b: inverse @ b
+    return lambda b: ml.coarse_solver(A, b)
+
+
 def v_cycle(ml: pyamg.multilevel.MultilevelSolver) -> LinearOperator:
     """One multigrid V-cycle from a zero guess, as a CG preconditioner.
 
     The same cycle as `ml.aspreconditioner("V")`, whose `solve(maxiter=1)` also computes
     the residual norm before and after the cycle: two extra fine-level matrix products
-    and three norms per CG iteration, about a third of the solve's time here.
+    and three norms per CG iteration, about a third of the solve's time here. Its
+    Gauss-Seidel sweeps and coarsest solve are called directly (_direct_smoother,
+    _coarse_solve): in a developed dam break of 4.6k particles the hierarchy's coarse
+    levels had taken as long as the finest, mostly in wrappers.
     """
     levels = ml.levels
+    pre = [_direct_smoother(lvl.presmoother, lvl.A) for lvl in levels[:-1]]
+    post = [_direct_smoother(lvl.postsmoother, lvl.A) for lvl in levels[:-1]]
+    coarsest = _coarse_solve(ml)
 
     def cycle(level: int, b: np.ndarray) -> np.ndarray:
         A = levels[level].A
         x = np.zeros_like(b)
-        levels[level].presmoother(A, x, b)
+        pre[level](A, x, b)
         coarse_b = levels[level].R @ (b - A @ x)
         if level == len(levels) - 2:
-            coarse_x = ml.coarse_solver(levels[-1].A, coarse_b)
+            coarse_x = coarsest(coarse_b)
         else:
             coarse_x = cycle(level + 1, coarse_b)
         x += levels[level].P @ coarse_x
-        levels[level].postsmoother(A, x, b)
+        post[level](A, x, b)
         return x
 
     def apply(b: np.ndarray) -> np.ndarray:
         b = np.ravel(b)
         if len(levels) == 1:
-            return ml.coarse_solver(levels[0].A, b)
+            return coarsest(b)
         return cycle(0, b)
 
     return LinearOperator(levels[0].A.shape, matvec=apply, dtype=float)

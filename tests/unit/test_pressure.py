@@ -280,3 +280,24 @@ def test_two_floating_components_get_one_pin_each():
         b_full = b_full - b_full.mean()
         res = -laplacian(pk, c, p)[blob] - b_full
         assert np.abs(res).max() <= 1e-7 * np.abs(b_full).max()
+
+
+@pytest.mark.parametrize("method", ["ruge_stuben", "smoothed_aggregation"])
+def test_v_cycle_is_pyamgs_v_cycle(method):
+    """The preconditioner's V-cycle, with its direct Gauss-Seidel sweeps and dense coarsest
+    solve, applies what pyamg's own V-cycle does (to round-off) on a 2D Poisson matrix."""
+    import pyamg
+
+    from engine.pressure import v_cycle
+
+    A = pyamg.gallery.poisson((60, 60), format="csr")
+    if method == "ruge_stuben":
+        ml = pyamg.ruge_stuben_solver(A, max_coarse=200, coarse_solver="splu")
+    else:
+        ml = pyamg.smoothed_aggregation_solver(A, symmetry="symmetric", max_coarse=200, coarse_solver="splu")
+    assert len(ml.levels) >= 3  # the cycle goes through coarse levels
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        b = rng.standard_normal(A.shape[0])
+        want = ml.aspreconditioner("V").matvec(b)
+        np.testing.assert_allclose(v_cycle(ml).matvec(b), want, rtol=0, atol=1e-12 * np.abs(want).max())
