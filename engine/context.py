@@ -18,14 +18,11 @@ class StepContext:
     pk: PairKernel | None = None
     lap_coefficients: np.ndarray | None = None
     body_pairs: np.ndarray | None = None  # pairs with a body end (scenes with bodies)
-    walled: np.ndarray | None = None  # pairs with a wall end (either or both)
-    walled_i: np.ndarray | None = None  # their i and j ends
-    walled_j: np.ndarray | None = None
-    walled_hydrostatic: np.ndarray | None = None  # rho0 g.(x_i - x_j) on them, Pa
-    wall_pairs: np.ndarray | None = None  # pairs with one wall end (with gravity)
-    wall_pairs_walled: np.ndarray | None = None  # their positions in `walled`
+    wall_pairs: np.ndarray | None = None  # pairs with a wall end (one: no wall-wall pairs)
+    wall_at_i: np.ndarray | None = None  # bool per wall pair: the wall is its i end
     wall_pair_water: np.ndarray | None = None  # their other end
     wall_pair_wall: np.ndarray | None = None  # their wall end
+    walled_hydrostatic: np.ndarray | None = None  # rho0 g.(x_i - x_j) on them, Pa
     tangential_hydrostatic: np.ndarray | None = None  # Pa: the part of their offset along the wall
     prescribed: tuple[np.ndarray, np.ndarray] | None = None  # rows held by effects, their Pa
     rho: np.ndarray | None = None  # kg/m^3: each particle's density in the projection

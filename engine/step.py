@@ -287,37 +287,33 @@ class Stepper:
         ctx.pk = pair_kernel(pairs, self.kernel)
         ctx.lap_coefficients = laplacian_coefficients(ctx.pk, state.volume)
         wall = state.wall
-        # The pairs with a wall end, where the pressure seen is a ghost's (_pair_pressures),
-        # and their offset rho0 g.(x_i - x_j), whose part along each wall (_wall_offsets)
+        # The pairs with a wall end, where the pressure seen is a ghost's (_pair_pressures):
+        # exactly one end, as the search finds no wall-wall pairs (neighbours.PairSearch).
+        # Their offset rho0 g.(x_i - x_j) has a part along each wall (_wall_offsets) that
         # the pressure gradient scales by the water's own support.
         walled = np.flatnonzero(wall.take(pairs.i) | wall.take(pairs.j))
-        ctx.walled = walled
-        ctx.walled_i, ctx.walled_j = pairs.i.take(walled), pairs.j.take(walled)
+        ends_i, ends_j = pairs.i.take(walled), pairs.j.take(walled)
+        ctx.wall_pairs = walled
+        ctx.wall_at_i = wall.take(ends_i)
+        ctx.wall_pair_wall = np.where(ctx.wall_at_i, ends_i, ends_j)
+        ctx.wall_pair_water = np.where(ctx.wall_at_i, ends_j, ends_i)
         ctx.walled_hydrostatic = self.rho0 * (pairs.r_vec.take(walled, axis=0) @ self.wall_acceleration)
         if self._mirrors_gravity:
             self._wall_offsets(ctx)
 
     def _wall_offsets(self, ctx: StepContext) -> None:
-        """The pairs with one wall end (ctx.wall_pairs), their other end, and the part of
-        their offset rho0 a.(x_i - x_j) along the wall, rho0 (a - (a.n) n).(x_i - x_j) with
+        """The part of the wall pairs' offset rho0 a.(x_i - x_j) along the wall,
+        rho0 (a - (a.n) n).(x_i - x_j) with
         n the wall particle's outward normal (Pa); the rest, rho0 (a.n) n.(x_i - x_j), is the
         hydrostatic correction along the normal of the mirror-point ghost (Marrone et al.
         2011, Comput. Methods Appl. Mech. Eng. 200, 1526, sec. 3)."""
         state, pairs = ctx.state, ctx.pk.pairs
-        wall = state.wall
-        local = np.flatnonzero(wall.take(ctx.walled_i) != wall.take(ctx.walled_j))
-        k = ctx.walled[local]
-        wall_at_i = wall[pairs.i[k]]
-        wall_end = np.where(wall_at_i, pairs.i[k], pairs.j[k])
-        rank = np.cumsum(wall) - 1  # position of each wall particle in state.x[state.wall]
-        n = self._wall_normals(state).take(rank[wall_end], axis=0)
+        rank = np.cumsum(state.wall) - 1  # position of each wall particle in state.x[state.wall]
+        n = self._wall_normals(state).take(rank[ctx.wall_pair_wall], axis=0)
         a = self.wall_acceleration
         along = a[None, :] - (n @ a)[:, None] * n
-        ctx.wall_pairs = k
-        ctx.wall_pairs_walled = local
-        ctx.wall_pair_water = np.where(wall_at_i, pairs.j[k], pairs.i[k])
-        ctx.wall_pair_wall = wall_end
-        ctx.tangential_hydrostatic = self.rho0 * np.einsum("kd,kd->k", along, pairs.r_vec[k])
+        offsets = pairs.r_vec.take(ctx.wall_pairs, axis=0)
+        ctx.tangential_hydrostatic = self.rho0 * np.einsum("kd,kd->k", along, offsets)
 
     def _wall_normals(self, state: ParticleState) -> np.ndarray:
         """Outward unit normals of the wall particles, in the order of state.x[state.wall]
@@ -355,7 +351,7 @@ class Stepper:
         if ctx.prescribed is not None:
             anchor |= ctx.prescribed[0]
         hidden = np.zeros(state.n, dtype=bool)
-        if not anchor.any() or ctx.wall_pairs is None:
+        if not anchor.any():
             return hidden
         candidate = np.zeros(state.n, dtype=bool)
         candidate[ctx.wall_pair_water] = True
@@ -417,16 +413,16 @@ class Stepper:
         state, pk = ctx.state, ctx.pk
         p = state.p if p is None else p
         p_i, p_j = p.take(pk.i), p.take(pk.j)
-        if ctx.walled.size == 0:
+        if ctx.wall_pairs.size == 0:
             return p_i, p_j
         hydro = ctx.walled_hydrostatic if hydrostatic else 0.0
         if hydrostatic and support is not None:
-            hydro = hydro.copy()
-            hydro[ctx.wall_pairs_walled] -= (1.0 - support[ctx.wall_pair_water]) * ctx.tangential_hydrostatic
-        wall = state.wall
-        at_i, at_j = p.take(ctx.walled_i), p.take(ctx.walled_j)
-        p_i[ctx.walled] = np.where(wall.take(ctx.walled_i), at_j + hydro, at_i)
-        p_j[ctx.walled] = np.where(wall.take(ctx.walled_j), at_i - hydro, at_j)
+            hydro = hydro - (1.0 - support[ctx.wall_pair_water]) * ctx.tangential_hydrostatic
+        # The water end keeps its own pressure; the wall end takes the ghost's.
+        at_water = p.take(ctx.wall_pair_water)
+        wall_at_i = ctx.wall_at_i
+        p_i[ctx.wall_pairs] = np.where(wall_at_i, at_water + hydro, at_water)
+        p_j[ctx.wall_pairs] = np.where(wall_at_i, at_water, at_water - hydro)
         return p_i, p_j
 
     def _raw_pressure_gradient(self, ctx: StepContext, p=None, hydrostatic=True) -> np.ndarray:
@@ -435,7 +431,7 @@ class Stepper:
         state, pk = ctx.state, ctx.pk
         p_i, p_j = self._pair_pressures(ctx, p, hydrostatic)
         raw = pair_gradient(pk, p_i, p_j, state.volume)
-        if hydrostatic and ctx.wall_pairs is not None:
+        if hydrostatic and self._mirrors_gravity:
             support, along = self._wall_support(ctx, raw)
             raw = raw - (1.0 - support)[:, None] * along
         return raw
@@ -514,8 +510,8 @@ class Stepper:
             shape=(count + 1, count + 1),
         )
         _count, label = connected_components(graph.tocsr(), directed=False)
-        wet_body = label[:count] == label[count]
-        return unknown & (state.fluid | (state.body & wet_body[np.where(state.body, state.group, 0)]))
+        wet_node = label == label[count]  # the water's node is wet; a body's if joined to it
+        return unknown & wet_node[node]
 
     def _hydrostatic_reference(self, ctx: StepContext, unknown: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The reference p_h = rho0 g.(x - lo) over the wet unknowns (pressure.py), Pa, and
@@ -617,7 +613,7 @@ class Stepper:
     def _symmetric_pressure_acceleration(self, ctx: StepContext, p=None, hydrostatic=True) -> np.ndarray:
         state, pk = ctx.state, ctx.pk
         support = None
-        if hydrostatic and ctx.wall_pairs is not None:
+        if hydrostatic and self._mirrors_gravity:
             # s from the difference sums with whole offsets, as the other forms take it
             whole = pair_gradient(pk, *self._pair_pressures(ctx, p, hydrostatic), state.volume)
             support, _along = self._wall_support(ctx, whole)

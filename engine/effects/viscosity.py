@@ -29,7 +29,7 @@ class ViscosityEffect:
         u = state.u.copy()
         wall = state.wall
         if wall.any():
-            average = _fluid_average_at_walls(pk, ctx.walled, state.u, state.fluid, wall)
+            average = _fluid_average_at_walls(pk, ctx.wall_pairs, state.u, state.fluid, wall)
             u[wall] = 2.0 * state.u[wall] - average[wall]
         lap_u = laplacian(pk, ctx.lap_coefficients, u)
         moving = ctx.moving
