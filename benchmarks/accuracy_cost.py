@@ -76,8 +76,8 @@ TG_NU = 0.01  # Taylor-Green preset: U L / Re with U = L = 1, Re = 100 (m^2/s)
 IMPACT_FORCE = 1.0e3  # N/m (2D), N (3D): first |Fx| above this is the impact (benchmarks/washout.py)
 SMOOTH_WINDOW = 0.1  # s, window of the running mean for the smoothed peak force (engine.forces)
 
-BASE_RTOL, BASE_ALPHA, BASE_KERNEL = 1e-6, 0.01, "wendland_c2"
-SWEEP_RTOL = (1e-2, 1e-4, 1e-8)
+BASE_RTOL, BASE_ALPHA, BASE_KERNEL = 1e-7, 0.01, "wendland_c2"  # the engine's defaults
+SWEEP_RTOL = (1e-2, 1e-4, 1e-6, 1e-8)
 SWEEP_ALPHA = (0.0, 1e-3, 0.1, 1.0)
 SWEEP_KERNEL = ("cubic_spline",)
 QUICK_RTOL, QUICK_ALPHA, QUICK_KERNEL = (1e-2, 1e-8), (0.1,), ("cubic_spline",)
@@ -1207,7 +1207,7 @@ def advice(case: str, rows: list[dict]) -> list[str]:
                 else:
                     parts.append(f"{r['ppe_rtol']:.0e}: {r['status']}")
             out.append(
-                f"- PPE tolerance at dx = {base['dx_label']} (default 1e-06: {g3(base[metric])} in "
+                f"- PPE tolerance at dx = {base['dx_label']} (default {BASE_RTOL:.0e}: {g3(base[metric])} in "
                 f"{seconds(base['wall_seconds'])}): " + "; ".join(parts) + "."
             )
         alphas = sorted((r for r in rows if in_sweep(r, "alpha")), key=lambda r: r["alpha"])
@@ -1495,7 +1495,7 @@ def write_report(rows, meta: dict, dims: dict, calibrated: bool, stem: str, path
             "## Advice: tolerance, alpha and kernel",
             "",
             "Changes of each case's headline error and wall time against the run with every default "
-            "(ppe_rtol 1e-06, alpha 0.01, wendland_c2) at the sweeps' resolution:",
+            f"(ppe_rtol {BASE_RTOL:.0e}, alpha {BASE_ALPHA:g}, {BASE_KERNEL}) at the sweeps' resolution:",
             "",
         ] + general
     for case, cfg in CASES.items():

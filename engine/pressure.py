@@ -51,7 +51,10 @@ The Laplacian is the Morris/Shao-Lo pair form with symmetric coefficients, so
 p = 0 (identity rows, zero columns); a connected set of unknowns with no Dirichlet
 neighbour (a closed periodic box) gets one particle pinned to p = 0 so that the
 matrix is non-singular. The system is solved by CG preconditioned with algebraic
-multigrid (pyamg); the hierarchy is reused across steps while it stays effective.
+multigrid (pyamg). The hierarchy's transfers are kept across steps while they stay
+effective, and its coarse operators are recomputed for each step's matrix (Galerkin
+products, Hierarchy.galerkin): stale coarse operators, not stale transfers, were what
+made a kept hierarchy need twice the iterations of a fresh one.
 """
 
 from __future__ import annotations
@@ -63,6 +66,7 @@ import numpy as np
 import pyamg
 import scipy.linalg
 import scipy.sparse as sp
+import scipy.sparse.linalg
 from pyamg import amg_core
 from pyamg.relaxation import relaxation
 from scipy.sparse.csgraph import connected_components
@@ -239,6 +243,14 @@ def _matrix(
 
 COARSE_DENSE_LIMIT = 2000  # coarsest levels up to this size are solved by a dense inverse
 
+# Pre-smoothing by a forward Gauss-Seidel sweep and post-smoothing by a backward one keep
+# the V-cycle symmetric (the post-smoother is the pre-smoother's adjoint), as CG needs,
+# for half the sweeps of pyamg's default symmetric sweeps before and after: on 80 PPE
+# systems of a developed dam break (9.8k unknowns) 8.0 CG iterations instead of 7.0 and
+# 12.2 ms a solve instead of 15.5.
+PRESMOOTHER = ("gauss_seidel", {"sweep": "forward"})
+POSTSMOOTHER = ("gauss_seidel", {"sweep": "backward"})
+
 
 def _direct_smoother(smoother, A: sp.csr_matrix):
     """pyamg's Gauss-Seidel smoother as direct amg_core sweeps over A's arrays: the
@@ -246,9 +258,7 @@ def _direct_smoother(smoother, A: sp.csr_matrix):
     symmetric sweep on 5k rows, three times per symmetric sweep), which on the small
     levels of a hierarchy is most of the cost. Any other smoother is returned as it is."""
     if not (
-        isinstance(smoother, functools.partial)
-        and smoother.func is relaxation.gauss_seidel
-        and set(smoother.keywords) <= {"iterations", "sweep"}
+        _is_plain_gauss_seidel(smoother)
         and sp.issparse(A)
         and A.format == "csr"
         and A.dtype == np.float64
@@ -270,12 +280,22 @@ def _direct_smoother(smoother, A: sp.csr_matrix):
     return relax
 
 
-def _coarse_solve(ml: pyamg.multilevel.MultilevelSolver):
+def _is_plain_gauss_seidel(smoother) -> bool:
+    """Whether a pyamg level smoother is plain Gauss-Seidel, which keeps nothing of the
+    matrix it was set up with (it takes A at each call): such a smoother stays right
+    when the level's matrix is replaced."""
+    return (
+        isinstance(smoother, functools.partial)
+        and smoother.func is relaxation.gauss_seidel
+        and set(smoother.keywords) <= {"iterations", "sweep"}
+    )
+
+
+def _coarse_solve(A: sp.csr_matrix):
     """The coarsest level's solve: its dense inverse (by Cholesky, the level being SPD)
     applied as a matrix product when the level is small, about 5 us against pyamg's
-    sparse LU behind a wrapper at about 100 us for 155 unknowns; pyamg's own solver when
-    the level is large or not positive definite."""
-    A = ml.levels[-1].A
+    sparse LU behind a wrapper at about 100 us for 155 unknowns; a sparse LU of its own
+    when the level is large or not positive definite."""
     if A.shape[0] <= COARSE_DENSE_LIMIT:
         try:
             factor = scipy.linalg.cho_factor(A.toarray(), check_finite=False)
@@ -284,59 +304,110 @@ def _coarse_solve(ml: pyamg.multilevel.MultilevelSolver):
         if factor is not None:
             inverse = scipy.linalg.cho_solve(factor, np.eye(A.shape[0]), check_finite=False)
             return lambda b: inverse @ b
-    return lambda b: ml.coarse_solver(A, b)
+    return scipy.sparse.linalg.splu(sp.csc_matrix(A)).solve
 
 
-def v_cycle(ml: pyamg.multilevel.MultilevelSolver) -> LinearOperator:
+@dataclass(frozen=True)
+class Hierarchy:
+    """The levels of an AMG hierarchy: each level's operator A_k, restriction R_k and
+    prolongation P_k (A_{k+1} = R_k A_k P_k), and pyamg's smoothers per level."""
+
+    matrices: tuple
+    restrictions: tuple
+    prolongations: tuple
+    presmoothers: tuple
+    postsmoothers: tuple
+
+    @classmethod
+    def of(cls, ml: pyamg.multilevel.MultilevelSolver) -> Hierarchy:
+        levels = ml.levels
+        return cls(
+            matrices=tuple(level.A for level in levels),
+            restrictions=tuple(level.R for level in levels[:-1]),
+            prolongations=tuple(level.P for level in levels[:-1]),
+            presmoothers=tuple(level.presmoother for level in levels[:-1]),
+            postsmoothers=tuple(level.postsmoother for level in levels[:-1]),
+        )
+
+    @property
+    def galerkin_ready(self) -> bool:
+        """Whether `galerkin` may replace the levels' matrices: the smoothers keep no
+        state of the matrices they were set up with."""
+        return all(map(_is_plain_gauss_seidel, self.presmoothers + self.postsmoothers))
+
+    def galerkin(self, matrix: sp.csr_matrix) -> Hierarchy:
+        """The same transfers over a new finest matrix (same rows), with every coarse
+        operator its Galerkin product again, A_{k+1} = (R_k A_k) P_k.
+
+        A hierarchy kept across steps goes stale mostly through its coarse operators,
+        not its transfers: in a developed dam break (9.8k unknowns) CG took 7 iterations
+        with a fresh hierarchy and 15-19 with the last step's, but 7-8 with the last
+        step's transfers and coarse operators recomputed, for up to 40 steps; the products
+        cost about 9 ms against 33 ms for a new set-up. (R A) P is cheaper than R (A P)
+        here: R has fewer rows than A has columns."""
+        if not self.galerkin_ready:
+            raise ValueError("Hierarchy.galerkin needs plain Gauss-Seidel smoothers on every level")
+        if matrix.shape != self.matrices[0].shape:
+            raise ValueError(f"Hierarchy.galerkin: matrix {matrix.shape}, hierarchy {self.matrices[0].shape}")
+        matrices = [matrix]
+        for restriction, prolongation in zip(self.restrictions, self.prolongations):
+            matrices.append(((restriction @ matrices[-1]) @ prolongation).tocsr())
+        return Hierarchy(
+            tuple(matrices), self.restrictions, self.prolongations, self.presmoothers, self.postsmoothers
+        )
+
+
+def v_cycle(hierarchy: Hierarchy | pyamg.multilevel.MultilevelSolver) -> LinearOperator:
     """One multigrid V-cycle from a zero guess, as a CG preconditioner.
 
-    The same cycle as `ml.aspreconditioner("V")`, whose `solve(maxiter=1)` also computes
-    the residual norm before and after the cycle: two extra fine-level matrix products
-    and three norms per CG iteration, about a third of the solve's time here. Its
-    Gauss-Seidel sweeps and coarsest solve are called directly (_direct_smoother,
+    The same cycle as pyamg's `ml.aspreconditioner("V")`, whose `solve(maxiter=1)` also
+    computes the residual norm before and after the cycle: two extra fine-level matrix
+    products and three norms per CG iteration, about a third of the solve's time here.
+    Its Gauss-Seidel sweeps and coarsest solve are called directly (_direct_smoother,
     _coarse_solve): in a developed dam break of 4.6k particles the hierarchy's coarse
     levels had taken as long as the finest, mostly in wrappers.
     """
-    levels = ml.levels
-    pre = [_direct_smoother(lvl.presmoother, lvl.A) for lvl in levels[:-1]]
-    post = [_direct_smoother(lvl.postsmoother, lvl.A) for lvl in levels[:-1]]
-    coarsest = _coarse_solve(ml)
+    if not isinstance(hierarchy, Hierarchy):
+        hierarchy = Hierarchy.of(hierarchy)
+    matrices, restrictions, prolongations = hierarchy.matrices, hierarchy.restrictions, hierarchy.prolongations
+    pre = [_direct_smoother(s, A) for s, A in zip(hierarchy.presmoothers, matrices)]
+    post = [_direct_smoother(s, A) for s, A in zip(hierarchy.postsmoothers, matrices)]
+    coarsest = _coarse_solve(matrices[-1])
+    last = len(matrices) - 2
 
     def cycle(level: int, b: np.ndarray) -> np.ndarray:
-        A = levels[level].A
+        A = matrices[level]
         x = np.zeros_like(b)
         pre[level](A, x, b)
-        coarse_b = levels[level].R @ (b - A @ x)
-        if level == len(levels) - 2:
-            coarse_x = coarsest(coarse_b)
-        else:
-            coarse_x = cycle(level + 1, coarse_b)
-        x += levels[level].P @ coarse_x
+        coarse_b = restrictions[level] @ (b - A @ x)
+        coarse_x = coarsest(coarse_b) if level == last else cycle(level + 1, coarse_b)
+        x += prolongations[level] @ coarse_x
         post[level](A, x, b)
         return x
 
     def apply(b: np.ndarray) -> np.ndarray:
         b = np.ravel(b)
-        if len(levels) == 1:
+        if len(matrices) == 1:
             return coarsest(b)
         return cycle(0, b)
 
-    return LinearOperator(levels[0].A.shape, matvec=apply, dtype=float)
+    return LinearOperator(matrices[0].shape, matvec=apply, dtype=float)
 
 
 class PressureSolver:
-    """AMG-preconditioned CG, keeping its multigrid hierarchy across steps.
+    """AMG-preconditioned CG, keeping its multigrid hierarchy's transfers across steps.
 
-    The hierarchy is rebuilt when the system size changes, after
-    `rebuild_interval` solves, or when CG with the old one needs more than
-    `rebuild_growth` times the iterations it needed right after the last rebuild
+    Each solve with a kept hierarchy first recomputes its coarse operators for the new
+    matrix (Hierarchy.galerkin). The hierarchy is set up anew when the system size
+    changes, after `rebuild_interval` solves, or when CG with the kept one needs more
+    than `rebuild_growth` times the iterations it needed right after the last set-up
     (or misses the tolerance).
     """
 
     def __init__(
         self,
         method: str = "smoothed_aggregation",
-        rtol: float = 1e-6,
+        rtol: float = 1e-7,
         maxiter: int = 500,
         rebuild_interval: int = 20,
         rebuild_growth: float = 1.5,
@@ -348,6 +419,7 @@ class PressureSolver:
         self.maxiter = maxiter
         self.rebuild_interval = rebuild_interval
         self.rebuild_growth = rebuild_growth
+        self._hierarchy: Hierarchy | None = None
         self._preconditioner = None
         self._built_from: sp.csr_matrix | None = None
         self._size = -1
@@ -355,13 +427,13 @@ class PressureSolver:
         self._fresh_iterations = 0
 
     def _build(self, matrix: sp.csr_matrix) -> None:
+        smoothers = dict(presmoother=PRESMOOTHER, postsmoother=POSTSMOOTHER)
         if self.method == "smoothed_aggregation":
-            ml = pyamg.smoothed_aggregation_solver(
-                matrix, symmetry="symmetric", max_coarse=200, coarse_solver="splu"
-            )
+            ml = pyamg.smoothed_aggregation_solver(matrix, symmetry="symmetric", max_coarse=200, **smoothers)
         else:
-            ml = pyamg.ruge_stuben_solver(matrix, max_coarse=200, coarse_solver="splu")
-        self._preconditioner = v_cycle(ml)
+            ml = pyamg.ruge_stuben_solver(matrix, max_coarse=200, **smoothers)
+        self._hierarchy = Hierarchy.of(ml)
+        self._preconditioner = v_cycle(self._hierarchy)
         self._built_from = matrix  # kept (not copied: a new matrix is assembled each step) for export()
         self._size = matrix.shape[0]
         self._age = 0
@@ -419,6 +491,9 @@ class PressureSolver:
         ):
             self._build(system.matrix)
             rebuilt = True
+        else:
+            self._hierarchy = self._hierarchy.galerkin(system.matrix)
+            self._preconditioner = v_cycle(self._hierarchy)
         p, iterations = self._cg(system, x0)
         residual = float(np.linalg.norm(b - system.matrix @ p)) / b_norm
         limit = self.rebuild_growth * max(self._fresh_iterations, 1) + 5
@@ -446,4 +521,7 @@ class PressureSolver:
         b = system.density_rhs
         if self._preconditioner is None or self._size != system.matrix.shape[0]:
             self._build(system.matrix)
+        elif self._hierarchy.matrices[0] is not system.matrix:  # solve() returned early (zero rhs)
+            self._hierarchy = self._hierarchy.galerkin(system.matrix)
+            self._preconditioner = v_cycle(self._hierarchy)
         return np.where(system.dirichlet, 0.0, self._preconditioner.matvec(b))

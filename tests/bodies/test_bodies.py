@@ -203,6 +203,15 @@ def test_body_histories_follow_the_store_contract(tmp_path):
 
 
 def test_heavy_box_sinks_to_the_floor_and_rests_there():
+    """A 2 rho0 box sinks and rests on the floor: its bottom ends on the floor, never goes
+    through it, does not roll, and in its last 0.2 s stays on the floor (vertical speed
+    below 0.05 m/s: at most 0.021-0.035 m/s in 12 runs differing only below the PPE
+    tolerance, six either side of the change below).
+
+    Its horizontal speed is not a test of rest: the contact is frictionless and the tank
+    still sloshes from the box's fall, so the box goes with the water, and its speed in
+    the last row was 0.006-0.084 m/s over 11 such runs of the engine before the multigrid's
+    coarse operators were recomputed each step and 0.011-0.081 m/s over 12 after."""
     summary = run(build_preset("floating_box", density_ratio=2.0, initial_draft=0.25, t_end=1.2))
     assert summary.status == "complete", summary.error
     h = summary.history
@@ -211,7 +220,10 @@ def test_heavy_box_sinks_to_the_floor_and_rests_there():
     assert abs(bottom[-1]) < dx, f"bottom ends {bottom[-1]:.4f} m above the floor"
     assert bottom.min() > -dx  # never through it
     assert np.abs(h["bodies/box/rotation"][:, 1]).max() < 0.05
-    assert np.linalg.norm(h["bodies/box/velocity"][-1]) < 0.05
+    time = np.asarray(h["time"])
+    last = time >= time[-1] - 0.2
+    assert np.abs(bottom[last]).max() < dx  # on the floor for the whole window
+    assert np.abs(h["bodies/box/velocity"][last, 2]).max() < 0.05
 
 
 def test_a_body_carried_out_of_the_domain_stops_the_run_naming_it():

@@ -6,7 +6,9 @@ commit, `still_water_on_0fca541.patch` (the hydrostatic reference in the PPE; th
 term's pressure from one V-cycle, moving particles but kept out of their velocity; the
 wall guard's exits that do not lead into a touching wall; the wall ghosts' offset along
 the wall scaled in the pressure gradient by the water's own share of it near the free
-surface, and spray on a wall face held at p = 0), from a checkout of that commit:
+surface, and spray on a wall face held at p = 0; the multigrid's forward and backward
+Gauss-Seidel sweeps and its coarse operators recomputed for each step's matrix, which
+the density term's one V-cycle depends on), from a checkout of that commit:
 
     git worktree add /tmp/plain 0fca541
     git -C /tmp/plain apply $PWD/tests/data/still_water_on_0fca541.patch

@@ -15,6 +15,7 @@ import zarr
 from service_helpers import LONG_JOB, SHORT_JOB, client_for, finished, running_with_rows, wait_for
 
 from engine import build_preset, load_scene, run
+from engine.checkpoint import saved_time
 from service.store import JobStore
 from service.worker import pid_alive
 
@@ -144,12 +145,16 @@ def test_killed_worker_without_resumes_left_fails_keeping_its_rows(make_settings
     with client_for(settings) as client:
         job_id = client.post("/jobs", json=LONG_JOB).json()["id"]
         running_with_rows(client, job_id)
+        # killed once it has a checkpoint, so that what fails it is the resume limit (killed
+        # before its first checkpoint, it fails for having none, a message of its own)
+        job_dir = settings.job_dir(job_id)
+        wait_for(client, job_id, lambda _job: saved_time(job_dir) is not None, what="a checkpoint")
         before = client.get(f"/jobs/{job_id}/results/diagnostics").json()
         os.kill(JobStore(settings.database).get(job_id).pid, signal.SIGKILL)
         job = wait_for(client, job_id, finished, timeout=20, what="failed")
         assert job["status"] == "failed"
         assert "worker process ended unexpectedly" in job["message"] and "SIGKILL" in job["message"]
-        assert "resumed 0 times" in job["message"]
+        assert "it was resumed 0 times" in job["message"]
         after = client.get(f"/jobs/{job_id}/results/diagnostics").json()
         assert len(after["time"]) >= len(before["time"]) > 1
         assert after["status"] == "failed"

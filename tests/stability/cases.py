@@ -92,5 +92,12 @@ CASES = [
     Case("thin_layer_over_a_floor", thin_layer_over_a_floor, 0.5),
     Case("isolated_spray", isolated_spray, 0.5),
     Case("flow_round_girder_corners", flow_round_girder_corners, 0.5, slow=True),
-    Case("largest_cfl", largest_cfl, 0.5),
+    # At cfl 1 the front's impact in the far corner squeezes a few particles for 2-4 steps
+    # (t = 0.27 s, up to 1.6 rho0), and how far is a lottery of the flow's details: over
+    # 64 runs that differ only below the PPE tolerance (16 hierarchy rebuild intervals,
+    # 8-23, each with four V-cycles: symmetric or forward/backward sweeps, coarse operators
+    # kept or recomputed) its largest value had median 0.36, 95th percentile 0.53 and
+    # maximum 0.75 (0.22-0.48 for the 16 of the engine before the recomputed operators),
+    # so 0.5, set from one run at 0.33, failed about one run in sixteen by chance.
+    Case("largest_cfl", largest_cfl, 0.8),
 ]

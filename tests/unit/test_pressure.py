@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import scipy.sparse as sp
-from scipy.sparse.linalg import spsolve
+from scipy.sparse.linalg import cg, spsolve
 
 from engine.geometry import lattice
 from engine.kernels import Kernel
@@ -301,3 +301,48 @@ def test_v_cycle_is_pyamgs_v_cycle(method):
         b = rng.standard_normal(A.shape[0])
         want = ml.aspreconditioner("V").matvec(b)
         np.testing.assert_allclose(v_cycle(ml).matvec(b), want, rtol=0, atol=1e-12 * np.abs(want).max())
+
+
+def test_galerkin_levels_are_the_hierarchys_own_and_follow_a_new_matrix():
+    """Hierarchy.galerkin over the matrix the hierarchy was built from gives pyamg's own
+    coarse operators; over a changed matrix (same rows) each coarse operator is
+    R_k A_k P_k of the new one, and the V-cycle over it is still a preconditioner CG
+    converges with (symmetric: forward sweeps before, backward after)."""
+    import pyamg
+
+    from engine.pressure import POSTSMOOTHER, PRESMOOTHER, Hierarchy, v_cycle
+
+    A = pyamg.gallery.poisson((40, 40), format="csr")
+    ml = pyamg.ruge_stuben_solver(A, max_coarse=100, presmoother=PRESMOOTHER, postsmoother=POSTSMOOTHER)
+    hierarchy = Hierarchy.of(ml)
+    assert hierarchy.galerkin_ready and len(hierarchy.matrices) >= 3
+    for mine, theirs in zip(hierarchy.galerkin(A).matrices, hierarchy.matrices):
+        assert sp.linalg.norm(mine - theirs) <= 1e-12 * sp.linalg.norm(theirs)
+
+    rng = np.random.default_rng(3)
+    changed = (A + sp.diags(rng.uniform(0.0, 0.5, A.shape[0]))).tocsr()
+    kept = hierarchy.galerkin(changed)
+    coarse = changed
+    for k, level in enumerate(kept.matrices[1:]):
+        coarse = hierarchy.restrictions[k] @ coarse @ hierarchy.prolongations[k]
+        assert sp.linalg.norm(level - coarse) <= 1e-12 * sp.linalg.norm(coarse)
+    M = v_cycle(kept)
+    x, y = rng.standard_normal((2, A.shape[0]))
+    assert x @ M.matvec(y) == pytest.approx(y @ M.matvec(x), rel=1e-10)
+    b = rng.standard_normal(A.shape[0])
+    p, info = cg(changed, b, rtol=1e-10, atol=0.0, M=M, maxiter=60)
+    assert info == 0 and np.linalg.norm(b - changed @ p) <= 1e-10 * np.linalg.norm(b)
+
+
+def test_galerkin_refuses_smoothers_that_keep_the_old_matrix():
+    """A weighted Jacobi smoother keeps a weight set from the spectral radius of the
+    matrix it was set up with: its levels cannot take a new matrix."""
+    import pyamg
+
+    from engine.pressure import Hierarchy
+
+    A = pyamg.gallery.poisson((30, 30), format="csr")
+    hierarchy = Hierarchy.of(pyamg.smoothed_aggregation_solver(A, max_coarse=50, presmoother="jacobi"))
+    assert not hierarchy.galerkin_ready
+    with pytest.raises(ValueError, match="plain Gauss-Seidel"):
+        hierarchy.galerkin(A)
