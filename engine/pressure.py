@@ -51,10 +51,10 @@ The Laplacian is the Morris/Shao-Lo pair form with symmetric coefficients, so
 p = 0 (identity rows, zero columns); a connected set of unknowns with no Dirichlet
 neighbour (a closed periodic box) gets one particle pinned to p = 0 so that the
 matrix is non-singular. The system is solved by CG preconditioned with algebraic
-multigrid (pyamg). The hierarchy's transfers are kept across steps while they stay
-effective, and its coarse operators are recomputed for each step's matrix (Galerkin
-products, Hierarchy.galerkin): stale coarse operators, not stale transfers, were what
-made a kept hierarchy need twice the iterations of a fresh one.
+multigrid (pyamg). The hierarchy is kept across steps while it stays effective; once it
+is not, its transfers are kept and its coarse operators recomputed for each step's matrix
+(Galerkin products, Hierarchy.galerkin): stale coarse operators, not stale transfers,
+were what made a kept hierarchy need twice the iterations of a fresh one.
 """
 
 from __future__ import annotations
@@ -395,13 +395,18 @@ def v_cycle(hierarchy: Hierarchy | pyamg.multilevel.MultilevelSolver) -> LinearO
 
 
 class PressureSolver:
-    """AMG-preconditioned CG, keeping its multigrid hierarchy's transfers across steps.
+    """AMG-preconditioned CG, keeping its multigrid hierarchy across steps.
 
-    Each solve with a kept hierarchy first recomputes its coarse operators for the new
-    matrix (Hierarchy.galerkin). The hierarchy is set up anew when the system size
-    changes, after `rebuild_interval` solves, or when CG with the kept one needs more
-    than `rebuild_growth` times the iterations it needed right after the last set-up
-    (or misses the tolerance).
+    A new hierarchy is set up when the system size changes or after `rebuild_interval`
+    solves. A kept one is first used as it is; once CG with it needs more than
+    `rebuild_growth` times the iterations it needed right after the set-up, plus 5 (or
+    misses the tolerance), its coarse operators are recomputed for each step's matrix
+    (Hierarchy.galerkin) until the next set-up, and if CG still needs that many, the
+    hierarchy is set up anew. The products cost about six CG iterations (9 ms against
+    1.5 ms per iteration at 9.8k unknowns), so they are made only where a kept
+    hierarchy has shown it needs them: in a developed dam break (15-19 iterations with
+    the last step's coarse operators, 7-8 with recomputed ones), not in a flow barely
+    started or at rest, where the kept hierarchy does as well as a fresh one.
     """
 
     def __init__(
@@ -425,6 +430,7 @@ class PressureSolver:
         self._size = -1
         self._age = 0
         self._fresh_iterations = 0
+        self._recompute = False  # recompute the kept hierarchy's coarse operators each solve
 
     def _build(self, matrix: sp.csr_matrix) -> None:
         smoothers = dict(presmoother=PRESMOOTHER, postsmoother=POSTSMOOTHER)
@@ -437,11 +443,21 @@ class PressureSolver:
         self._built_from = matrix  # kept (not copied: a new matrix is assembled each step) for export()
         self._size = matrix.shape[0]
         self._age = 0
+        self._recompute = False
+
+    def _galerkin(self, matrix: sp.csr_matrix) -> None:
+        self._hierarchy = self._hierarchy.galerkin(matrix)
+        self._preconditioner = v_cycle(self._hierarchy)
 
     def export(self) -> dict:
         """What restore() needs to go on exactly as this solver would: the matrix the
         hierarchy was built from (setup is deterministic) and the rebuild bookkeeping."""
-        out = {"age": self._age, "size": self._size, "fresh_iterations": self._fresh_iterations}
+        out = {
+            "age": self._age,
+            "size": self._size,
+            "fresh_iterations": self._fresh_iterations,
+            "recompute": int(self._recompute),
+        }
         if self._built_from is not None:
             matrix = self._built_from.tocsr()
             out.update(
@@ -456,6 +472,7 @@ class PressureSolver:
         self._age = int(saved["age"])
         self._size = int(saved["size"])
         self._fresh_iterations = int(saved["fresh_iterations"])
+        self._recompute = bool(saved.get("recompute", 0))
 
     def _cg(self, system: PPESystem, x0: np.ndarray) -> tuple[np.ndarray, int]:
         count = [0]
@@ -491,18 +508,22 @@ class PressureSolver:
         ):
             self._build(system.matrix)
             rebuilt = True
-        else:
-            self._hierarchy = self._hierarchy.galerkin(system.matrix)
-            self._preconditioner = v_cycle(self._hierarchy)
+        elif self._recompute:
+            self._galerkin(system.matrix)
         p, iterations = self._cg(system, x0)
         residual = float(np.linalg.norm(b - system.matrix @ p)) / b_norm
         limit = self.rebuild_growth * max(self._fresh_iterations, 1) + 5
         if not rebuilt and (residual > self.rtol or iterations > limit):
-            self._build(system.matrix)
-            rebuilt = True
-            p, more = self._cg(system, p)
-            iterations += more
-            residual = float(np.linalg.norm(b - system.matrix @ p)) / b_norm
+            if self._recompute:  # the transfers themselves have gone stale
+                self._build(system.matrix)
+                rebuilt = True
+            else:
+                self._galerkin(system.matrix)
+                self._recompute = True
+            if residual > self.rtol:
+                p, more = self._cg(system, p)
+                iterations += more
+                residual = float(np.linalg.norm(b - system.matrix @ p)) / b_norm
         if rebuilt:
             self._fresh_iterations = iterations
         self._age += 1
@@ -521,7 +542,6 @@ class PressureSolver:
         b = system.density_rhs
         if self._preconditioner is None or self._size != system.matrix.shape[0]:
             self._build(system.matrix)
-        elif self._hierarchy.matrices[0] is not system.matrix:  # solve() returned early (zero rhs)
-            self._hierarchy = self._hierarchy.galerkin(system.matrix)
-            self._preconditioner = v_cycle(self._hierarchy)
+        elif self._recompute and self._hierarchy.matrices[0] is not system.matrix:
+            self._galerkin(system.matrix)  # solve() returned early (zero right-hand side)
         return np.where(system.dirichlet, 0.0, self._preconditioner.matvec(b))

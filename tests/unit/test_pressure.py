@@ -346,3 +346,50 @@ def test_galerkin_refuses_smoothers_that_keep_the_old_matrix():
     assert not hierarchy.galerkin_ready
     with pytest.raises(ValueError, match="plain Gauss-Seidel"):
         hierarchy.galerkin(A)
+
+
+def _system_of(matrix: sp.csr_matrix, rhs: np.ndarray, dirichlet: np.ndarray):
+    from engine.pressure import PPESystem
+
+    m = matrix.shape[0]
+    return PPESystem(matrix, rhs, np.arange(m), dirichlet, 0, np.zeros(m))
+
+
+def test_kept_hierarchy_recomputes_its_coarse_operators_once_it_falls_behind():
+    """The solver keeps a hierarchy as it is while CG with it stays near the fresh
+    iteration count. A flow's free surface moves: when 1% of the rows change between
+    Dirichlet and free (a 2D Poisson matrix, 5% Dirichlet rows), the kept hierarchy falls
+    behind (19 iterations against 7 fresh, measured), and from then on the solver
+    recomputes its coarse operators for every matrix of the same size, which keeps CG
+    within a few iterations of a fresh hierarchy's (8-10) without a new set-up."""
+    import pyamg
+
+    A = pyamg.gallery.poisson((50, 50), format="csr")
+    m = A.shape[0]
+    rng = np.random.default_rng(7)
+    b = rng.standard_normal(m)
+    surface = rng.random(m) < 0.05
+
+    def system_with(rows):
+        keep = sp.diags((~rows).astype(float))
+        matrix = (keep @ A @ keep).tolil()
+        matrix.setdiag(np.where(rows, 4.0, A.diagonal()))
+        return _system_of(matrix.tocsr(), np.where(rows, 0.0, b), rows)
+
+    solver = PressureSolver(method="ruge_stuben", rtol=1e-8)
+    _p, fresh = solver.solve(system_with(surface))
+    assert fresh.rebuilt_hierarchy and not solver.export()["recompute"]
+    _p, same = solver.solve(system_with(surface))  # the same rows again: kept as it is
+    assert not same.rebuilt_hierarchy and not solver.export()["recompute"]
+    assert same.iterations <= fresh.iterations + 1
+    moved = [surface ^ (rng.random(m) < 0.01) for _ in range(4)]
+    _p, behind = solver.solve(system_with(moved[0]))
+    assert behind.converged and not behind.rebuilt_hierarchy
+    assert behind.iterations > 1.5 * fresh.iterations + 5  # it fell behind ...
+    assert solver.export()["recompute"]  # ... so its coarse operators are recomputed from now on
+    for rows in moved[1:]:
+        system = system_with(rows)
+        _p, recomputed = solver.solve(system)
+        assert recomputed.converged and not recomputed.rebuilt_hierarchy
+        new = PressureSolver(method="ruge_stuben", rtol=1e-8).solve(system)[1]
+        assert recomputed.iterations <= new.iterations + 4 < behind.iterations
