@@ -335,6 +335,18 @@ class Hierarchy:
         state of the matrices they were set up with."""
         return all(map(_is_plain_gauss_seidel, self.presmoothers + self.postsmoothers))
 
+    def with_sweeps(self, pre: str, post: str) -> Hierarchy:
+        """The same levels with one Gauss-Seidel sweep of the given direction ("forward",
+        "backward" or "symmetric") before and after the coarse correction on every level."""
+
+        def sweep(direction: str):
+            return functools.partial(relaxation.gauss_seidel, iterations=1, sweep=direction)
+
+        count = len(self.restrictions)
+        return Hierarchy(
+            self.matrices, self.restrictions, self.prolongations, (sweep(pre),) * count, (sweep(post),) * count
+        )
+
     def galerkin(self, matrix: sp.csr_matrix) -> Hierarchy:
         """The same transfers over a new finest matrix (same rows), with every coarse
         operator its Galerkin product again, A_{k+1} = (R_k A_k) P_k.
@@ -407,6 +419,12 @@ class PressureSolver:
     hierarchy has shown it needs them: in a developed dam break (15-19 iterations with
     the last step's coarse operators, 7-8 with recomputed ones), not in a flow barely
     started or at rest, where the kept hierarchy does as well as a fresh one.
+
+    Systems with pinned rows (a closed box with no free surface, a pure Neumann problem
+    held by one pin per component) are set up anew instead: in the Taylor-Green vortex
+    at alpha = 1 (dx 1/64) the density term's V-cycle over recomputed coarse operators
+    drove the kinetic energy to 262 times its start, where with the hierarchy set up anew
+    or kept as it is the vortex decays as it should (to 0.44-0.49 of its energy).
     """
 
     def __init__(
@@ -508,13 +526,13 @@ class PressureSolver:
         ):
             self._build(system.matrix)
             rebuilt = True
-        elif self._recompute:
+        elif self._recompute and not system.pinned:
             self._galerkin(system.matrix)
         p, iterations = self._cg(system, x0)
         residual = float(np.linalg.norm(b - system.matrix @ p)) / b_norm
         limit = self.rebuild_growth * max(self._fresh_iterations, 1) + 5
         if not rebuilt and (residual > self.rtol or iterations > limit):
-            if self._recompute:  # the transfers themselves have gone stale
+            if self._recompute or system.pinned:  # stale transfers, or a closed box (class doc)
                 self._build(system.matrix)
                 rebuilt = True
             else:
@@ -532,7 +550,11 @@ class PressureSolver:
 
     def density_pressure(self, system: PPESystem) -> np.ndarray:
         """The density term's pressure p_rho ~ A^-1 b_rho (b_rho = `system.density_rhs`) as
-        one V-cycle of the hierarchy `solve` has just used: B b_rho, zero on Dirichlet rows.
+        one V-cycle of the hierarchy `solve` has just used, with symmetric Gauss-Seidel
+        sweeps before and after: B b_rho, zero on Dirichlet rows. (CG's preconditioner
+        sweeps forward, then backward; as the density term's operator that cycle drove
+        the Taylor-Green vortex at alpha = 1, dx 1/32, to 1000 times its kinetic energy,
+        where the symmetric sweeps keep it decaying.)
 
         p_rho corrects the particles' packing, which does not need it to the solve's
         tolerance: B is spectrally equivalent to A^-1 (the eigenvalues of B A were
@@ -542,6 +564,7 @@ class PressureSolver:
         b = system.density_rhs
         if self._preconditioner is None or self._size != system.matrix.shape[0]:
             self._build(system.matrix)
-        elif self._recompute and self._hierarchy.matrices[0] is not system.matrix:
+        elif self._recompute and not system.pinned and self._hierarchy.matrices[0] is not system.matrix:
             self._galerkin(system.matrix)  # solve() returned early (zero right-hand side)
-        return np.where(system.dirichlet, 0.0, self._preconditioner.matvec(b))
+        cycle = v_cycle(self._hierarchy.with_sweeps("symmetric", "symmetric"))
+        return np.where(system.dirichlet, 0.0, cycle.matvec(b))

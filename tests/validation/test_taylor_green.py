@@ -32,3 +32,18 @@ def test_energy_decays_as_analytic(vortex):
 def test_energy_decreases_overall(vortex):
     energy = vortex["diagnostics/kinetic_energy"]
     assert energy[-1] < 0.7 * energy[0]
+
+
+def test_vortex_at_alpha_1_does_not_gain_energy():
+    """The closed periodic box at the strongest density correction (alpha = 1, dx 1/32,
+    ppe_rtol 1e-6) keeps decaying: its kinetic energy never exceeds 1.5 times its start.
+    The density term's pressure is one V-cycle of the solver's hierarchy; with
+    forward-then-backward sweeps (CG's preconditioner) as that operator the energy went to
+    1000 times its start here (1.4 at ppe_rtol 1e-7), and with coarse operators recomputed
+    for this pinned (pure Neumann) system to 262 times at dx 1/64; with symmetric sweeps
+    over a hierarchy set up for it, at most 1.00 here and 1.07 at 1e-7."""
+    summary = run(build_preset("taylor_green", dx=1 / 32, alpha=1.0, ppe_rtol=1e-6))
+    assert summary.status == "complete", summary.error
+    energy = np.asarray(summary.history["diagnostics/kinetic_energy"])
+    assert energy.max() <= 1.5 * energy[0], f"kinetic energy reached {energy.max() / energy[0]:.3g} of its start"
+    assert energy[-1] < energy[0]
