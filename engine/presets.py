@@ -53,9 +53,14 @@ class ParamSpec:
 COMMON_PARAMETERS: dict[str, ParamSpec] = {
     "t_end": ParamSpec("t_end", float, None, "simulated end time", "s"),
     "dt": ParamSpec("dt", float, None, "fixed time step (default: CFL-adaptive)", "s"),
-    "cfl": ParamSpec("cfl", float, 0.25, "CFL number C in dt = C h/|u|max", "1"),
-    "alpha": ParamSpec("alpha", float, 0.01, "density-invariance relaxation of the PPE", "1"),
-    "ppe_rtol": ParamSpec("ppe_rtol", float, 1e-7, "relative tolerance of the pressure solve", "1"),
+    # the numerics' defaults are the scene model's own
+    "cfl": ParamSpec("cfl", float, Numerics.model_fields["cfl"].default, "CFL number C in dt = C h/|u|max", "1"),
+    "alpha": ParamSpec(
+        "alpha", float, Numerics.model_fields["alpha"].default, "density-invariance relaxation of the PPE", "1"
+    ),
+    "ppe_rtol": ParamSpec(
+        "ppe_rtol", float, Numerics.model_fields["ppe_rtol"].default, "relative tolerance of the pressure solve", "1"
+    ),
     "history_interval": ParamSpec(
         "history_interval", float, None, "time between history rows (default: every step)", "s"
     ),

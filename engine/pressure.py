@@ -335,17 +335,11 @@ class Hierarchy:
         state of the matrices they were set up with."""
         return all(map(_is_plain_gauss_seidel, self.presmoothers + self.postsmoothers))
 
-    def with_sweeps(self, pre: str, post: str) -> Hierarchy:
-        """The same levels with one Gauss-Seidel sweep of the given direction ("forward",
-        "backward" or "symmetric") before and after the coarse correction on every level."""
-
-        def sweep(direction: str):
-            return functools.partial(relaxation.gauss_seidel, iterations=1, sweep=direction)
-
-        count = len(self.restrictions)
-        return Hierarchy(
-            self.matrices, self.restrictions, self.prolongations, (sweep(pre),) * count, (sweep(post),) * count
-        )
+    @functools.cached_property
+    def coarse_solve(self):
+        """The coarsest level's solve (_coarse_solve), made once per hierarchy: CG's
+        preconditioner and the density term's cycle over the same levels share it."""
+        return _coarse_solve(self.matrices[-1])
 
     def galerkin(self, matrix: sp.csr_matrix) -> Hierarchy:
         """The same transfers over a new finest matrix (same rows), with every coarse
@@ -369,8 +363,14 @@ class Hierarchy:
         )
 
 
-def v_cycle(hierarchy: Hierarchy | pyamg.multilevel.MultilevelSolver) -> LinearOperator:
+def v_cycle(
+    hierarchy: Hierarchy | pyamg.multilevel.MultilevelSolver, sweeps: tuple[str, str] | None = None
+) -> LinearOperator:
     """One multigrid V-cycle from a zero guess, as a CG preconditioner.
+
+    `sweeps` (directions "forward", "backward" or "symmetric", before and after the
+    coarse correction) replaces the hierarchy's own smoothers by one Gauss-Seidel sweep
+    each on every level.
 
     The same cycle as pyamg's `ml.aspreconditioner("V")`, whose `solve(maxiter=1)` also
     computes the residual norm before and after the cycle: two extra fine-level matrix
@@ -382,9 +382,15 @@ def v_cycle(hierarchy: Hierarchy | pyamg.multilevel.MultilevelSolver) -> LinearO
     if not isinstance(hierarchy, Hierarchy):
         hierarchy = Hierarchy.of(hierarchy)
     matrices, restrictions, prolongations = hierarchy.matrices, hierarchy.restrictions, hierarchy.prolongations
-    pre = [_direct_smoother(s, A) for s, A in zip(hierarchy.presmoothers, matrices)]
-    post = [_direct_smoother(s, A) for s, A in zip(hierarchy.postsmoothers, matrices)]
-    coarsest = _coarse_solve(matrices[-1])
+    presmoothers, postsmoothers = hierarchy.presmoothers, hierarchy.postsmoothers
+    if sweeps is not None:
+        presmoothers, postsmoothers = (
+            [functools.partial(relaxation.gauss_seidel, iterations=1, sweep=direction)] * len(restrictions)
+            for direction in sweeps
+        )
+    pre = [_direct_smoother(s, A) for s, A in zip(presmoothers, matrices)]
+    post = [_direct_smoother(s, A) for s, A in zip(postsmoothers, matrices)]
+    coarsest = hierarchy.coarse_solve
     last = len(matrices) - 2
 
     def cycle(level: int, b: np.ndarray) -> np.ndarray:
@@ -566,5 +572,5 @@ class PressureSolver:
             self._build(system.matrix)
         elif self._recompute and not system.pinned and self._hierarchy.matrices[0] is not system.matrix:
             self._galerkin(system.matrix)  # solve() returned early (zero right-hand side)
-        cycle = v_cycle(self._hierarchy.with_sweeps("symmetric", "symmetric"))
+        cycle = v_cycle(self._hierarchy, sweeps=("symmetric", "symmetric"))
         return np.where(system.dirichlet, 0.0, cycle.matvec(b))
