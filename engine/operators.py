@@ -4,6 +4,7 @@ With grad_i W_ij = dW/dr (x_i - x_j)/r and particle volumes V:
 
 - kernel sum (Shepard):   sigma_i = V_i W(0) + sum_j V_j W_ij   (density rho_i = rho0 sigma_i)
 - divergence:             div u_i = sum_j V_j (u_j - u_i) . grad_i W_ij
+  (and plain_and_corrected_divergence: with the kernel gradient correction L_i, tr(L_i grad u_i))
 - gradient:               grad f_i = sum_j V_j (f_j - f_i) grad_i W_ij
 - Laplacian (Morris et al. 1997, J. Comput. Phys. 136, eq. 30; Shao & Lo 2003):
       lap f_i = sum_j c_ij (f_j - f_i),  c_ij = -2 V_ij (r_ij . grad_i W_ij) / (r_ij^2 + eta^2),
@@ -147,6 +148,44 @@ def gradient(pk: PairKernel, f: np.ndarray, volume: np.ndarray) -> np.ndarray:
     """grad f_i = sum_j V_j (f_j - f_i) grad_i W_ij (difference form; on a lattice about 2.6%
     low for h = 1.3 dx, exact for linear f after `gradient_correction`)."""
     return pair_gradient(pk, f.take(pk.i), f.take(pk.j), volume)
+
+
+def plain_and_corrected_divergence(
+    pk: PairKernel, u: np.ndarray, volume: np.ndarray, correction: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The plain `divergence` tr(G_i) and the corrected one sum_ab L_i,ab G_i,ab (1/s), with
+    G_i,ab = sum_j V_j (u_a,j - u_a,i) d_b W_ij and L_i the kernel gradient correction
+    (`gradient_correction`; Bonet & Lok 1999, CMAME 180, eq. 41): the trace of the
+    corrected velocity gradient, exact for linear u on any arrangement.
+
+    The plain sum is, for a linear u, sum_ab M_i,ab d_a u_b with M_i = sum_j V_j
+    (x_j - x_i) (x) grad_i W_ij the moment matrix (L_i^-1), I only on an isotropic
+    arrangement: where the particles are stretched one way and squeezed the other
+    (M_xx != M_zz), a solenoidal strain (du/dx = -dw/dz) reads as a divergence
+    (M_xx - M_zz) du/dx.
+
+    L is symmetric, so only G's diagonal and the sums G_ab + G_ba are needed: d(d+1)/2
+    columns summed in one pass over the pairs, which give both divergences (summing only
+    the pairs with an end where the corrected one is used cost as much, in 2D and 3D)."""
+    d = u.shape[1]
+    du = rows(u, pk.j) - rows(u, pk.i)
+    g = pk.grad_w
+    upper = [(a, b) for a in range(d) for b in range(a, d)]
+    products = np.empty((du.shape[0], len(upper)))  # (m, d(d+1)/2), written in place
+    for k, (a, b) in enumerate(upper):
+        np.multiply(du[:, a], g[:, b], out=products[:, k])
+        if a != b:
+            products[:, k] += du[:, b] * g[:, a]
+    # the j end: sum_i V_i (u_i - u_j) grad_j W_ji = V_i (u_j - u_i) grad_i W_ij, the same product
+    v_i, v_j = end_volumes(pk, volume)
+    sums = pk.pair_matrix(v_j, v_i) @ products
+    plain = np.zeros(pk.n)
+    corrected = np.zeros(pk.n)
+    for k, (a, b) in enumerate(upper):
+        if a == b:
+            plain += sums[:, k]
+        corrected += correction[:, a, b] * sums[:, k]
+    return plain, corrected
 
 
 def kernel_sum_gradient(pk: PairKernel, volume: np.ndarray) -> np.ndarray:

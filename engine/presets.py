@@ -50,16 +50,20 @@ class ParamSpec:
     units: str
 
 
+def _numerics_default(field: str):
+    return Numerics.model_fields[field].default
+
+
 COMMON_PARAMETERS: dict[str, ParamSpec] = {
     "t_end": ParamSpec("t_end", float, None, "simulated end time", "s"),
     "dt": ParamSpec("dt", float, None, "fixed time step (default: CFL-adaptive)", "s"),
     # the numerics' defaults are the scene model's own
-    "cfl": ParamSpec("cfl", float, Numerics.model_fields["cfl"].default, "CFL number C in dt = C h/|u|max", "1"),
+    "cfl": ParamSpec("cfl", float, _numerics_default("cfl"), "CFL number C in dt = C h/|u|max", "1"),
     "alpha": ParamSpec(
-        "alpha", float, Numerics.model_fields["alpha"].default, "density-invariance relaxation of the PPE", "1"
+        "alpha", float, _numerics_default("alpha"), "density-invariance relaxation of the PPE", "1"
     ),
     "ppe_rtol": ParamSpec(
-        "ppe_rtol", float, Numerics.model_fields["ppe_rtol"].default, "relative tolerance of the pressure solve", "1"
+        "ppe_rtol", float, _numerics_default("ppe_rtol"), "relative tolerance of the pressure solve", "1"
     ),
     "history_interval": ParamSpec(
         "history_interval", float, None, "time between history rows (default: every step)", "s"

@@ -381,7 +381,8 @@ def v_cycle(
     """
     if not isinstance(hierarchy, Hierarchy):
         hierarchy = Hierarchy.of(hierarchy)
-    matrices, restrictions, prolongations = hierarchy.matrices, hierarchy.restrictions, hierarchy.prolongations
+    matrices, restrictions = hierarchy.matrices, hierarchy.restrictions
+    prolongations = hierarchy.prolongations
     presmoothers, postsmoothers = hierarchy.presmoothers, hierarchy.postsmoothers
     if sweeps is not None:
         presmoothers, postsmoothers = (

@@ -22,6 +22,22 @@ divergence is the split of the fractional step of Hu & Adams (2007, J. Comput. P
 free-surface particle: nearer the surface the kernel sum is below 1 because the
 support is cut, not because the water has expanded.
 
+In scenes that shift their particles, div u* in step 2 is the kernel-gradient-corrected
+one, tr(L grad u) (Bonet & Lok 1999, CMAME 180, eq. 41; operators.plain_and_corrected_divergence),
+exact for linear u, in open water: fluid whose kernel support holds no free-surface, wall
+or body particle. The plain sum is tr(M grad u) for a linear u, M the kernel moment
+matrix, I only on an isotropic arrangement; where the flow stretches the particles one
+way and squeezes them the other (around the stagnation points of the Taylor-Green
+vortex), a solenoidal strain reads as a divergence (M_xx - M_zz) du/dx, and the
+projection that removes it puts energy into the flow: the vortex's energy error is 8.6%
+at dx = 1/32 and 8.3% at 1/64 with the corrected sum, 23% and 63% with the plain one.
+Elsewhere the plain sum stays: next to a free surface the corrected one sped the
+dam-break front up, and next to bodies it let a 3 rho0 cylinder entering at 6 m/s
+compress the water under it past the stability bound. Without shifting the particles
+line up in open water and the corrected sum amplifies what the plain one damps: a dam
+break with an outflow and no shifting blew up at t = 0.22 s (also with the correction's
+eigenvalues clipped to 2 or 1.2), so there the plain sum stays everywhere.
+
 Particles of a moving body lighter than the water take part in the projection with their
 own density rho (fictitious domain, Sharma & Patankar 2005, J. Comput. Phys. 205, 439;
 engine/effects/bodies.py): step 2 becomes div((rho0/rho) grad p) = (rho0/dt) div u* + ...,
@@ -63,6 +79,7 @@ from .operators import (
     max_speed,
     pair_gradient,
     pair_kernel,
+    plain_and_corrected_divergence,
     pressure_pair_forces,
     scatter_pair_forces,
     touching,
@@ -177,6 +194,14 @@ class Stepper:
             "difference": self._difference_pressure_acceleration,
             "symmetric": self._symmetric_pressure_acceleration,
         }[num.pressure_gradient]
+        # The PPE source takes its divergence with the pressure gradient's kernel correction
+        # in open water when particle shifting keeps the arrangement regular (module doc).
+        shifts = any(e.name == "shifting" for e in effects)
+        self._source_divergence = (
+            self._open_water_source_divergence
+            if num.pressure_gradient == "corrected" and shifts
+            else self._plain_source_divergence
+        )
         self.clamp_negative = num.clamp_negative_pressure
         self.open_top = scene.domain.open_top
         self.surface_threshold = num.free_surface_threshold
@@ -535,6 +560,20 @@ class Stepper:
         sum below 1 is the cut support, not expanded water."""
         return state.fluid & ~state.free_surface & ~touching(pk, state.free_surface)
 
+    def _plain_source_divergence(self, ctx: StepContext, density_rows: np.ndarray) -> np.ndarray:
+        return divergence(ctx.pk, ctx.u_star, ctx.state.volume)
+
+    def _open_water_source_divergence(self, ctx: StepContext, density_rows: np.ndarray) -> np.ndarray:
+        """The corrected divergence in open water, the density term's rows whose support
+        also holds no wall or body particle (module doc); the plain one elsewhere."""
+        state, pk = ctx.state, ctx.pk
+        open_water = density_rows & ~touching(pk, ~state.fluid)
+        if not open_water.any():
+            return divergence(pk, ctx.u_star, state.volume)
+        correction = ctx.gradient_correction()
+        plain, corrected = plain_and_corrected_divergence(pk, ctx.u_star, state.volume, correction)
+        return np.where(open_water, corrected, plain)
+
     def _water_coefficients(self, ctx: StepContext, unknown, reference, boundary):
         """The PPE's pair coefficients and known wall part when every particle has rho0."""
         return ctx.lap_coefficients, boundary
@@ -556,10 +595,10 @@ class Stepper:
     def _pressure(self, ctx: StepContext) -> None:
         state = ctx.state
         pk = ctx.pk
-        div_u_star = divergence(pk, ctx.u_star, state.volume)
         unknown = ~state.wall
         reference, boundary = self._hydrostatic_reference(ctx, unknown)
         density_rows = self._density_rows(state, pk)
+        div_u_star = self._source_divergence(ctx, density_rows)
         separate = self.alpha > 0.0 and bool(density_rows.any())
         coefficients, boundary = self._projection_coefficients(ctx, unknown, reference, boundary)
         system = assemble_ppe(

@@ -9,13 +9,15 @@ the wall scaled in the pressure gradient by the water's own share of it near the
 surface, and spray on a wall face held at p = 0; the multigrid's forward and backward
 Gauss-Seidel sweeps, its coarse operators recomputed for each step's matrix once the
 kept hierarchy falls behind, which the density term's one V-cycle depends on, and the
-engine's V-cycle itself, so that both steps' CG stops alike), from a checkout of that commit:
+engine's V-cycle itself, so that both steps' CG stops alike; the kernel-corrected divergence
+in the PPE source in open water of scenes that shift their particles), from a checkout of
+that commit:
 
     git worktree add /tmp/plain 0fca541
     git -C /tmp/plain apply $PWD/tests/data/still_water_on_0fca541.patch
     PYTHONPATH=/tmp/plain .venv/bin/python tests/data/make_step_reference.py
 
-The dam break solves the PPE to 1e-8 and the washout to 1e-9, so that what the
+The dam break solves the PPE to 1e-8 and the washout to 2e-9, so that what the
 comparison sees of the solver's error (which the second, density, solve doubles) stays
 well inside its tolerances; after the girder's release the washout is sensitive to
 round-off and is compared only over a window (tests/unit/test_step_reference.py).
@@ -36,7 +38,7 @@ HERE = Path(__file__).parent
 
 CASES = {
     "step_reference_dam_break": ("dam_break", {"dx": 0.146 / 10, "t_end": 0.3, "ppe_rtol": 1e-8}),
-    "step_reference_washout": ("bridge_washout", {"girder": "bearing", "t_end": 1.7, "ppe_rtol": 1e-9}),
+    "step_reference_washout": ("bridge_washout", {"girder": "bearing", "t_end": 1.7, "ppe_rtol": 2e-9}),
 }
 
 

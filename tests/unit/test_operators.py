@@ -19,6 +19,7 @@ from engine.operators import (
     neighbour_count,
     pair_gradient,
     pair_kernel,
+    plain_and_corrected_divergence,
     pressure_pair_forces,
     scatter_pair_forces,
 )
@@ -100,6 +101,43 @@ def test_corrected_gradient_exact_on_disordered_cloud(dim):
     assert good.mean() > 0.9
     g = np.einsum("nab,nb->na", C, gradient(pk, x @ a, volume))
     np.testing.assert_allclose(g[good], np.broadcast_to(a, g[good].shape), rtol=0, atol=1e-10)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_corrected_divergence_exact_for_linear_flow_on_a_stretched_cloud(dim):
+    """On a lattice stretched along x by 1.3 and squeezed along z by 1/1.3 (the particle
+    arrangement round a stagnation point), jittered, with unequal volumes: the corrected
+    divergence is exact for any linear u and zero for a solenoidal strain, which the plain
+    sum reads as the divergence (M_xx - M_zz) du/dx, M the moment matrix; the plain sum
+    returned alongside it is `divergence`'s."""
+    rng = np.random.default_rng(10 + dim)
+    x, kernel, _pk, _volume, _interior = _setup(dim)
+    stretch = np.ones(dim)
+    stretch[0], stretch[-1] = 1.3, 1 / 1.3
+    x = x * stretch + rng.uniform(-0.1, 0.1, size=x.shape) * DX
+    volume = DX**dim * rng.uniform(0.9, 1.1, size=x.shape[0])
+    pk = pair_kernel(find_pairs(x, kernel.support), kernel)
+    correction = gradient_correction(pk, volume)
+    good = ~np.all(correction == np.eye(dim), axis=(1, 2))
+    assert good.mean() > 0.9
+    lo, hi = x.min(axis=0) + kernel.support, x.max(axis=0) - kernel.support
+    inside = good & np.all((x > lo) & (x < hi), axis=1)
+    assert inside.sum() >= 10
+
+    gradient_tensor = rng.normal(size=(dim, dim))  # u_a = sum_b A_ab x_b
+    u = x @ gradient_tensor.T + rng.normal(size=dim)
+    plain, corrected = plain_and_corrected_divergence(pk, u, volume, correction)
+    np.testing.assert_allclose(corrected[good], np.trace(gradient_tensor), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(plain, divergence(pk, u, volume), rtol=1e-12, atol=1e-9)
+
+    strain = np.zeros((dim, dim))
+    strain[0, 0], strain[-1, -1] = 1.0, -1.0  # du/dx = -dw/dz = 1 /s: no divergence
+    plain, corrected = plain_and_corrected_divergence(pk, x @ strain.T, volume, correction)
+    np.testing.assert_allclose(corrected[good], 0.0, rtol=0, atol=1e-9)
+    moment = np.linalg.inv(correction[inside])
+    anisotropy = moment[:, 0, 0] - moment[:, -1, -1]
+    np.testing.assert_allclose(plain[inside], anisotropy, rtol=1e-9, atol=1e-9)
+    assert np.abs(anisotropy).max() > 0.05  # the arrangement does read strain as divergence
 
 
 def test_gradient_correction_falls_back_to_identity_when_isolated():

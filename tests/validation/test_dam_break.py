@@ -2,7 +2,7 @@
 shared/validation/koshizuka_oka_1996_dam_break_front.csv).
 
 The issue's targets are an RMS error of x/L of at most 0.15 at a coarse resolution
-and 0.08 at a finer one. Measured (docs/validation.md): 0.259 at L/20 and 0.325 at
+and 0.08 at a finer one. Measured (docs/validation.md): 0.257 at L/20 and 0.308 at
 L/40, the simulated front running ahead of the measured one and converging away
 from it, as inviscid simulations of this experiment do (its gate and floor
 friction slow the measured front). The targets are kept as strict expected
@@ -33,7 +33,7 @@ def coarse():
     return _front(L / 20)
 
 
-@pytest.mark.xfail(strict=True, reason="measured RMS 0.259 at L/20: front leads the experiment")
+@pytest.mark.xfail(strict=True, reason="measured RMS 0.257 at L/20: front leads the experiment")
 def test_coarse_front_rms_target(coarse):
     _, _, _, rms = front_error(*coarse, L)
     assert rms <= 0.15
@@ -59,7 +59,7 @@ def test_front_advances(coarse):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="measured RMS 0.325 at L/40: front leads the experiment")
+@pytest.mark.xfail(strict=True, reason="measured RMS 0.308 at L/40: front leads the experiment")
 def test_fine_front_rms_target():
     _, _, _, rms = front_error(*_front(L / 40), L)
     assert rms <= 0.08

@@ -1,9 +1,11 @@
 """Taylor-Green vortex (periodic, L = U = 1, Re = 100) against the analytic decay
 E(t)/E(0) = exp(2 b t), b = -8 pi^2 nu/L^2.
 
-Target: within 20% at every recorded time at dx = 1/32. Not met (measured 23%:
-the lattice start reorganises into a transient that first slows, then speeds up
-the decay); kept as a strict expected failure; see docs/validation.md.
+Target: within 20% at every recorded time at dx = 1/32. Measured 8.6% (8.3% at 1/64),
+with the kernel-corrected divergence in the PPE source; with the plain divergence it was
+23% (63% at 1/64): around the stagnation points the particles are stretched one way and
+squeezed the other, the plain divergence reads the solenoidal strain as a divergence,
+and the projection that removes it puts energy in (docs/validation.md).
 """
 
 import numpy as np
@@ -20,7 +22,6 @@ def vortex():
     return summary.history
 
 
-@pytest.mark.xfail(strict=True, reason="measured 23% at dx = 1/32")
 def test_energy_decays_as_analytic(vortex):
     t = vortex["time"]
     energy = vortex["diagnostics/kinetic_energy"]
@@ -45,5 +46,6 @@ def test_vortex_at_alpha_1_does_not_gain_energy():
     summary = run(build_preset("taylor_green", dx=1 / 32, alpha=1.0, ppe_rtol=1e-6))
     assert summary.status == "complete", summary.error
     energy = np.asarray(summary.history["diagnostics/kinetic_energy"])
-    assert energy.max() <= 1.5 * energy[0], f"kinetic energy reached {energy.max() / energy[0]:.3g} of its start"
+    ratio = energy.max() / energy[0]
+    assert ratio <= 1.5, f"kinetic energy reached {ratio:.3g} of its start"
     assert energy[-1] < energy[0]
