@@ -4,7 +4,8 @@ An effect is built from its scene entry and declares the stage it runs in:
 `predict` effects add their acceleration to u* before the pressure solve;
 `after_correct` effects act on the projected velocities (rigid bodies);
 `after_move` effects act after the particles have moved (shifting, then the
-effects that add or remove particles: inflow, outflow). The rigid-body stage is
+effects that add or remove particles: inflow, outflow). The rigid-body stage, and
+after the water's move the body guard that puts back water that entered a body, are
 part of every scene that has bodies. An effect
 may also bound the time step (`dt_limit`). The step calls only the effects a
 scene lists; an absent effect is never called and costs nothing.
@@ -17,7 +18,7 @@ from typing import Callable, Protocol
 import numpy as np
 
 from ..scene import Scene
-from .bodies import RigidBodies
+from .bodies import BodyWaterGuard, RigidBodies
 from .body_force import BodyForceEffect
 from .gravity import GravityEffect
 from .inflow import InflowEffect
@@ -60,5 +61,6 @@ def build_effects(scene: Scene) -> list[EffectImpl]:
         gravity = np.zeros(scene.dim)
         for effect in effects:
             gravity += getattr(effect, "wall_acceleration", np.zeros(scene.dim))
-        effects.append(RigidBodies(scene, gravity))
+        bodies = RigidBodies(scene, gravity)
+        effects += [bodies, BodyWaterGuard(bodies)]
     return effects

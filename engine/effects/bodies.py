@@ -230,3 +230,27 @@ class RigidBodies:
         relative = np.einsum("kd,kd->k", state.u[hit] - body_velocity, n_world)
         into = relative < 0
         state.u[hit[into]] -= relative[into, None] * n_world[into]
+
+
+class BodyWaterGuard:
+    """The `body_guard` stage, after the water has moved (and been shifted): water whose
+    centre entered a body is put back outside it, as the wall guard does for walls, so
+    that the next step's kernel sums and pressure solve never see water inside a body.
+    The rigid-body stage keeps water out of the body's new place before the water moves;
+    without this guard the water's own move carried particles into a girder sliding over
+    the ground (kernel sums up to 1.5 there, the stability suite's bound 0.5 exceeded in
+    4 of 10 runs differing only in cfl and solver tolerance)."""
+
+    stage = "after_move"
+    name = "body_guard"
+
+    def __init__(self, bodies: RigidBodies) -> None:
+        self.bodies = bodies
+
+    def dt_limit(self, state) -> float:
+        return math.inf
+
+    def __call__(self, ctx) -> None:
+        state = ctx.state
+        for b, body in enumerate(state.bodies):
+            self.bodies._keep_water_out(state, b, body)

@@ -9,6 +9,8 @@ import pytest
 
 from engine import build_preset, load_scene, run
 from engine.effects.bodies import bearing_gives_way
+from engine.geometry import contains
+from engine.rigid import rotation_matrix
 from engine.scene import Bearing
 
 G = 9.81
@@ -235,3 +237,26 @@ def test_a_body_carried_out_of_the_domain_stops_the_run_naming_it():
     assert summary.status == "failed"
     assert "body 'box' reached the edge of the domain" in summary.error
     assert "lengthen the domain" in summary.error
+
+
+def test_no_water_inside_a_body_after_any_step():
+    """A 0.2 rho0 box released 3.5 of its heights deep rises through the water at up to
+    1 m/s: after every step no fluid particle's centre is inside it (tested in the box's own
+    frame). Without the body guard after the water's move, the move carried water into the
+    box in 3 of these 180 steps (2 particles at most), the rigid-body stage having kept
+    water out of the box's new place only before the water moved."""
+    scene = build_preset("floating_box", dx=0.04, density_ratio=0.2, depth=0.8, initial_draft=3.5, t_end=0.8)
+    shape = scene.bodies[0].shape
+    inside_counts = []
+
+    def watch(info):
+        state = info["state"]
+        body = state.bodies[0]
+        R = rotation_matrix(body.orientation, state.dim)
+        local = body.centre0 + (state.x[state.fluid] - body.centre) @ R
+        inside_counts.append(int(contains(shape, local, state.dim).sum()))
+
+    summary = run(scene, progress=watch)
+    assert summary.status == "complete", summary.error
+    assert len(inside_counts) == summary.steps > 100
+    assert max(inside_counts) == 0, f"water inside the box after {sum(c > 0 for c in inside_counts)} steps"

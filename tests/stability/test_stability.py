@@ -24,7 +24,7 @@ from engine.step import Stepper
 KNOWN_FAILURES = {
     "light_body_rising_from_deep": (
         "stable since light bodies take part in the projection with their own density (it rises at up "
-        "to 1 m/s and breaks the surface), but the mechanical energy rises to 1.06e-2 M g H above the energy "
+        "to 1 m/s and breaks the surface), but the mechanical energy rises to 7.8e-3 M g H above the energy "
         "released (bound 1e-3): the corrected pressure gradient is not the adjoint of the divergence, and "
         "the box's force from it does 3.4e-2 M g H more work by t = 0.68 s than the adjoint pair force "
         "(energy_budget.py --non-adjoint), blind to the gap the water leaves under it"
@@ -32,7 +32,7 @@ KNOWN_FAILURES = {
     "isolated_spray": (
         "after the drops land, the pressure step at the disturbed surface makes energy (the frozen "
         "projection raises kinetic energy 12% per application at t = 0.29 s, on near-surface particles "
-        "not held at p = 0): +1.6e-3 M g H (bound 1e-3 M g H)"
+        "not held at p = 0): +1.75e-3 M g H (bound 1e-3 M g H)"
     ),
     "thin_layer_over_a_floor": (
         "the wall no longer holds water up along it (the ghosts take the water's own share of the "
@@ -40,8 +40,8 @@ KNOWN_FAILURES = {
         "climbed the end wall at 1.2 m/s and left the top at 0.33 s now falls back, and the run completes; "
         "but the energy excess passes the bound at t = 0.055 s (0.059 s before), in the run-up, whatever "
         "the offset along the wall (+0.013 M g H at 0.06 s, +0.015 with none at all), and reaches "
-        "+0.90 M g H, +0.84 of it work of the fluid pairs' pressure in the pile-up (the walls' +0.06; "
-        "+0.21 by 0.30 s before); the density error reaches 0.52 (bound 0.5)"
+        "+1.06 M g H (+0.90 before the corrected divergence in open water; +0.84 of that the work of "
+        "the fluid pairs' pressure in the pile-up, the walls' +0.06)"
     ),
 }
 
