@@ -44,15 +44,22 @@ class Recorder:
         self.floor = float(saved["floor"])
 
     def levels(self, state: ParticleState) -> np.ndarray:
-        """Surface elevation (m) at each gauge: highest fluid particle within h of the
-        gauge's vertical line, plus dx/2; NaN where the gauge is dry."""
+        """Surface elevation (m) at each gauge: the top of the water column on the gauge's
+        vertical line, plus dx/2; NaN where the gauge is dry. The column is the fluid within
+        h of the line, from its lowest particle up to the first gap wider than the kernel
+        support: a particle that far above the water below it shares no kernel with it, and
+        is spray (a drop falling through the line read as a level for one row, 0.54 m over
+        0.035 m of water). Water above a body that the line passes through is not read."""
         fluid = state.x[state.fluid]
         out = np.full(self.gauge_xy.shape[0], np.nan)
         h = self.kernel.h
         for k, xy in enumerate(self.gauge_xy):
             near = np.all(np.abs(fluid[:, :-1] - xy) <= h, axis=1)
             if near.any():
-                out[k] = fluid[near, -1].max() + 0.5 * self.dx
+                z = np.sort(fluid[near, -1])
+                gap = np.diff(z) > self.kernel.support
+                top = z[int(np.argmax(gap))] if gap.any() else z[-1]
+                out[k] = top + 0.5 * self.dx
         return out
 
     def pressures(self, state: ParticleState) -> np.ndarray:

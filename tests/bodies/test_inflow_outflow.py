@@ -74,9 +74,8 @@ def test_outflow_sends_no_wave_back_upstream():
     # bore near t = 0.8 s; with a sink in the last L/2 the level there only falls.
     t, closed = _dam_break_gauge(sink=False)
     t_sink, open_end = _dam_break_gauge(sink=True)
-    # The gauge reads the highest water particle near it, so a drop of the far wall's splash
-    # falling past it reads as a level for one row (0.54 m over 0.035 m of receding water):
-    # the level before the reflection is the median of 0.6-0.7 s.
+    # The level before the reflection: the median of 0.6-0.7 s (one row had read a drop of
+    # the far wall's splash as 0.54 m over 0.035 m of water before the gauges left spray out).
     late, late_sink = t > 0.7, t_sink > 0.7
     before = np.median(closed[(t > 0.6) & (t <= 0.7)])
     before_sink = np.median(open_end[(t_sink > 0.6) & (t_sink <= 0.7)])
