@@ -120,3 +120,19 @@ def test_retries_are_recorded_in_the_diagnostics(tmp_path):
     run(build_preset("hydrostatic_tank", dx=0.05, t_end=0.02), out=tmp_path)
     retries = zarr.open_group(str(tmp_path / "results.zarr"), mode="r")["diagnostics/retries"]
     assert retries.attrs["units"] == "1" and np.all(retries[:] == 0)
+
+
+def test_a_runaway_flow_stops_with_where_and_what_to_change():
+    """The Taylor-Green vortex at alpha = 1 and dx = 1/64 bursts near t = 0.155 s (820 times
+    its kinetic energy by 0.157 s, with dt only 30 times below its first, so neither the CFL
+    check nor the collapse of dt caught it, and it used to complete). The runaway guard
+    stops it when a particle passes 10 times the scene's speed scale (U = 1 m/s here),
+    keeping the history rows written so far."""
+    summary = run(build_preset("taylor_green", dx=1 / 64, alpha=1.0))
+    assert summary.status == "failed"
+    assert "the flow has become unstable" in summary.error and "speed scale 1 m/s" in summary.error
+    assert "particle" in summary.error and "try a lower cfl" in summary.error
+    time = np.asarray(summary.history["time"])
+    assert time.size == summary.steps + 1 and 0.1 < time[-1] < 0.16
+    energy = np.asarray(summary.history["diagnostics/kinetic_energy"])
+    assert energy.max() < 10.0 * energy[0]  # stopped before the burst grew
