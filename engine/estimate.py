@@ -30,7 +30,7 @@ import numpy as np
 
 from .effects import build_effects
 from .geometry import BODY, FLUID, WALL, build_particles
-from .scene import Scene, SceneError, load_scene
+from .scene import Scene, SceneError, load_scene, speed_scale
 from .state import initial_state
 from .step import Stepper
 
@@ -126,17 +126,8 @@ def _duration(seconds: float) -> str:
 def velocity_scale(scene: Scene, z_surface: np.ndarray) -> float:
     """U = |u_inflow| + sqrt(2 g H), H the drop over the free-surface heights z_surface (m),
     or the initial flow's or a body's speed if larger (m/s)."""
-    g = next((e.g for e in scene.effects if e.kind == "gravity"), 0.0)
     height = float(z_surface.max() - z_surface.min()) if z_surface.size else 0.0
-    speeds = [float(np.linalg.norm(e.velocity)) for e in scene.effects if e.kind == "inflow"]
-    inflow = max(speeds, default=0.0)
-    scale = inflow + math.sqrt(2.0 * abs(g) * height)
-    if scene.initial_flow is not None:
-        scale = max(scale, float(scene.initial_flow.U))
-    for item in list(scene.blocks) + list(scene.bodies):
-        if item.velocity is not None:
-            scale = max(scale, float(np.linalg.norm(item.velocity)))
-    return scale
+    return speed_scale(scene, height)
 
 
 def at_rest(scene: Scene, scale: float) -> bool:

@@ -377,6 +377,20 @@ class Scene(_Model):
                 )
 
 
+def speed_scale(scene: Scene, height: float) -> float:
+    """U = |u_inflow| + sqrt(2 g H) for a fall through `height` H (m), or the initial flow's
+    or a block's or body's initial speed if larger (m/s); 0 where none of these sets one."""
+    g = next((e.g for e in scene.effects if e.kind == "gravity"), 0.0)
+    inflow = max((math.hypot(*e.velocity) for e in scene.effects if e.kind == "inflow"), default=0.0)
+    scale = inflow + math.sqrt(2.0 * abs(g) * height)
+    if scene.initial_flow is not None:
+        scale = max(scale, float(scene.initial_flow.U))
+    for item in list(scene.blocks) + list(scene.bodies):
+        if item.velocity is not None:
+            scale = max(scale, math.hypot(*item.velocity))
+    return scale
+
+
 class SceneError(ValueError):
     """A scene that cannot be run, with a message naming the field and the reason."""
 

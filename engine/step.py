@@ -85,7 +85,7 @@ from .operators import (
     touching,
 )
 from .pressure import PressureSolver, assemble_ppe
-from .scene import Scene
+from .scene import Scene, speed_scale
 from .state import ParticleState
 
 Stage = tuple[str, Callable[[StepContext], None]]
@@ -120,30 +120,13 @@ def _without_body_wall_pairs(state: ParticleState, pairs: PairList) -> tuple[Pai
     return pairs, with_body
 
 
-def runaway_speed_scale(scene: Scene) -> float:
-    """The largest speed the scene's own driving explains, U (m/s): the inflow's speed plus
-    sqrt(2 g H) for a fall through the domain's whole height H, or an initial velocity if
-    larger; 0 where nothing of that kind sets a speed (a body force alone)."""
-    g = next((e.g for e in scene.effects if e.kind == "gravity"), 0.0)
-    height = float(scene.domain.hi[-1] - scene.domain.lo[-1])
-    inflow = max(
-        (float(np.linalg.norm(e.velocity)) for e in scene.effects if e.kind == "inflow"), default=0.0
-    )
-    scale = inflow + math.sqrt(2.0 * abs(g) * height)
-    if scene.initial_flow is not None:
-        scale = max(scale, float(scene.initial_flow.U))
-    for item in list(scene.blocks) + list(scene.bodies):
-        if item.velocity is not None:
-            scale = max(scale, float(np.linalg.norm(item.velocity)))
-    return scale
-
-
 class Stepper:
     """Advances a ParticleState by one step; holds what persists between steps
     (kernel, periodicity, the AMG hierarchy) and the per-stage timings."""
 
     DT_COLLAPSE = 1e-3  # an adaptive step this far below the first one means blow-up
-    # A particle this many times faster than runaway_speed_scale means blow-up: kinetic
+    # A particle this many times faster than the scene's speed scale (scene.speed_scale, for
+    # a fall through the domain's height) means blow-up: kinetic
     # energy 100 times what the scene can release. Splashes and impact jets stay within a
     # few times U (the stability suite's bore: 22 m/s against U = 27 m/s).
     RUNAWAY_FACTOR = 10.0
@@ -197,7 +180,9 @@ class Stepper:
         self._pair_filter = _without_body_wall_pairs if scene.bodies else _all_pairs
         self._pair_search = PairSearch(self.kernel.support, self.periodicity)
         self._first_dt: float | None = None
-        self.runaway_speed = self.RUNAWAY_FACTOR * runaway_speed_scale(scene)  # m/s; 0: no check
+        # m/s; 0: no check. The scale's fall is through the domain's whole height.
+        height = float(scene.domain.hi[-1] - scene.domain.lo[-1])
+        self.runaway_speed = self.RUNAWAY_FACTOR * speed_scale(scene, height)
         self.stages: list[Stage] = (
             [
                 ("neighbours", self._neighbours),
@@ -788,7 +773,7 @@ class Stepper:
 
     def _check_runaway(self, ctx: StepContext, where: str) -> None:
         """Stop a run whose flow has run away: a particle RUNAWAY_FACTOR times faster than
-        anything the scene drives (runaway_speed_scale). The adaptive dt follows such a
+        anything the scene drives (scene.speed_scale). The adaptive dt follows such a
         particle down, so neither the CFL check nor the collapse of dt need catch it (a
         Taylor-Green vortex at alpha = 1, dx = 1/64, reached 820 times its kinetic energy
         with dt 30 times below its first)."""
