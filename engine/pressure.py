@@ -341,6 +341,13 @@ class Hierarchy:
         preconditioner and the density term's cycle over the same levels share it."""
         return _coarse_solve(self.matrices[-1])
 
+    @functools.cached_property
+    def symmetric_cycle(self) -> LinearOperator:
+        """A V-cycle with symmetric Gauss-Seidel sweeps before and after the coarse
+        correction (the density term's operator, PressureSolver.density_pressure), made
+        once per hierarchy: a kept hierarchy serves it for many steps."""
+        return v_cycle(self, sweeps=("symmetric", "symmetric"))
+
     def galerkin(self, matrix: sp.csr_matrix) -> Hierarchy:
         """The same transfers over a new finest matrix (same rows), with every coarse
         operator its Galerkin product again, A_{k+1} = (R_k A_k) P_k.
@@ -573,5 +580,4 @@ class PressureSolver:
             self._build(system.matrix)
         elif self._recompute and not system.pinned and self._hierarchy.matrices[0] is not system.matrix:
             self._galerkin(system.matrix)  # solve() returned early (zero right-hand side)
-        cycle = v_cycle(self._hierarchy, sweeps=("symmetric", "symmetric"))
-        return np.where(system.dirichlet, 0.0, cycle.matvec(b))
+        return np.where(system.dirichlet, 0.0, self._hierarchy.symmetric_cycle.matvec(b))

@@ -741,8 +741,9 @@ class Stepper:
                 "try a smaller dt or cfl or a smaller dx",
                 retryable=True,
             )
-        self._check_cfl(ctx, where)
-        self._check_runaway(ctx, where)
+        fastest = self._fastest(ctx.state)
+        self._check_cfl(ctx, where, fastest)
+        self._check_runaway(ctx, where, fastest)
         lo, hi = self.periodicity.lo, self.periodicity.hi
         if self.open_top:
             spray = state.fluid & (state.x[:, -1] > hi[-1])
@@ -771,39 +772,41 @@ class Stepper:
                 retryable=True,
             )
 
-    def _check_runaway(self, ctx: StepContext, where: str) -> None:
+    @staticmethod
+    def _fastest(state: ParticleState) -> tuple[float, int]:
+        """The fastest moving (non-wall) particle's speed (m/s) and index; (0, -1) for none."""
+        moving = ~state.wall
+        if not moving.any():
+            return 0.0, -1
+        speed2 = np.einsum("nd,nd->n", state.u, state.u)
+        speed2[~moving] = 0.0
+        k = int(np.argmax(speed2))
+        return math.sqrt(float(speed2[k])), k
+
+    def _check_runaway(self, ctx: StepContext, where: str, fastest: tuple[float, int]) -> None:
         """Stop a run whose flow has run away: a particle RUNAWAY_FACTOR times faster than
         anything the scene drives (scene.speed_scale). The adaptive dt follows such a
         particle down, so neither the CFL check nor the collapse of dt need catch it (a
         Taylor-Green vortex at alpha = 1, dx = 1/64, reached 820 times its kinetic energy
         with dt 30 times below its first)."""
-        if self.runaway_speed == 0.0:
-            return
-        state = ctx.state
-        moving = ~state.wall
-        speed = np.einsum("nd,nd->n", state.u, state.u)
-        speed[~moving] = 0.0
-        k = int(np.argmax(speed))
-        fastest = math.sqrt(float(speed[k]))
-        if fastest <= self.runaway_speed:
+        u_max, k = fastest
+        if self.runaway_speed == 0.0 or u_max <= self.runaway_speed:
             return
         scale = self.runaway_speed / self.RUNAWAY_FACTOR
         raise SimulationError(
             f"the flow has become unstable at {where}: particle {k} at "
-            f"{np.round(state.x[k], 6).tolist()} m moves at {fastest:.3g} m/s, more than "
+            f"{np.round(ctx.state.x[k], 6).tolist()} m moves at {u_max:.3g} m/s, more than "
             f"{self.RUNAWAY_FACTOR:g} times the scene's speed scale {scale:.3g} m/s (inflow plus a fall "
             "through the domain's height, or the initial velocities); try a lower cfl, a lower alpha, "
             "a tighter ppe_rtol or a smaller dx"
         )
 
-    def _check_cfl(self, ctx: StepContext, where: str) -> None:
+    def _check_cfl(self, ctx: StepContext, where: str, fastest: tuple[float, int]) -> None:
         """No particle may have moved more than CFL_LIMIT smoothing lengths in the step:
         beyond that the neighbour lists the step was built on no longer hold."""
-        state = ctx.state
-        moving = ~state.wall
-        if not moving.any():
+        u_max, k = fastest
+        if k < 0:
             return
-        u_max = max_speed(state.u, moving)
         courant = u_max * ctx.dt / self.kernel.h
         if courant <= self.CFL_LIMIT:
             return

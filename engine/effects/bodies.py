@@ -130,7 +130,7 @@ class RigidBodies:
                 self._keep_out_of_walls(state, body, idx)
             else:
                 state.u[idx] = 0.0
-            self._keep_water_out(state, b, body)
+            self.keep_water_out(state, b, body)
 
     def _surface_forces(self, ctx) -> list[np.ndarray]:
         state, pk = ctx.state, ctx.pk
@@ -214,7 +214,7 @@ class RigidBodies:
             state.u[idx] = body.velocity + cross(body.omega, state.x[idx] - body.centre)
             state.counters["body_wall_contacts"] = state.counters.get("body_wall_contacts", 0) + 1
 
-    def _keep_water_out(self, state, b: int, body: BodyState) -> None:
+    def keep_water_out(self, state, b: int, body: BodyState) -> None:
         """Put back water whose centre entered the body (tested in the body's own frame)."""
         fluid = np.flatnonzero(state.fluid)
         R = rotation_matrix(body.orientation, self.dim)
@@ -253,4 +253,4 @@ class BodyWaterGuard:
     def __call__(self, ctx) -> None:
         state = ctx.state
         for b, body in enumerate(state.bodies):
-            self.bodies._keep_water_out(state, b, body)
+            self.bodies.keep_water_out(state, b, body)
