@@ -33,6 +33,7 @@ bench: install
 	$(BIN)/python benchmarks/accuracy_cost.py
 	$(BIN)/python benchmarks/step_cost.py
 	$(BIN)/python benchmarks/step_ab.py
+	$(BIN)/python benchmarks/developed_step.py
 	$(BIN)/python benchmarks/scaling.py
 	$(BIN)/python benchmarks/washout.py
 	$(BIN)/python benchmarks/service_load.py
