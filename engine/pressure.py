@@ -348,6 +348,37 @@ class Hierarchy:
         once per hierarchy: a kept hierarchy serves it for many steps."""
         return v_cycle(self, sweeps=("symmetric", "symmetric"))
 
+    def with_finest(self, matrix: sp.csr_matrix) -> Hierarchy:
+        """The same transfers and coarse operators under a new finest matrix (same rows),
+        for nothing: the finest level's smoother and residual then act on the matrix CG
+        solves, the coarse correction on the set-up's coarse operators.
+
+        A kept hierarchy went stale mostly through its finest level: on 19 consecutive
+        PPE systems of a developed dam break (92k unknowns, engine 5c1b762) CG took 8
+        iterations with a fresh hierarchy, 10-15 (12.1 on average) with the same
+        hierarchy kept for up to 18 steps, and 8 on every one with only its finest
+        matrix replaced, as many as with every coarse operator recomputed (galerkin,
+        about 55 ms a step there). The cycle stays a symmetric positive definite
+        preconditioner: Gauss-Seidel forward before and backward after on the matrix
+        itself, and a coarse correction with a symmetric positive definite coarse
+        operator. The coarsest solve is shared, not made again, while there are coarse
+        levels."""
+        if not self.galerkin_ready:
+            raise ValueError("Hierarchy.with_finest needs plain Gauss-Seidel smoothers on every level")
+        if matrix.shape != self.matrices[0].shape:
+            shapes = f"matrix {matrix.shape}, hierarchy {self.matrices[0].shape}"
+            raise ValueError(f"Hierarchy.with_finest: {shapes}")
+        followed = Hierarchy(
+            (matrix,) + self.matrices[1:],
+            self.restrictions,
+            self.prolongations,
+            self.presmoothers,
+            self.postsmoothers,
+        )
+        if len(self.matrices) > 1:  # the coarsest matrix is the same object
+            followed.__dict__["coarse_solve"] = self.coarse_solve  # functools.cached_property's slot
+        return followed
+
     def galerkin(self, matrix: sp.csr_matrix) -> Hierarchy:
         """The same transfers over a new finest matrix (same rows), with every coarse
         operator its Galerkin product again, A_{k+1} = (R_k A_k) P_k.
@@ -424,18 +455,25 @@ class PressureSolver:
     """AMG-preconditioned CG, keeping its multigrid hierarchy across steps.
 
     A new hierarchy is set up when the system size changes or after `rebuild_interval`
-    solves. A kept one is first used as it is; once CG with it needs more than
-    `rebuild_growth` times the iterations it needed right after the set-up, plus 5 (or
-    misses the tolerance), its coarse operators are recomputed for each step's matrix
-    (Hierarchy.galerkin) until the next set-up, and if CG still needs that many, the
-    hierarchy is set up anew. The products cost about six CG iterations (9 ms against
-    1.5 ms per iteration at 9.8k unknowns), so they are made only where a kept
-    hierarchy has shown it needs them: in a developed dam break (15-19 iterations with
-    the last step's coarse operators, 7-8 with recomputed ones), not in a flow barely
-    started or at rest, where the kept hierarchy does as well as a fresh one.
+    solves. A kept one takes each step's matrix as its finest level
+    (Hierarchy.with_finest, for nothing), keeping its transfers and coarse operators;
+    once CG with it needs more than `rebuild_growth` times the iterations it needed
+    right after the set-up, plus 5 (or misses the tolerance), its coarse operators are
+    recomputed for each step's matrix too (Hierarchy.galerkin) until the next set-up,
+    and if CG still needs that many, the hierarchy is set up anew. The products cost
+    about five CG iterations (55 ms against 10-11 ms per iteration at 92k unknowns), so
+    they are made only where a kept hierarchy has shown it needs them. With the finest
+    level followed, a developed dam break at 92k unknowns took 8 iterations a step for
+    18 steps after a set-up, as with a fresh hierarchy (10-15 with the hierarchy kept
+    as it was, before the finest level was followed).
 
     Systems with pinned rows (a closed box with no free surface, a pure Neumann problem
-    held by one pin per component) are set up anew instead: in the Taylor-Green vortex
+    held by one pin per component) keep the hierarchy as it was set up (no level
+    followed), and so does a later system without pins over a hierarchy set up for one:
+    in the Taylor-Green vortex at alpha = 1 (dx 1/32), where voids open and the box gets
+    free-surface rows after about 19 steps, following the finest level there made 3 of
+    13 runs (ppe_rtol 4e-7 to 5e-6) run away, none as it was. They are set up anew
+    instead of recomputed: in the Taylor-Green vortex
     at alpha = 1 (dx 1/64) the density term's V-cycle over recomputed coarse operators
     drove the kinetic energy to 262 times its start, where with the hierarchy set up anew
     or kept as it is the vortex decays as it should (to 0.44-0.49 of its energy).
@@ -463,8 +501,9 @@ class PressureSolver:
         self._age = 0
         self._fresh_iterations = 0
         self._recompute = False  # recompute the kept hierarchy's coarse operators each solve
+        self._built_pinned = False  # the hierarchy was set up for a system with pinned rows
 
-    def _build(self, matrix: sp.csr_matrix) -> None:
+    def _build(self, matrix: sp.csr_matrix, pinned: bool = False) -> None:
         smoothers = dict(presmoother=PRESMOOTHER, postsmoother=POSTSMOOTHER)
         if self.method == "smoothed_aggregation":
             ml = pyamg.smoothed_aggregation_solver(matrix, symmetry="symmetric", max_coarse=200, **smoothers)
@@ -476,10 +515,23 @@ class PressureSolver:
         self._size = matrix.shape[0]
         self._age = 0
         self._recompute = False
+        self._built_pinned = pinned
 
     def _galerkin(self, matrix: sp.csr_matrix) -> None:
         self._hierarchy = self._hierarchy.galerkin(matrix)
         self._preconditioner = v_cycle(self._hierarchy)
+
+    def _follow(self, matrix: sp.csr_matrix) -> None:
+        """Bring the kept hierarchy to this step's matrix: its coarse operators too once
+        it has fallen behind, else its finest level only, unless it was set up for a
+        system with pinned rows (class doc)."""
+        if self._hierarchy.matrices[0] is matrix:
+            return
+        if self._recompute:
+            self._galerkin(matrix)
+        elif self._hierarchy.galerkin_ready and not self._built_pinned:
+            self._hierarchy = self._hierarchy.with_finest(matrix)
+            self._preconditioner = v_cycle(self._hierarchy)
 
     def export(self) -> dict:
         """What restore() needs to go on exactly as this solver would: the matrix the
@@ -489,6 +541,7 @@ class PressureSolver:
             "size": self._size,
             "fresh_iterations": self._fresh_iterations,
             "recompute": int(self._recompute),
+            "built_pinned": int(self._built_pinned),
         }
         if self._built_from is not None:
             matrix = self._built_from.tocsr()
@@ -500,7 +553,8 @@ class PressureSolver:
     def restore(self, saved: dict) -> None:
         if "data" in saved:
             shape = tuple(int(n) for n in saved["shape"])
-            self._build(sp.csr_matrix((saved["data"], saved["indices"], saved["indptr"]), shape=shape))
+            matrix = sp.csr_matrix((saved["data"], saved["indices"], saved["indptr"]), shape=shape)
+            self._build(matrix, bool(saved.get("built_pinned", 0)))
         self._age = int(saved["age"])
         self._size = int(saved["size"])
         self._fresh_iterations = int(saved["fresh_iterations"])
@@ -538,16 +592,16 @@ class PressureSolver:
             or self._size != system.matrix.shape[0]
             or self._age >= self.rebuild_interval
         ):
-            self._build(system.matrix)
+            self._build(system.matrix, system.pinned > 0)
             rebuilt = True
-        elif self._recompute and not system.pinned:
-            self._galerkin(system.matrix)
+        elif not system.pinned:
+            self._follow(system.matrix)
         p, iterations = self._cg(system, x0)
         residual = float(np.linalg.norm(b - system.matrix @ p)) / b_norm
         limit = self.rebuild_growth * max(self._fresh_iterations, 1) + 5
         if not rebuilt and (residual > self.rtol or iterations > limit):
             if self._recompute or system.pinned:  # stale transfers, or a closed box (class doc)
-                self._build(system.matrix)
+                self._build(system.matrix, system.pinned > 0)
                 rebuilt = True
             else:
                 self._galerkin(system.matrix)
@@ -577,7 +631,7 @@ class PressureSolver:
         it exactly took 12-15 iterations a step, as many as the whole system."""
         b = system.density_rhs
         if self._preconditioner is None or self._size != system.matrix.shape[0]:
-            self._build(system.matrix)
-        elif self._recompute and not system.pinned and self._hierarchy.matrices[0] is not system.matrix:
-            self._galerkin(system.matrix)  # solve() returned early (zero right-hand side)
+            self._build(system.matrix, system.pinned > 0)
+        elif not system.pinned:
+            self._follow(system.matrix)  # solve() returned early (zero right-hand side)
         return np.where(system.dirichlet, 0.0, self._hierarchy.symmetric_cycle.matvec(b))

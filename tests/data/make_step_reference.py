@@ -7,8 +7,9 @@ term's pressure from one V-cycle, moving particles but kept out of their velocit
 wall guard's exits that do not lead into a touching wall; the wall ghosts' offset along
 the wall scaled in the pressure gradient by the water's own share of it near the free
 surface, and spray on a wall face held at p = 0; the multigrid's forward and backward
-Gauss-Seidel sweeps, its coarse operators recomputed for each step's matrix once the
-kept hierarchy falls behind, which the density term's one V-cycle depends on, and the
+Gauss-Seidel sweeps, the kept hierarchy's finest level following each step's matrix and
+its coarse operators recomputed for each step's matrix once it falls behind, which the
+density term's one V-cycle depends on, and the
 engine's V-cycle itself, so that both steps' CG stops alike; the kernel-corrected divergence
 in the PPE source in open water of scenes that shift their particles), from a checkout of
 that commit:

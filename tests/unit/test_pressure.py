@@ -355,18 +355,24 @@ def _system_of(matrix: sp.csr_matrix, rhs: np.ndarray, dirichlet: np.ndarray):
     return PPESystem(matrix, rhs, np.arange(m), dirichlet, 0, np.zeros(m))
 
 
-def test_kept_hierarchy_recomputes_its_coarse_operators_once_it_falls_behind():
-    """The solver keeps a hierarchy as it is while CG with it stays near the fresh
-    iteration count. A flow's free surface moves: when 1% of the rows change between
-    Dirichlet and free (a 2D Poisson matrix, 5% Dirichlet rows), the kept hierarchy falls
-    behind (19 iterations against 7 fresh, measured), and from then on the solver
-    recomputes its coarse operators for every matrix of the same size, which keeps CG
-    within a few iterations of a fresh hierarchy's (8-10) without a new set-up."""
+def _cg_iterations(system, preconditioner, rtol: float = 1e-8) -> int:
+    count = [0]
+
+    def tick(_):
+        count[0] += 1
+
+    cg(system.matrix, system.rhs, rtol=rtol, atol=0.0, M=preconditioner, callback=tick)
+    return count[0]
+
+
+def _moving_surface(seed: int = 7):
+    """A 2D Poisson matrix with 5% Dirichlet rows, and the system for any set of Dirichlet
+    rows: a free surface that moves changes which rows are held."""
     import pyamg
 
     A = pyamg.gallery.poisson((50, 50), format="csr")
     m = A.shape[0]
-    rng = np.random.default_rng(7)
+    rng = np.random.default_rng(seed)
     b = rng.standard_normal(m)
     surface = rng.random(m) < 0.05
 
@@ -376,13 +382,54 @@ def test_kept_hierarchy_recomputes_its_coarse_operators_once_it_falls_behind():
         matrix.setdiag(np.where(rows, 4.0, A.diagonal()))
         return _system_of(matrix.tocsr(), np.where(rows, 0.0, b), rows)
 
+    return surface, system_with
+
+
+def test_kept_hierarchy_follows_the_new_matrix_on_its_finest_level():
+    """A kept hierarchy takes each new matrix as its finest level (Hierarchy.with_finest):
+    when 1% of the rows change between Dirichlet and free, CG with it needs fewer
+    iterations than with the hierarchy kept as it was set up (10-12 against 19, measured),
+    without a new set-up or recomputed coarse operators, and the cycle stays symmetric."""
+    import pyamg
+
+    from engine.pressure import POSTSMOOTHER, PRESMOOTHER, Hierarchy, v_cycle
+
+    surface, system_with = _moving_surface()
+    first = system_with(surface)
+    solver = PressureSolver(method="ruge_stuben", rtol=1e-8)
+    _p, fresh = solver.solve(first)
+    assert fresh.rebuilt_hierarchy
+    as_built = Hierarchy.of(
+        pyamg.ruge_stuben_solver(
+            first.matrix, max_coarse=200, presmoother=PRESMOOTHER, postsmoother=POSTSMOOTHER
+        )
+    )
+    rng = np.random.default_rng(7)
+    for _ in range(3):
+        system = system_with(surface ^ (rng.random(surface.size) < 0.01))
+        _p, followed = solver.solve(system)
+        assert followed.converged and not followed.rebuilt_hierarchy and not solver.export()["recompute"]
+        assert followed.iterations < _cg_iterations(system, v_cycle(as_built))
+    followed_cycle = v_cycle(as_built.with_finest(system.matrix))
+    x, y = rng.standard_normal((2, surface.size))
+    assert x @ followed_cycle.matvec(y) == pytest.approx(y @ followed_cycle.matvec(x), rel=1e-10)
+
+
+def test_kept_hierarchy_recomputes_its_coarse_operators_once_it_falls_behind():
+    """When 10% of the rows change between Dirichlet and free, the kept hierarchy falls
+    behind even with its finest level followed (17 iterations against 7 fresh, measured),
+    and from then on the solver recomputes its coarse operators for every matrix of the
+    same size, which keeps CG within a few iterations of a fresh hierarchy's (9-10)
+    without a new set-up."""
+    surface, system_with = _moving_surface()
     solver = PressureSolver(method="ruge_stuben", rtol=1e-8)
     _p, fresh = solver.solve(system_with(surface))
     assert fresh.rebuilt_hierarchy and not solver.export()["recompute"]
-    _p, same = solver.solve(system_with(surface))  # the same rows again: kept as it is
+    _p, same = solver.solve(system_with(surface))  # the same rows again: kept
     assert not same.rebuilt_hierarchy and not solver.export()["recompute"]
     assert same.iterations <= fresh.iterations + 1
-    moved = [surface ^ (rng.random(m) < 0.01) for _ in range(4)]
+    rng = np.random.default_rng(11)
+    moved = [surface ^ (rng.random(surface.size) < 0.1) for _ in range(4)]
     _p, behind = solver.solve(system_with(moved[0]))
     assert behind.converged and not behind.rebuilt_hierarchy
     assert behind.iterations > 1.5 * fresh.iterations + 5  # it fell behind ...
