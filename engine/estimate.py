@@ -73,7 +73,7 @@ def expected_ppe_iterations(
     k = per_decade and q = alpha_factor, or at_rest_iterations at rest."""
     if at_rest:
         return at_rest_iterations
-    return per_decade * math.log10(1.0 / rtol) * (1.0 + alpha_factor * alpha)
+    return per_decade * -math.log10(rtol) * (1.0 + alpha_factor * alpha)  # not 1/rtol: inf below 5.6e-309
 
 
 @cache

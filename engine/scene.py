@@ -197,7 +197,12 @@ class Numerics(_Model):
     cfl: float = Field(0.25, gt=0, le=1.0, description="C in dt = C h/|u|max")
     dt_max: float | None = Field(None, gt=0, description="upper bound of the adaptive step, s")
     alpha: float = Field(0.01, ge=0, le=1, description="density-invariance relaxation")
-    ppe_rtol: float = Field(1e-7, gt=0, lt=1)
+    ppe_rtol: float = Field(
+        1e-7,
+        ge=1e-14,
+        lt=1,
+        description="CG relative residual; at least 1e-14, as round-off keeps a float64 residual above it",
+    )
     ppe_maxiter: int = Field(500, ge=1)
     amg: Literal["smoothed_aggregation", "ruge_stuben"] = "ruge_stuben"
     amg_rebuild_interval: int = Field(20, ge=1, description="solves between hierarchy rebuilds")

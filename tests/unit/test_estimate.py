@@ -83,3 +83,17 @@ def test_tighter_tolerance_costs_more_iterations_and_time():
     assert loose.steps == tight.steps
     assert tight.ppe_iterations == pytest.approx(4.0 * loose.ppe_iterations)  # log10(1/rtol): 8 against 2
     assert tight.wall_seconds > loose.wall_seconds
+
+
+def test_estimate_is_finite_at_any_tolerance():
+    """The expected iterations are finite however small the tolerance (through -log10
+    rtol; 1/rtol overflowed to inf below 5.6e-309, which the service sent as null), and
+    at the smallest ppe_rtol a scene accepts (1e-14) so is the estimate's wall time."""
+    import math
+
+    from engine.estimate import expected_ppe_iterations
+
+    tiny = expected_ppe_iterations(2.2e-309, 0.01, False, 1.0, 0.0, 1.0)
+    assert tiny == pytest.approx(308.66, abs=0.01)
+    figures = estimate(build_preset("taylor_green", ppe_rtol=1e-14))
+    assert math.isfinite(figures.wall_seconds) and figures.wall_seconds > 0

@@ -62,6 +62,14 @@ def test_non_positive_t_end(base, t_end):
         build_preset("hydrostatic_tank", t_end=t_end)
 
 
+@pytest.mark.parametrize("rtol", [0.0, 2.225073858507203e-309, 1e-16])
+def test_ppe_rtol_below_round_off_refused(base, rtol):
+    """A tolerance CG cannot reach in float64 is refused before any work (the service's
+    fuzzer once sent 2.2e-309, whose 1/rtol overflowed the estimate to null)."""
+    msg = _refused(_edit(base, lambda d: d["numerics"].__setitem__("ppe_rtol", rtol)))
+    assert "numerics.ppe_rtol" in msg
+
+
 def test_block_outside_domain(base):
     def move(d):
         d["blocks"][0]["shape"]["hi"] = [5.0, 0.6]
