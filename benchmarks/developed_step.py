@@ -1,6 +1,7 @@
 """The step's cost in a developed flow, not only from rest.
 
     .venv/bin/python benchmarks/developed_step.py [--target 100000] [--from-T 0.5] [--to-T 0.9]
+        [--numerics key=value ...]
 
 `step_cost.py` and `step_ab.py` time a few steps of the dam break from rest, where the
 pressure solve needs 2-4 CG iterations and one multigrid set-up falls on a handful of
@@ -10,7 +11,9 @@ front has run out, and times the steps with T = t sqrt(2 g / L) between `--from-
 for them: wall time between progress callbacks, history rows included. It prints the
 particle-steps per second from rest (the first 6 steps) and in that window, in one run,
 with the mean CG iterations of each, and saves benchmarks/output/developed_step.csv
-(one row per step) and developed_step.png (seconds per step against T).
+(one row per step) and developed_step.png (seconds per step against T). `--numerics`
+sets fields of the scene's numerics that the preset does not take as parameters (for
+example `amg_rebuild_interval=60`), to see what they cost in this flow.
 """
 
 from __future__ import annotations
@@ -33,13 +36,17 @@ G = 9.81
 FROM_REST_STEPS = 6
 
 
-def measure(target: int, from_T: float, to_T: float) -> tuple[dict, list[dict]]:
+def measure(target: int, from_T: float, to_T: float, numerics: dict | None = None) -> tuple[dict, list[dict]]:
     from step_cost import L, dx_for
 
-    from engine import build_preset, run
+    from engine import build_preset, load_scene, run
 
     time_scale = math.sqrt(L / (2.0 * G))  # t = T time_scale
     scene = build_preset("dam_break", dx=dx_for(target, 2), dim=2, t_end=to_T * time_scale)
+    if numerics:
+        data = scene.model_dump()
+        data["numerics"].update(numerics)
+        scene = load_scene(data)  # validated again: a bad field is refused by name
     rows: list[dict] = []
 
     def record(progress: dict) -> None:
@@ -75,6 +82,7 @@ def measure(target: int, from_T: float, to_T: float) -> tuple[dict, list[dict]]:
         "fluid": summary.n_fluid,
         "steps": summary.steps,
         "run_seconds": round(time.perf_counter() - started, 1),
+        "numerics": numerics or {},
         "from_rest": {
             "steps": FROM_REST_STEPS,
             "seconds_per_step": round(rest_seconds / FROM_REST_STEPS, 4),
@@ -118,19 +126,31 @@ def main() -> None:
     parser.add_argument("--target", type=int, default=100_000)
     parser.add_argument("--from-T", type=float, default=0.5)
     parser.add_argument("--to-T", type=float, default=0.9)
+    parser.add_argument("--numerics", nargs="*", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--tag", default="", help="appended to the output files' names")
     args = parser.parse_args()
     if not 0 <= args.from_T < args.to_T:
         raise SystemExit("--from-T must be at least 0 and below --to-T")
-    result, rows = measure(args.target, args.from_T, args.to_T)
+    numerics = {}
+    for item in args.numerics:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--numerics {item!r}: expected KEY=VALUE")
+        try:
+            numerics[key] = json.loads(value)
+        except json.JSONDecodeError:
+            numerics[key] = value  # a plain string, e.g. amg=smoothed_aggregation
+    result, rows = measure(args.target, args.from_T, args.to_T, numerics)
     OUTPUT.mkdir(exist_ok=True)
-    with open(OUTPUT / "developed_step.csv", "w", newline="") as f:
+    stem = "developed_step" + (f"-{args.tag}" if args.tag else "")
+    with open(OUTPUT / f"{stem}.csv", "w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    (OUTPUT / "developed_step.json").write_text(json.dumps(result, indent=2))
-    plot(rows, result, OUTPUT / "developed_step.png")
+    (OUTPUT / f"{stem}.json").write_text(json.dumps(result, indent=2))
+    plot(rows, result, OUTPUT / f"{stem}.png")
     print(json.dumps(result, indent=2))
-    print(f"saved {OUTPUT / 'developed_step.csv'}, .json and .png")
+    print(f"saved {OUTPUT / stem}.csv, .json and .png")
 
 
 if __name__ == "__main__":

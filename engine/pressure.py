@@ -345,7 +345,8 @@ class Hierarchy:
     def symmetric_cycle(self) -> LinearOperator:
         """A V-cycle with symmetric Gauss-Seidel sweeps before and after the coarse
         correction (the density term's operator, PressureSolver.density_pressure), made
-        once per hierarchy: a kept hierarchy serves it for many steps."""
+        once per hierarchy (a followed hierarchy is a new one each step; the cycle's
+        making costs microseconds, its coarsest solve is shared)."""
         return v_cycle(self, sweeps=("symmetric", "symmetric"))
 
     def with_finest(self, matrix: sp.csr_matrix) -> Hierarchy:
@@ -354,7 +355,7 @@ class Hierarchy:
         solves, the coarse correction on the set-up's coarse operators.
 
         A kept hierarchy went stale mostly through its finest level: on 19 consecutive
-        PPE systems of a developed dam break (92k unknowns, engine 5c1b762) CG took 8
+        PPE systems of a developed dam break (92k unknowns, engine fb75aff) CG took 8
         iterations with a fresh hierarchy, 10-15 (12.1 on average) with the same
         hierarchy kept for up to 18 steps, and 8 on every one with only its finest
         matrix replaced, as many as with every coarse operator recomputed (galerkin,
@@ -383,12 +384,15 @@ class Hierarchy:
         """The same transfers over a new finest matrix (same rows), with every coarse
         operator its Galerkin product again, A_{k+1} = (R_k A_k) P_k.
 
-        A hierarchy kept across steps goes stale mostly through its coarse operators,
-        not its transfers: in a developed dam break (9.8k unknowns) CG took 7 iterations
-        with a fresh hierarchy and 15-19 with the last step's, but 7-8 with the last
-        step's transfers and coarse operators recomputed, for up to 40 steps; the products
-        cost about 9 ms against 33 ms for a new set-up. (R A) P is cheaper than R (A P)
-        here: R has fewer rows than A has columns."""
+        In a developed dam break (9.8k unknowns) CG took 7 iterations with a fresh
+        hierarchy and 15-19 with the last step's as it was, but 7-8 with the last step's
+        transfers under the new matrix and its coarse operators recomputed, for up to 40
+        steps; the products cost about 9 ms against 33 ms for a new set-up. Most of that
+        was the finest level: at 92k unknowns with_finest, which costs nothing, did as
+        well as the products (its doc), so they are made only once a followed hierarchy
+        falls behind
+        (PressureSolver). (R A) P is cheaper than R (A P) here: R has fewer rows than A
+        has columns."""
         if not self.galerkin_ready:
             raise ValueError("Hierarchy.galerkin needs plain Gauss-Seidel smoothers on every level")
         if matrix.shape != self.matrices[0].shape:
