@@ -82,7 +82,7 @@ def measure(target: int, from_T: float, to_T: float, numerics: dict | None = Non
         "fluid": summary.n_fluid,
         "steps": summary.steps,
         "run_seconds": round(time.perf_counter() - started, 1),
-        "numerics": numerics or {},
+        "numerics": {key: getattr(scene.numerics, key) for key in numerics or {}},
         "from_rest": {
             "steps": FROM_REST_STEPS,
             "seconds_per_step": round(rest_seconds / FROM_REST_STEPS, 4),
@@ -131,15 +131,9 @@ def main() -> None:
     args = parser.parse_args()
     if not 0 <= args.from_T < args.to_T:
         raise SystemExit("--from-T must be at least 0 and below --to-T")
-    numerics = {}
-    for item in args.numerics:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise SystemExit(f"--numerics {item!r}: expected KEY=VALUE")
-        try:
-            numerics[key] = json.loads(value)
-        except json.JSONDecodeError:
-            numerics[key] = value  # a plain string, e.g. amg=smoothed_aggregation
+    from engine.cli import parse_sets
+
+    numerics = parse_sets(args.numerics, "--numerics")  # strings: the scene's models coerce them
     result, rows = measure(args.target, args.from_T, args.to_T, numerics)
     OUTPUT.mkdir(exist_ok=True)
     stem = "developed_step" + (f"-{args.tag}" if args.tag else "")

@@ -13,11 +13,13 @@ from .presets import PRESETS, build_preset, preset_parameters
 from .scene import SceneError, load_scene
 
 
-def _parse_sets(pairs: list[str]) -> dict[str, str]:
+def parse_sets(pairs: list[str], option: str = "--set") -> dict[str, str]:
+    """KEY=VALUE arguments as a dict of strings; the scene's models coerce and check the
+    values, naming the field."""
     values = {}
     for pair in pairs:
         if "=" not in pair:
-            raise SceneError(f"--set {pair!r}: expected key=value")
+            raise SceneError(f"{option} {pair!r}: expected key=value")
         key, value = pair.split("=", 1)
         values[key.strip()] = value
     return values
@@ -39,7 +41,7 @@ def _scene_from_args(args):
         return load_scene(data)
     if args.preset is None:
         raise SceneError("give a preset name (see `isph presets`) or --scene FILE")
-    return build_preset(args.preset, **_parse_sets(args.set))
+    return build_preset(args.preset, **parse_sets(args.set))
 
 
 def cmd_presets(args) -> int:
@@ -259,7 +261,7 @@ def cmd_sweep(args) -> int:
     grid = _parse_grid(args.grid)
     workers = args.workers or len(os.sched_getaffinity(0))
     out = Path(args.out)
-    rows = run_local(args.preset, grid, _parse_sets(args.set), out, workers)
+    rows = run_local(args.preset, grid, parse_sets(args.set), out, workers)
     print(summary_table(rows))
     print(f"summary: {out / 'summary.csv'}", file=sys.stderr)
     return 0 if all(row["status"] == "successful" for row in rows) else 1

@@ -345,9 +345,19 @@ class Hierarchy:
     def symmetric_cycle(self) -> LinearOperator:
         """A V-cycle with symmetric Gauss-Seidel sweeps before and after the coarse
         correction (the density term's operator, PressureSolver.density_pressure), made
-        once per hierarchy (a followed hierarchy is a new one each step; the cycle's
-        making costs microseconds, its coarsest solve is shared)."""
+        once per hierarchy. A followed hierarchy is a new one each step: following it and
+        making both cycles took 0.57 ms at 92k unknowns (6 levels), its coarsest solve
+        shared."""
         return v_cycle(self, sweeps=("symmetric", "symmetric"))
+
+    def _check_finest(self, matrix: sp.csr_matrix, caller: str) -> None:
+        """A new finest matrix must have the old one's rows, and the smoothers must keep
+        nothing of the matrices they were set up with."""
+        if not self.galerkin_ready:
+            raise ValueError(f"Hierarchy.{caller} needs plain Gauss-Seidel smoothers on every level")
+        if matrix.shape != self.matrices[0].shape:
+            shapes = f"matrix {matrix.shape}, hierarchy {self.matrices[0].shape}"
+            raise ValueError(f"Hierarchy.{caller}: {shapes}")
 
     def with_finest(self, matrix: sp.csr_matrix) -> Hierarchy:
         """The same transfers and coarse operators under a new finest matrix (same rows),
@@ -364,11 +374,7 @@ class Hierarchy:
         itself, and a coarse correction with a symmetric positive definite coarse
         operator. The coarsest solve is shared, not made again, while there are coarse
         levels."""
-        if not self.galerkin_ready:
-            raise ValueError("Hierarchy.with_finest needs plain Gauss-Seidel smoothers on every level")
-        if matrix.shape != self.matrices[0].shape:
-            shapes = f"matrix {matrix.shape}, hierarchy {self.matrices[0].shape}"
-            raise ValueError(f"Hierarchy.with_finest: {shapes}")
+        self._check_finest(matrix, "with_finest")
         followed = Hierarchy(
             (matrix,) + self.matrices[1:],
             self.restrictions,
@@ -390,13 +396,9 @@ class Hierarchy:
         steps; the products cost about 9 ms against 33 ms for a new set-up. Most of that
         was the finest level: at 92k unknowns with_finest, which costs nothing, did as
         well as the products (its doc), so they are made only once a followed hierarchy
-        falls behind
-        (PressureSolver). (R A) P is cheaper than R (A P) here: R has fewer rows than A
-        has columns."""
-        if not self.galerkin_ready:
-            raise ValueError("Hierarchy.galerkin needs plain Gauss-Seidel smoothers on every level")
-        if matrix.shape != self.matrices[0].shape:
-            raise ValueError(f"Hierarchy.galerkin: matrix {matrix.shape}, hierarchy {self.matrices[0].shape}")
+        falls behind (PressureSolver). (R A) P is cheaper than R (A P) here: R has fewer
+        rows than A has columns."""
+        self._check_finest(matrix, "galerkin")
         matrices = [matrix]
         for restriction, prolongation in zip(self.restrictions, self.prolongations):
             matrices.append(((restriction @ matrices[-1]) @ prolongation).tocsr())
@@ -477,10 +479,10 @@ class PressureSolver:
     in the Taylor-Green vortex at alpha = 1 (dx 1/32), where voids open and the box gets
     free-surface rows after about 19 steps, following the finest level there made 3 of
     13 runs (ppe_rtol 4e-7 to 5e-6) run away, none as it was. They are set up anew
-    instead of recomputed: in the Taylor-Green vortex
-    at alpha = 1 (dx 1/64) the density term's V-cycle over recomputed coarse operators
-    drove the kinetic energy to 262 times its start, where with the hierarchy set up anew
-    or kept as it is the vortex decays as it should (to 0.44-0.49 of its energy).
+    instead of recomputed: in the Taylor-Green vortex at alpha = 1 (dx 1/64) the density
+    term's V-cycle over recomputed coarse operators drove the kinetic energy to 262 times
+    its start, where with the hierarchy set up anew or kept as it is the vortex decays as
+    it should (to 0.44-0.49 of its energy).
     """
 
     def __init__(
@@ -525,15 +527,16 @@ class PressureSolver:
         self._hierarchy = self._hierarchy.galerkin(matrix)
         self._preconditioner = v_cycle(self._hierarchy)
 
-    def _follow(self, matrix: sp.csr_matrix) -> None:
+    def _follow(self, system: PPESystem) -> None:
         """Bring the kept hierarchy to this step's matrix: its coarse operators too once
-        it has fallen behind, else its finest level only, unless it was set up for a
-        system with pinned rows (class doc)."""
-        if self._hierarchy.matrices[0] is matrix:
+        it has fallen behind, else its finest level only; neither for a system with
+        pinned rows, nor the finest level over a hierarchy set up for one (class doc)."""
+        matrix = system.matrix
+        if system.pinned or self._hierarchy.matrices[0] is matrix:
             return
         if self._recompute:
             self._galerkin(matrix)
-        elif self._hierarchy.galerkin_ready and not self._built_pinned:
+        elif not self._built_pinned:
             self._hierarchy = self._hierarchy.with_finest(matrix)
             self._preconditioner = v_cycle(self._hierarchy)
 
@@ -598,8 +601,8 @@ class PressureSolver:
         ):
             self._build(system.matrix, system.pinned > 0)
             rebuilt = True
-        elif not system.pinned:
-            self._follow(system.matrix)
+        else:
+            self._follow(system)
         p, iterations = self._cg(system, x0)
         residual = float(np.linalg.norm(b - system.matrix @ p)) / b_norm
         limit = self.rebuild_growth * max(self._fresh_iterations, 1) + 5
@@ -636,6 +639,6 @@ class PressureSolver:
         b = system.density_rhs
         if self._preconditioner is None or self._size != system.matrix.shape[0]:
             self._build(system.matrix, system.pinned > 0)
-        elif not system.pinned:
-            self._follow(system.matrix)  # solve() returned early (zero right-hand side)
+        else:
+            self._follow(system)  # solve() returned early (zero right-hand side)
         return np.where(system.dirichlet, 0.0, self._hierarchy.symmetric_cycle.matvec(b))
