@@ -50,11 +50,15 @@ class Recorder:
         support: a particle that far above the water below it shares no kernel with it, and
         is spray (a drop falling through the line read as a level for one row, 0.54 m over
         0.035 m of water). Water above a body that the line passes through is not read."""
-        fluid = state.x[state.fluid]
+        # Rows by index: a boolean mask over the rows of an (n, d) array gathers ten
+        # times slower (1.6 ms against 0.15 ms at 100k particles in 2D).
+        fluid = state.x.take(np.flatnonzero(state.fluid), axis=0)
         out = np.full(self.gauge_xy.shape[0], np.nan)
         h = self.kernel.h
         for k, xy in enumerate(self.gauge_xy):
-            near = np.all(np.abs(fluid[:, :-1] - xy) <= h, axis=1)
+            near = np.abs(fluid[:, 0] - xy[0]) <= h  # within h of the line, axis by axis
+            for axis in range(1, xy.size):
+                near &= np.abs(fluid[:, axis] - xy[axis]) <= h
             if near.any():
                 z = np.sort(fluid[near, -1])
                 gap = np.diff(z) > self.kernel.support
@@ -66,8 +70,8 @@ class Recorder:
         """Shepard-interpolated fluid pressure (Pa) at each probe; 0 in air."""
         if self.probe_x.shape[0] == 0:
             return np.zeros(0)
-        fluid = state.fluid
-        x_fluid, p_fluid = state.x[fluid], state.p[fluid]
+        index = np.flatnonzero(state.fluid)
+        x_fluid, p_fluid = state.x.take(index, axis=0), state.p.take(index)
         support2 = self.kernel.support**2
         out = np.zeros(self.probe_x.shape[0])
         # A distance pass per probe: scenes have a few probes, and a KD-tree of every
@@ -84,19 +88,20 @@ class Recorder:
 
     def diagnostics(self, state: ParticleState, report: dict, dt: float, wall: float) -> dict:
         fluid = state.fluid
-        u = state.u[fluid]
+        index = np.flatnonzero(fluid)
+        u = state.u.take(index, axis=0)
         speed2 = np.einsum("nd,nd->n", u, u)
         interior = fluid & ~state.free_surface
         density_error = float(np.max(np.abs(state.sigma[interior] - 1.0))) if interior.any() else 0.0
-        near_floor = state.x[fluid, -1] <= self.floor + 2.0 * self.dx
-        front = float(state.x[fluid][near_floor, 0].max()) if near_floor.any() else np.nan
+        on_floor = index[state.x[:, -1].take(index) <= self.floor + 2.0 * self.dx]
+        front = float(state.x[:, 0].take(on_floor).max()) if on_floor.size else np.nan
         return {
             "dt": dt,
             "ppe_iterations": float(report.get("ppe_iterations", 0)),
             "ppe_residual": float(report.get("ppe_residual", 0.0)),
             "density_error": density_error,
-            "kinetic_energy": float(0.5 * np.sum(state.mass[fluid] * speed2)),
-            "n_fluid": float(fluid.sum()),
+            "kinetic_energy": float(0.5 * np.sum(state.mass.take(index) * speed2)),
+            "n_fluid": float(index.size),
             "wall_seconds": wall,
             "front_x": front,
             "wall_corrections": float(report.get("wall_corrections", 0)),

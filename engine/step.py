@@ -71,7 +71,7 @@ from .effects import EffectImpl
 from .errors import SimulationError
 from .geometry import BODY, WALL, contains, push_outside, wall_normals
 from .kernels import Kernel
-from .neighbours import PairList, PairSearch, Periodicity
+from .neighbours import PairList, PairSearch, Periodicity, column_bounds
 from .operators import (
     divergence,
     kernel_sum,
@@ -504,7 +504,7 @@ class Stepper:
         state, pk = ctx.state, ctx.pk
         n = state.n
         support = np.ones(n)
-        surface = state.free_surface | touching(pk, state.free_surface)
+        surface = state.free_surface | ctx.near_surface()
         pick = np.flatnonzero(surface[ctx.wall_pair_water])
         if pick.size == 0:
             return support, np.zeros_like(raw)
@@ -563,10 +563,13 @@ class Stepper:
             boundary = np.bincount(pk.i, on_i, minlength=pk.n) + np.bincount(pk.j, on_j, minlength=pk.n)
         return reference, boundary
 
-    def _density_rows(self, state: ParticleState, pk) -> np.ndarray:
+    def _density_rows(self, state: ParticleState, pk, near_surface: np.ndarray | None = None) -> np.ndarray:
         """Fluid whose kernel support holds no free-surface particle: elsewhere a kernel
-        sum below 1 is the cut support, not expanded water."""
-        return state.fluid & ~state.free_surface & ~touching(pk, state.free_surface)
+        sum below 1 is the cut support, not expanded water. `near_surface`: the particles
+        touching the free surface where already known (StepContext.near_surface)."""
+        if near_surface is None:
+            near_surface = touching(pk, state.free_surface)
+        return state.fluid & ~state.free_surface & ~near_surface
 
     def _plain_source_divergence(self, ctx: StepContext, density_rows: np.ndarray) -> np.ndarray:
         return divergence(ctx.pk, ctx.u_star, ctx.state.volume)
@@ -605,7 +608,7 @@ class Stepper:
         pk = ctx.pk
         unknown = ~state.wall
         reference, boundary = self._hydrostatic_reference(ctx, unknown)
-        density_rows = self._density_rows(state, pk)
+        density_rows = self._density_rows(state, pk, ctx.near_surface())
         div_u_star = self._source_divergence(ctx, density_rows)
         separate = self.alpha > 0.0 and bool(density_rows.any())
         coefficients, boundary = self._projection_coefficients(ctx, unknown, reference, boundary)
@@ -707,8 +710,9 @@ class Stepper:
         moved = 0
         fluid_idx = np.flatnonzero(state.fluid)
         gap = 1e-3 * self.dx
+        fluid_x = state.x.take(fluid_idx, axis=0)  # gathered once while no wall moves any
         for k, shape in enumerate(self.walls):
-            inside = fluid_idx[contains(shape, state.x[fluid_idx], self.dim)]
+            inside = fluid_idx[contains(shape, fluid_x, self.dim)]
             if inside.size == 0:
                 continue
             new_x, normal = push_outside(
@@ -719,6 +723,7 @@ class Stepper:
             into = u_n < 0
             state.u[inside[into]] -= u_n[into, None] * normal[into]
             moved += inside.size
+            fluid_x = state.x.take(fluid_idx, axis=0)  # the next wall sees the corrected positions
         ctx.report["wall_corrections"] = moved
 
     def _checks(self, ctx: StepContext) -> None:
@@ -750,7 +755,8 @@ class Stepper:
             if spray.any():
                 state.keep(~spray)
                 state.counters["escaped"] = state.counters.get("escaped", 0) + int(spray.sum())
-        if state.n and np.all(state.x.min(axis=0) >= lo) and np.all(state.x.max(axis=0) <= hi):
+        low, high = column_bounds(state.x) if state.n else (lo, hi)
+        if state.n and np.all(low >= lo) and np.all(high <= hi):
             return
         outside = np.any((state.x < lo) | (state.x > hi), axis=1)
         carried = outside & (state.kind == BODY)

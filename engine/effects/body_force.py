@@ -21,7 +21,7 @@ class BodyForceEffect:
 
     def __call__(self, ctx) -> None:
         fluid = ctx.state.fluid
-        ctx.u_star[fluid] += ctx.dt * self.acceleration
+        np.add(ctx.u_star, ctx.dt * self.acceleration, out=ctx.u_star, where=fluid[:, None])
 
     def dt_limit(self, state) -> float:
         a = float(np.linalg.norm(self.acceleration))

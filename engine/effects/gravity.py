@@ -24,7 +24,8 @@ class GravityEffect:
         self.wall_acceleration[-1] = -config.g
 
     def __call__(self, ctx) -> None:
-        ctx.u_star[ctx.moving, -1] -= ctx.dt * self.g
+        vertical = ctx.u_star[:, -1]  # a view: `where` updates the moving rows in place
+        np.subtract(vertical, ctx.dt * self.g, out=vertical, where=ctx.moving)
 
     def dt_limit(self, state) -> float:
         """dt <= min(0.25 sqrt(h/g), C h / sqrt(g H)).
@@ -37,6 +38,6 @@ class GravityEffect:
         """
         if self.g <= 0:
             return math.inf
-        z = state.x[state.fluid, -1]
+        z = state.x[:, -1][state.fluid]
         depth = float(z.max() - z.min()) + self.h if z.size else self.h
         return min(0.25 * math.sqrt(self.h / self.g), self.cfl * self.h / math.sqrt(self.g * depth))
