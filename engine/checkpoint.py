@@ -29,7 +29,9 @@ from .errors import ResumeError
 from .state import PER_PARTICLE, BodyState, ParticleState
 
 CHECKPOINT_NAME = "checkpoint.h5"
-LAYOUT = 2  # bump when the saved state changes shape (2: bodies keep no lagged acceleration)
+# bump when the saved state changes shape (2: bodies keep no lagged acceleration;
+# 3: particles keep the density part of their pressure, p_density)
+LAYOUT = 3
 
 
 def scene_digest(scene_json: str) -> str:

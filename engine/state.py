@@ -14,6 +14,7 @@ PER_PARTICLE = (
     "x",
     "u",
     "p",
+    "p_density",
     "kind",
     "group",
     "volume",
@@ -56,7 +57,8 @@ class BodyState:
 class ParticleState:
     """Arrays over all particles (fluid, wall, body) and the clock.
 
-    x (m), u (m/s), p (Pa), volume (m^dim), mass (kg, or kg/m in 2D),
+    x (m), u (m/s), p (Pa), p_density (Pa): the part of p that the PPE's density term
+    gave at the last step (zero where it gave none), volume (m^dim), mass (kg, or kg/m in 2D),
     sigma: kernel sum at the last step, normalised by the lattice value sigma_ref,
     body_offset: a body particle's position in its body's frame (m), zero otherwise.
     """
@@ -64,6 +66,7 @@ class ParticleState:
     x: np.ndarray
     u: np.ndarray
     p: np.ndarray
+    p_density: np.ndarray
     kind: np.ndarray
     group: np.ndarray
     volume: np.ndarray
@@ -121,6 +124,7 @@ class ParticleState:
             "x": x,
             "u": u,
             "p": np.zeros(k),
+            "p_density": np.zeros(k),
             "kind": np.full(k, FLUID, dtype=self.kind.dtype),
             "group": np.full(k, group, dtype=self.group.dtype),
             "volume": np.full(k, volume),
@@ -145,6 +149,7 @@ def initial_state(particles: ParticleSet, dx: float, rho0: float, body_density: 
         x=particles.x.copy(),
         u=particles.u.copy(),
         p=np.zeros(n),
+        p_density=np.zeros(n),
         kind=particles.kind.copy(),
         group=particles.group.copy(),
         volume=volume,

@@ -629,11 +629,16 @@ class Stepper:
             separate_density=separate,
         )
         rows = system.index
-        q_rows, report = self.solver.solve(system, x0=(state.p - reference)[rows])
+        # CG starts from the last step's pressure less the part its density term gave:
+        # this system's solution holds none of that part (it is solved for apart), and
+        # starting with it took 7.7 iterations a step instead of 5.5 (developed dam break,
+        # 100k particles, T 0.5-0.6).
+        q_rows, report = self.solver.solve(system, x0=(state.p - state.p_density - reference)[rows])
         p_rows = q_rows + reference[rows]
         ctx.density_pressure = None
+        state.p_density = np.zeros(state.n)
         if separate:
-            ctx.density_pressure = np.zeros(state.n)
+            ctx.density_pressure = state.p_density
             ctx.density_pressure[rows] = self.solver.density_pressure(system)
             p_rows = p_rows + ctx.density_pressure[rows]  # state.p is the whole pressure
         if self.clamp_negative:

@@ -52,14 +52,15 @@ def released_girder_carried_to_the_ground():
     return build_preset("bridge_washout", dx=0.5, girder="bearing", t_end=4.5)
 
 
-def thin_layer_over_a_floor():
+def thin_layer_over_a_floor(**params):
     def change(data):
         dx = data["numerics"]["dx"]
         water = data["blocks"][0]
         water["shape"]["hi"][-1] = 3 * dx  # three particles deep
         water["velocity"] = [1.0, 0.0]
 
-    return _edit("hydrostatic_tank", change, dx=0.02, width=0.6, depth=0.3, t_end=0.4)
+    settings = {"dx": 0.02, "width": 0.6, "depth": 0.3, "t_end": 0.4, **params}
+    return _edit("hydrostatic_tank", change, **settings)
 
 
 def isolated_spray():

@@ -13,7 +13,7 @@ import math
 
 import numpy as np
 import pytest
-from cases import CASES
+from cases import CASES, thin_layer_over_a_floor
 from harness import watched_run
 
 from engine import build_preset, run
@@ -123,16 +123,19 @@ def test_retries_are_recorded_in_the_diagnostics(tmp_path):
 
 
 def test_a_runaway_flow_stops_with_where_and_what_to_change():
-    """The Taylor-Green vortex at alpha = 1 and dx = 1/64 bursts near t = 0.155 s (820 times
-    its kinetic energy by 0.157 s, with dt only 30 times below its first, so neither the CFL
-    check nor the collapse of dt caught it, and it used to complete). The runaway guard
-    stops it when a particle passes 10 times the scene's speed scale (U = 1 m/s here),
-    keeping the history rows written so far."""
-    summary = run(build_preset("taylor_green", dx=1 / 64, alpha=1.0))
+    """The thin layer over a floor at cfl 0.1 runs away from t = 0.29 s (docs/stability.md,
+    its third look): the adaptive dt follows the fastest particle down, so neither the CFL
+    check nor the collapse of dt catches it. The runaway guard stops it when a particle
+    passes 10 times the scene's speed scale (3.16 m/s here), at t = 0.350 s with 36.6 m/s,
+    keeping the history rows written so far.
+    (The Taylor-Green vortex at alpha = 1 and dx = 1/64, this test's case until CG's warm
+    start left out the density term's pressure, now decays as it should:
+    tests/validation/test_taylor_green.py.)"""
+    summary = run(thin_layer_over_a_floor(cfl=0.1))
     assert summary.status == "failed"
-    assert "the flow has become unstable" in summary.error and "speed scale 1 m/s" in summary.error
+    assert "the flow has become unstable" in summary.error and "speed scale 3.16 m/s" in summary.error
     assert "particle" in summary.error and "try a lower cfl" in summary.error
     time = np.asarray(summary.history["time"])
-    assert time.size == summary.steps + 1 and 0.1 < time[-1] < 0.16
-    energy = np.asarray(summary.history["diagnostics/kinetic_energy"])
-    assert energy.max() < 10.0 * energy[0]  # stopped before the burst grew
+    assert time.size == summary.steps + 1 and 0.29 < time[-1] < 0.4
+    speed = np.asarray(summary.history["diagnostics/max_speed"])
+    assert speed.max() < 10.0 * 3.163  # the rows kept end before the step that ran away

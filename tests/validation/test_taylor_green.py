@@ -49,3 +49,20 @@ def test_vortex_at_alpha_1_does_not_gain_energy():
     ratio = energy.max() / energy[0]
     assert ratio <= 1.5, f"kinetic energy reached {ratio:.3g} of its start"
     assert energy[-1] < energy[0]
+
+
+def test_vortex_at_alpha_1_and_dx_1_64_decays_as_analytic():
+    """At alpha = 1 and dx 1/64 the vortex ran away near t = 0.15 s (820 times its kinetic
+    energy by 0.157 s, later stopped there by the runaway guard) while CG started each
+    step from the last whole pressure, whose density part the main system's solution
+    does not hold. Started from the pressure less that part, it decays within the same 20%
+    of the analytic decay as at the default alpha (10.4% measured; at ppe_rtol 1e-5 and
+    1e-6 it completes too, and at 1e-4, with 0.18 of its energy left at t = 0.5 s against
+    0.45)."""
+    summary = run(build_preset("taylor_green", dx=1 / 64, alpha=1.0))
+    assert summary.status == "complete", summary.error
+    t = summary.history["time"]
+    energy = summary.history["diagnostics/kinetic_energy"]
+    exact = taylor_green_energy_ratio(t, nu=0.01, length=1.0)
+    relative = np.abs(energy / energy[0] - exact) / exact
+    assert relative.max() < 0.20, f"max relative energy error {relative.max():.3f}"
