@@ -436,23 +436,27 @@ def v_cycle(
     pre = [_direct_smoother(s, A) for s, A in zip(presmoothers, matrices)]
     post = [_direct_smoother(s, A) for s, A in zip(postsmoothers, matrices)]
     coarsest = hierarchy.coarse_solve
-    last = len(matrices) - 2
+    levels = len(matrices) - 1
 
-    def cycle(level: int, b: np.ndarray) -> np.ndarray:
-        A = matrices[level]
-        x = np.zeros_like(b)
-        pre[level](A, x, b)
-        coarse_b = restrictions[level] @ (b - A @ x)
-        coarse_x = coarsest(coarse_b) if level == last else cycle(level + 1, coarse_b)
-        x += prolongations[level] @ coarse_x
-        post[level](A, x, b)
-        return x
-
+    # Down and up in two loops, not a recursive closure: a closure that calls itself is a
+    # reference cycle, which kept every replaced cycle and its finest matrix alive until
+    # the garbage collector ran (0.7 KB a particle after 6 steps of a 2D dam break).
     def apply(b: np.ndarray) -> np.ndarray:
         b = np.ravel(b)
-        if len(matrices) == 1:
-            return coarsest(b)
-        return cycle(0, b)
+        smoothed, rights = [], []
+        for level in range(levels):  # pre-smooth from zero, restrict the residual
+            x = np.zeros_like(b)
+            pre[level](matrices[level], x, b)
+            smoothed.append(x)
+            rights.append(b)
+            b = restrictions[level] @ (b - matrices[level] @ x)
+        coarse_x = coarsest(b)
+        for level in reversed(range(levels)):  # correct, post-smooth
+            x = smoothed[level]
+            x += prolongations[level] @ coarse_x
+            post[level](matrices[level], x, rights[level])
+            coarse_x = x
+        return coarse_x
 
     return LinearOperator(matrices[0].shape, matvec=apply, dtype=float)
 
@@ -483,6 +487,10 @@ class PressureSolver:
     term's V-cycle over recomputed coarse operators drove the kinetic energy to 262 times
     its start, where with the hierarchy set up anew or kept as it is the vortex decays as
     it should (to 0.44-0.49 of its energy).
+
+    `keep_setup_matrix`: keep the matrix each hierarchy was set up from, which `export`
+    needs (a checkpoint) and which is otherwise a whole PPE matrix held for nothing
+    (0.23 KB a particle in 2D).
     """
 
     def __init__(
@@ -492,6 +500,7 @@ class PressureSolver:
         maxiter: int = 500,
         rebuild_interval: int = 20,
         rebuild_growth: float = 1.5,
+        keep_setup_matrix: bool = True,
     ) -> None:
         if method not in ("smoothed_aggregation", "ruge_stuben"):
             raise ValueError(f"numerics.amg: unknown method {method!r}")
@@ -500,6 +509,7 @@ class PressureSolver:
         self.maxiter = maxiter
         self.rebuild_interval = rebuild_interval
         self.rebuild_growth = rebuild_growth
+        self.keep_setup_matrix = keep_setup_matrix
         self._hierarchy: Hierarchy | None = None
         self._preconditioner = None
         self._built_from: sp.csr_matrix | None = None
@@ -517,7 +527,8 @@ class PressureSolver:
             ml = pyamg.ruge_stuben_solver(matrix, max_coarse=200, **smoothers)
         self._hierarchy = Hierarchy.of(ml)
         self._preconditioner = v_cycle(self._hierarchy)
-        self._built_from = matrix  # kept (not copied: a new matrix is assembled each step) for export()
+        if self.keep_setup_matrix:  # not copied: a new matrix is assembled each step
+            self._built_from = matrix
         self._size = matrix.shape[0]
         self._age = 0
         self._recompute = False
@@ -543,6 +554,8 @@ class PressureSolver:
     def export(self) -> dict:
         """What restore() needs to go on exactly as this solver would: the matrix the
         hierarchy was built from (setup is deterministic) and the rebuild bookkeeping."""
+        if self._hierarchy is not None and self._built_from is None:
+            raise RuntimeError("PressureSolver.export: keep_setup_matrix=False keeps no set-up matrix")
         out = {
             "age": self._age,
             "size": self._size,

@@ -325,6 +325,9 @@ def _run(
             dt = stepper.choose_dt(state, scene.t_end)
             ctx = stepper.advance(state, dt)
             last_dt, last_report = ctx.dt, ctx.report
+            # The step's pairs and fields (about 1 KB a particle in 2D) are not to be
+            # held through the next step, as a loop variable would.
+            del ctx
             done = state.t >= scene.t_end * (1.0 - 1e-12)
             if output.history_interval is None or _due(state.t, loop.next_record) or done:
                 record()

@@ -149,6 +149,7 @@ class Stepper:
             rtol=num.ppe_rtol,
             maxiter=num.ppe_maxiter,
             rebuild_interval=num.amg_rebuild_interval,
+            keep_setup_matrix=scene.output.checkpoint_interval is not None,  # export() needs it
         )
         self.effects = effects
         # The part of the body acceleration that walls mirror into their ghost

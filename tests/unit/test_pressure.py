@@ -303,6 +303,45 @@ def test_v_cycle_is_pyamgs_v_cycle(method):
         np.testing.assert_allclose(v_cycle(ml).matvec(b), want, rtol=0, atol=1e-12 * np.abs(want).max())
 
 
+def test_a_dropped_v_cycle_and_its_matrices_are_freed_at_once():
+    """The cycle holds no reference to itself, so the hierarchy a replaced preconditioner
+    used (its finest matrix is a whole PPE matrix) goes when the last reference does, not
+    when the garbage collector next runs: a recursive closure kept 0.7 KB a particle of
+    dead matrices alive after six steps of a 2D dam break."""
+    import gc
+    import weakref
+
+    import pyamg
+
+    from engine.pressure import Hierarchy, v_cycle
+
+    A = pyamg.gallery.poisson((40, 40), format="csr")
+    hierarchy = Hierarchy.of(pyamg.ruge_stuben_solver(A, max_coarse=200))
+    cycle = v_cycle(hierarchy)
+    b = np.ones(A.shape[0])
+    assert np.isfinite(cycle.matvec(b)).all()
+    finest = weakref.ref(hierarchy.matrices[0])
+    gc.disable()
+    try:
+        del A, hierarchy, cycle
+        assert finest() is None
+    finally:
+        gc.enable()
+
+
+def test_the_set_up_matrix_is_kept_only_for_checkpoints(tank):
+    """export() (a checkpoint) needs the matrix the hierarchy was set up from; a solver that
+    was told no checkpoint is written keeps none and says so if asked to export."""
+    *_, system = tank
+    keeping = PressureSolver()
+    keeping.solve(system)
+    assert keeping.export()["data"].size == system.matrix.nnz
+    lean = PressureSolver(keep_setup_matrix=False)
+    assert lean.solve(system)[1].converged
+    with pytest.raises(RuntimeError, match="keep_setup_matrix=False"):
+        lean.export()
+
+
 def test_galerkin_levels_are_the_hierarchys_own_and_follow_a_new_matrix():
     """Hierarchy.galerkin over the matrix the hierarchy was built from gives pyamg's own
     coarse operators; over a changed matrix (same rows) each coarse operator is
