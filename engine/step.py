@@ -639,7 +639,7 @@ class Stepper:
         ctx.density_pressure = None
         state.p_density = np.zeros(state.n)
         if separate:
-            ctx.density_pressure = state.p_density
+            ctx.density_pressure = state.p_density  # one array: the next step's start reads it
             ctx.density_pressure[rows] = self.solver.density_pressure(system)
             p_rows = p_rows + ctx.density_pressure[rows]  # state.p is the whole pressure
         if self.clamp_negative:
@@ -716,7 +716,7 @@ class Stepper:
         moved = 0
         fluid_idx = np.flatnonzero(state.fluid)
         gap = 1e-3 * self.dx
-        fluid_x = state.x.take(fluid_idx, axis=0)  # gathered once while no wall moves any
+        fluid_x = state.x.take(fluid_idx, axis=0)  # gathered again only after a wall put some back
         for k, shape in enumerate(self.walls):
             inside = fluid_idx[contains(shape, fluid_x, self.dim)]
             if inside.size == 0:
@@ -761,8 +761,10 @@ class Stepper:
             if spray.any():
                 state.keep(~spray)
                 state.counters["escaped"] = state.counters.get("escaped", 0) + int(spray.sum())
-        low, high = column_bounds(state.x) if state.n else (lo, hi)
-        if state.n and np.all(low >= lo) and np.all(high <= hi):
+        if state.n == 0:
+            return
+        low, high = column_bounds(state.x)
+        if np.all(low >= lo) and np.all(high <= hi):
             return
         outside = np.any((state.x < lo) | (state.x > hi), axis=1)
         carried = outside & (state.kind == BODY)
