@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .operators import PairKernel, gradient_correction, touching
+from .operators import PairKernel, gradient_correction
 from .state import ParticleState
 
 
@@ -26,24 +26,16 @@ class StepContext:
     tangential_hydrostatic: np.ndarray | None = None  # Pa: the part of their offset along the wall
     prescribed: tuple[np.ndarray, np.ndarray] | None = None  # rows held by effects, their Pa
     rho: np.ndarray | None = None  # kg/m^3: each particle's density in the projection
+    near_surface: np.ndarray | None = None  # particles with a pair to the step's free surface
     u_star: np.ndarray | None = None
     u_start: np.ndarray | None = None  # velocities at the start of the step
     density_pressure: np.ndarray | None = None  # Pa: the part of p from the density term
     density_velocity: np.ndarray | None = None  # m/s: dt (-grad p_rho)/rho0, moves x but is not kept in u
     report: dict = field(default_factory=dict)
     _gradient_correction: np.ndarray | None = None
-    _near_surface: tuple[np.ndarray, np.ndarray] | None = None  # (the surface it is of, the result)
 
     def gradient_correction(self) -> np.ndarray:
         """Kernel gradient correction of this step's pairs, computed once when first needed."""
         if self._gradient_correction is None:
             self._gradient_correction = gradient_correction(self.pk, self.state.volume)
         return self._gradient_correction
-
-    def near_surface(self) -> np.ndarray:
-        """Particles with a pair to a free-surface particle (operators.touching), computed
-        once for the step's free surface: the pressure and the correction stages both ask."""
-        surface = self.state.free_surface
-        if self._near_surface is None or not np.array_equal(self._near_surface[0], surface):
-            self._near_surface = (surface.copy(), touching(self.pk, surface))
-        return self._near_surface[1]

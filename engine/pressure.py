@@ -482,12 +482,12 @@ class PressureSolver:
     followed), and so does a later system without pins over a hierarchy set up for one:
     in the Taylor-Green vortex at alpha = 1 (dx 1/32), where voids open and the box gets
     free-surface rows after about 19 steps, following the finest level there made 3 of
-    13 runs (ppe_rtol 4e-7 to 5e-6) run away, none as it was (5 of 13 since CG starts
-    from the pressure less its density part; 7 of the rest lost 95% of their energy). They are set up anew
-    instead of recomputed: in the Taylor-Green vortex at alpha = 1 (dx 1/64) the density
-    term's V-cycle over recomputed coarse operators drove the kinetic energy to 262 times
-    its start, where with the hierarchy set up anew or kept as it is the vortex decays as
-    it should (to 0.44-0.49 of its energy).
+    13 runs (ppe_rtol 4e-7 to 5e-6) run away, none as it was; since CG starts from the
+    pressure less its density part, 5 of 13, and 7 of the other 8 lost 95% of their
+    energy. They are set up anew instead of recomputed: in the Taylor-Green vortex at
+    alpha = 1 (dx 1/64) the density term's V-cycle over recomputed coarse operators
+    drove the kinetic energy to 262 times its start, where with the hierarchy set up anew
+    or kept as it is the vortex decays as it should (to 0.44-0.49 of its energy).
 
     `keep_setup_matrix`: keep the matrix each hierarchy was set up from, which `export`
     needs (a checkpoint) and which is otherwise a whole PPE matrix held for nothing

@@ -369,6 +369,8 @@ class Stepper:
         ctx.prescribed = self._prescribed_pressure(state)
         if self._mirrors_gravity:
             state.free_surface |= self._hidden_surface(ctx)
+        # The free surface is final here; the pressure and the correction stages both ask.
+        ctx.near_surface = touching(ctx.pk, state.free_surface)
         ctx.rho = self._projection_density(state)
 
     def _hidden_surface(self, ctx: StepContext) -> np.ndarray:
@@ -505,7 +507,7 @@ class Stepper:
         state, pk = ctx.state, ctx.pk
         n = state.n
         support = np.ones(n)
-        surface = state.free_surface | ctx.near_surface()
+        surface = state.free_surface | ctx.near_surface
         pick = np.flatnonzero(surface[ctx.wall_pair_water])
         if pick.size == 0:
             return support, np.zeros_like(raw)
@@ -567,7 +569,7 @@ class Stepper:
     def _density_rows(self, state: ParticleState, pk, near_surface: np.ndarray | None = None) -> np.ndarray:
         """Fluid whose kernel support holds no free-surface particle: elsewhere a kernel
         sum below 1 is the cut support, not expanded water. `near_surface`: the particles
-        touching the free surface where already known (StepContext.near_surface)."""
+        touching the free surface where already known (the density stage's)."""
         if near_surface is None:
             near_surface = touching(pk, state.free_surface)
         return state.fluid & ~state.free_surface & ~near_surface
@@ -609,7 +611,7 @@ class Stepper:
         pk = ctx.pk
         unknown = ~state.wall
         reference, boundary = self._hydrostatic_reference(ctx, unknown)
-        density_rows = self._density_rows(state, pk, ctx.near_surface())
+        density_rows = self._density_rows(state, pk, ctx.near_surface)
         div_u_star = self._source_divergence(ctx, density_rows)
         separate = self.alpha > 0.0 and bool(density_rows.any())
         coefficients, boundary = self._projection_coefficients(ctx, unknown, reference, boundary)
@@ -636,12 +638,11 @@ class Stepper:
         # 100k particles, T 0.5-0.6).
         q_rows, report = self.solver.solve(system, x0=(state.p - state.p_density - reference)[rows])
         p_rows = q_rows + reference[rows]
-        ctx.density_pressure = None
         state.p_density = np.zeros(state.n)
         if separate:
-            ctx.density_pressure = state.p_density  # one array: the next step's start reads it
-            ctx.density_pressure[rows] = self.solver.density_pressure(system)
-            p_rows = p_rows + ctx.density_pressure[rows]  # state.p is the whole pressure
+            state.p_density[rows] = self.solver.density_pressure(system)
+            p_rows = p_rows + state.p_density[rows]  # state.p is the whole pressure
+        ctx.density_pressure = state.p_density if separate else None
         if self.clamp_negative:
             p_rows = np.maximum(p_rows, 0.0)
         state.p = np.zeros(state.n)
