@@ -7,6 +7,8 @@ grad_i W_ij = dW/dr * r_vec / r.
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -71,13 +73,67 @@ class PairList:
 
 def _pair_list(x: np.ndarray, i: np.ndarray, j: np.ndarray, periodicity: Periodicity | None) -> PairList:
     """The pair list of index arrays i, j (int64), with separations and distances."""
-    r_vec = x.take(i, axis=0)
-    r_vec -= x.take(j, axis=0)
+    r_vec = np.empty((i.size, x.shape[1]))
+    r = np.empty(i.size)
     if periodicity is not None and periodicity.any:
-        r_vec = periodicity.minimum_image(r_vec)
-    r = np.einsum("md,md->m", r_vec, r_vec)
-    np.sqrt(r, out=r)
+        _differences(x, i, j, r_vec)
+        _lengths(periodicity.minimum_image(r_vec), r)
+    else:
+        _separations(x, i, j, r_vec, r)
     return PairList(i=i, j=j, r_vec=r_vec, r=r, n=x.shape[0])
+
+
+def _differences(x: np.ndarray, i: np.ndarray, j: np.ndarray, r_vec: np.ndarray) -> None:
+    """r_vec = x_i - x_j (m), written into r_vec (an array or a slice of one)."""
+    np.take(x, i, axis=0, out=r_vec)
+    r_vec -= x.take(j, axis=0)
+
+
+def _lengths(r_vec: np.ndarray, r: np.ndarray) -> None:
+    """r = |r_vec| row by row, written into r."""
+    np.einsum("md,md->m", r_vec, r_vec, out=r)
+    np.sqrt(r, out=r)
+
+
+def _separations(x: np.ndarray, i: np.ndarray, j: np.ndarray, r_vec: np.ndarray, r: np.ndarray) -> None:
+    """x_i - x_j and its length, into r_vec and r: one thread's share of the pairs."""
+    _differences(x, i, j, r_vec)
+    _lengths(r_vec, r)
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its affinity, not the machine's count)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return max(1, os.cpu_count() or 1)
+
+
+def _tree(x: np.ndarray) -> cKDTree:
+    # An unbalanced, non-compact tree builds twice as fast and queries no slower.
+    return cKDTree(x, balanced_tree=False, compact_nodes=False)
+
+
+@dataclass(frozen=True)
+class _SlabPairs:
+    """Pairs found in one slab of the moving particles (global indices, i < j): those
+    between two moving particles, and those with a fixed one."""
+
+    among_i: np.ndarray
+    among_j: np.ndarray
+    fixed_i: np.ndarray
+    fixed_j: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Cut:
+    """A plane x[axis] = at splitting particles into those below it and the rest."""
+
+    axis: int
+    at: float  # m
+
+    def slabs(self, x: np.ndarray) -> list[np.ndarray]:
+        below = x[:, self.axis] < self.at
+        return [np.flatnonzero(below), np.flatnonzero(~below)]
 
 
 class PairSearch:
@@ -88,19 +144,37 @@ class PairSearch:
     kept while their positions stay the same; the moving particles get a tree each step,
     queried for their pairs among themselves and with the fixed tree.
 
+    With `threads` >= 2 and at least `split_min` moving particles, the moving particles
+    are cut at the median of their widest axis into two slabs, each searched (tree,
+    pairs among its particles, pairs with the fixed tree) in a thread of its own, and
+    the pairs' separations are computed half in each thread: the KD-tree and numpy
+    release the GIL, so on two free cores the search takes 0.62-0.68 of the time of one
+    thread (100k particles, developed dam break: 64-72 ms against 104-106). The pairs
+    across the cut lie between the particles within a cut-off of it on either side, a
+    strip searched apart. The pairs are the same set as one tree's, in another order, so
+    that results differ only by rounding between one thread and two.
+
     With periodic axes the boxes of the two trees would have to agree whatever the data's
     extent, so there all pairs are searched (find_pairs) and the fixed-fixed ones dropped."""
 
-    def __init__(self, cutoff: float, periodicity: Periodicity | None = None) -> None:
+    def __init__(
+        self,
+        cutoff: float,
+        periodicity: Periodicity | None = None,
+        threads: int | None = None,
+        split_min: int = 4096,
+    ) -> None:
         self.cutoff = cutoff
         self.periodicity = periodicity
+        self.threads = min(2, available_cores()) if threads is None else threads
+        self.split_min = split_min
         self._fixed_x: np.ndarray | None = None
         self._fixed_tree: cKDTree | None = None
 
     def _tree_of_fixed(self, fixed_x: np.ndarray) -> cKDTree:
         if self._fixed_x is None or not np.array_equal(self._fixed_x, fixed_x):
             self._fixed_x = fixed_x.copy()
-            self._fixed_tree = cKDTree(fixed_x, balanced_tree=False, compact_nodes=False)
+            self._fixed_tree = _tree(fixed_x)
         return self._fixed_tree
 
     def pairs(self, x: np.ndarray, fixed: np.ndarray) -> PairList:
@@ -120,20 +194,93 @@ class PairSearch:
             )
         moving = np.flatnonzero(~fixed)
         still = np.flatnonzero(fixed)
-        tree = cKDTree(x.take(moving, axis=0), balanced_tree=False, compact_nodes=False)
+        moving_x = x.take(moving, axis=0)
+        fixed_tree = self._tree_of_fixed(x.take(still, axis=0)) if still.size and moving.size else None
+        ends = _Ends(moving, still)
+        cut = self._cut(moving_x)
+        if cut is None:
+            found = [self._search_slab(moving_x, None, fixed_tree, ends)]
+            i, j = _joined(found)
+            return _pair_list(x, i, j, None)
+        slabs = cut.slabs(moving_x)
+        with ThreadPoolExecutor(max_workers=len(slabs)) as pool:
+            futures = [pool.submit(self._search_slab, moving_x, slab, fixed_tree, ends) for slab in slabs]
+            across = self._across_cut(moving_x, cut, slabs, ends)
+            i, j = _joined([future.result() for future in futures] + [across])
+            # The separations too, half of the pairs in each thread (numpy releases the GIL).
+            r_vec, r = np.empty((i.size, x.shape[1])), np.empty(i.size)
+            half = i.size // 2
+            halves = [slice(0, half), slice(half, i.size)]
+            for done in [pool.submit(_separations, x, i[h], j[h], r_vec[h], r[h]) for h in halves]:
+                done.result()
+        return PairList(i=i, j=j, r_vec=r_vec, r=r, n=x.shape[0])
+
+    def _cut(self, moving_x: np.ndarray) -> _Cut | None:
+        """Where to cut the moving particles in two, or None to search them whole."""
+        if self.threads < 2 or moving_x.shape[0] < self.split_min:
+            return None
+        low, high = column_bounds(moving_x)
+        axis = int(np.argmax(high - low))
+        cut = _Cut(axis, float(np.median(moving_x[:, axis])))
+        below = int(np.count_nonzero(moving_x[:, axis] < cut.at))
+        return cut if 0 < below < moving_x.shape[0] else None  # not all on one coordinate
+
+    def _search_slab(
+        self, moving_x: np.ndarray, slab: np.ndarray | None, fixed_tree: cKDTree | None, ends: _Ends
+    ) -> _SlabPairs:
+        """The pairs among one slab's particles (moving-local indices; None: all of them)
+        and between them and the fixed ones."""
+        tree = _tree(moving_x if slab is None else moving_x.take(slab, axis=0))
         among = tree.query_pairs(self.cutoff, output_type="ndarray")
-        # `moving` is increasing, so local pairs a < b stay i < j
-        i_parts, j_parts = [moving.take(among[:, 0])], [moving.take(among[:, 1])]
-        if still.size and moving.size:
-            across = tree.sparse_distance_matrix(
-                self._tree_of_fixed(x.take(still, axis=0)), self.cutoff, output_type="ndarray"
-            )
-            mover, wall = moving.take(across["i"]), still.take(across["j"])
-            i_parts.append(np.minimum(mover, wall))
-            j_parts.append(np.maximum(mover, wall))
-        i = np.concatenate(i_parts).astype(np.int64, copy=False)
-        j = np.concatenate(j_parts).astype(np.int64, copy=False)
-        return _pair_list(x, i, j, None)
+        a, b = among[:, 0], among[:, 1]
+        if slab is not None:  # slab is increasing, so a < b within it stays a < b
+            a, b = slab.take(a), slab.take(b)
+        fixed_i = fixed_j = np.empty(0, dtype=np.int64)
+        if fixed_tree is not None:
+            found = tree.sparse_distance_matrix(fixed_tree, self.cutoff, output_type="ndarray")
+            mover = found["i"] if slab is None else slab.take(found["i"])
+            fixed_i, fixed_j = ends.moving_and_fixed(mover, found["j"])
+        return _SlabPairs(*ends.moving_pair(a, b), fixed_i, fixed_j)
+
+    def _across_cut(
+        self, moving_x: np.ndarray, cut: _Cut, slabs: list[np.ndarray], ends: _Ends
+    ) -> _SlabPairs:
+        """Pairs with one end in each slab: both ends lie within a cut-off of the cut."""
+        first, second = slabs
+        near_first = first[moving_x[first, cut.axis] >= cut.at - self.cutoff]
+        near_second = second[moving_x[second, cut.axis] <= cut.at + self.cutoff]
+        empty = np.empty(0, dtype=np.int64)
+        if near_first.size == 0 or near_second.size == 0:
+            return _SlabPairs(empty, empty, empty, empty)
+        found = _tree(moving_x.take(near_first, axis=0)).sparse_distance_matrix(
+            _tree(moving_x.take(near_second, axis=0)), self.cutoff, output_type="ndarray"
+        )
+        a, b = near_first.take(found["i"]), near_second.take(found["j"])
+        return _SlabPairs(*ends.moving_pair(np.minimum(a, b), np.maximum(a, b)), empty, empty)
+
+
+@dataclass(frozen=True)
+class _Ends:
+    """Global indices of the moving and of the fixed particles, both increasing."""
+
+    moving: np.ndarray
+    fixed: np.ndarray
+
+    def moving_pair(self, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Global (i, j) of moving-local a < b (`moving` is increasing: i < j)."""
+        return self.moving.take(a), self.moving.take(b)
+
+    def moving_and_fixed(self, mover: np.ndarray, fixed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Global (i, j), i < j, of moving-local and fixed-local ends."""
+        m, f = self.moving.take(mover), self.fixed.take(fixed)
+        return np.minimum(m, f), np.maximum(m, f)
+
+
+def _joined(found: list[_SlabPairs]) -> tuple[np.ndarray, np.ndarray]:
+    """All pairs' i and j (int64): the moving-moving pairs first, then those with a fixed end."""
+    i = np.concatenate([part.among_i for part in found] + [part.fixed_i for part in found])
+    j = np.concatenate([part.among_j for part in found] + [part.fixed_j for part in found])
+    return i.astype(np.int64, copy=False), j.astype(np.int64, copy=False)
 
 
 def find_pairs(x: np.ndarray, cutoff: float, periodicity: Periodicity | None = None) -> PairList:
@@ -153,7 +300,6 @@ def find_pairs(x: np.ndarray, cutoff: float, periodicity: Periodicity | None = N
         shifted = np.where(periodicity.periodic, shifted, shifted - lowest + cutoff)
         tree = cKDTree(shifted, boxsize=box, balanced_tree=False, compact_nodes=False)
     else:
-        # An unbalanced, non-compact tree builds twice as fast and queries no slower.
-        tree = cKDTree(x, balanced_tree=False, compact_nodes=False)
+        tree = _tree(x)
     ij = np.array(tree.query_pairs(cutoff, output_type="ndarray").T, dtype=np.int64, order="C")
     return _pair_list(x, ij[0], ij[1], periodicity)

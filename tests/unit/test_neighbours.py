@@ -105,12 +105,14 @@ def test_periodic_box_smaller_than_data_on_open_axis():
     check_against_brute_force(x, 0.25, per)
 
 
+@pytest.mark.parametrize("split", [False, True], ids=["one_tree", "two_slabs"])
 @pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("periodic_axis", [None, 0])
-def test_pair_search_gives_every_pair_but_fixed_fixed_ones(dim, periodic_axis):
+def test_pair_search_gives_every_pair_but_fixed_fixed_ones(dim, periodic_axis, split):
     """PairSearch (the step's search) finds the brute force's pairs less those between two
     fixed particles, over several steps with the fixed ones still and the others moving,
-    and after a fixed particle has been moved (its cached tree must then be rebuilt)."""
+    and after a fixed particle has been moved (its cached tree must then be rebuilt);
+    with one tree, and cut into two slabs searched in two threads (not periodic scenes)."""
     rng = np.random.default_rng(11 + dim)
     lo, hi = np.zeros(dim), np.full(dim, 1.5)
     periodic = np.zeros(dim, dtype=bool)
@@ -119,7 +121,7 @@ def test_pair_search_gives_every_pair_but_fixed_fixed_ones(dim, periodic_axis):
     per = Periodicity(lo=lo, hi=hi, periodic=periodic)
     x = rng.uniform(lo, hi, size=(400, dim))
     fixed = rng.random(400) < 0.4
-    search = PairSearch(0.3, per)
+    search = PairSearch(0.3, per, threads=2, split_min=1 if split else 10**9)
     for step in range(4):
         if step == 3:
             moved = np.flatnonzero(fixed)[:5]  # walls do not move, but if they did
