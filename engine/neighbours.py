@@ -7,6 +7,8 @@ grad_i W_ij = dW/dr * r_vec / r.
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import os
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -108,6 +110,25 @@ def available_cores() -> int:
     return max(1, os.cpu_count() or 1)
 
 
+M_ARENA_MAX = -8  # glibc's mallopt parameter (malloc.h)
+
+
+def share_one_malloc_arena() -> bool:
+    """Have every thread of this process allocate from glibc's main arena (mallopt
+    M_ARENA_MAX = 1); False where that cannot be set (not glibc).
+
+    By default glibc gives each new thread an arena of its own, which keeps the memory
+    freed in it for that thread: with the pair search's two threads allocating their
+    pairs (tens of MB at 100k particles), the step's peak memory rose from 3.1 to 3.7 KB
+    a particle (2D dam break, 100k particles, 6 steps); with one arena it stays at 3.1.
+    The setting is the process's, so it is made once a search with threads is set up."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        return bool(libc.mallopt(M_ARENA_MAX, 1))
+    except (OSError, AttributeError):
+        return False
+
+
 def _tree(x: np.ndarray) -> cKDTree:
     # An unbalanced, non-compact tree builds twice as fast and queries no slower.
     return cKDTree(x, balanced_tree=False, compact_nodes=False)
@@ -148,11 +169,14 @@ class PairSearch:
     are cut at the median of their widest axis into two slabs, each searched (tree,
     pairs among its particles, pairs with the fixed tree) in a thread of its own, and
     the pairs' separations are computed half in each thread: the KD-tree and numpy
-    release the GIL, so on two free cores the search takes 0.62-0.68 of the time of one
-    thread (100k particles, developed dam break: 64-72 ms against 104-106). The pairs
-    across the cut lie between the particles within a cut-off of it on either side, a
-    strip searched apart. The pairs are the same set as one tree's, in another order, so
-    that results differ only by rounding between one thread and two.
+    release the GIL. Alone, with the other core free, the search takes 0.45-0.6 of one
+    thread's time at 100k particles (benchmarks/pair_search.py; 0.52 at 1M), but inside
+    the step only 0.8-0.9 of it (the neighbour stage of the developed 100k dam break 71-82
+    ms against 85-91), and at 10k particles it took longer than one thread (11.3-12.3 ms
+    against 9.3-10.3), hence `split_min`. The pairs across the cut lie between the
+    particles within a cut-off of it on either side, a strip searched apart. The pairs are
+    the same set as one tree's, in another order, so that results differ only by rounding
+    between one thread and two.
 
     With periodic axes the boxes of the two trees would have to agree whatever the data's
     extent, so there all pairs are searched (find_pairs) and the fixed-fixed ones dropped."""
@@ -162,12 +186,14 @@ class PairSearch:
         cutoff: float,
         periodicity: Periodicity | None = None,
         threads: int | None = None,
-        split_min: int = 4096,
+        split_min: int = 50_000,
     ) -> None:
         self.cutoff = cutoff
         self.periodicity = periodicity
         self.threads = min(2, available_cores()) if threads is None else threads
         self.split_min = split_min
+        if self.threads >= 2:
+            share_one_malloc_arena()
         self._fixed_x: np.ndarray | None = None
         self._fixed_tree: cKDTree | None = None
 
