@@ -48,7 +48,7 @@ class PairKernel:
     pairs: PairList
     w: np.ndarray  # (m,) W_ij, 1/m^d
     grad_w: np.ndarray  # (m, d) grad_i W_ij, 1/m^(d+1)
-    lap_weight: np.ndarray  # (m,) -2 (r . grad W)/(r^2 + eta^2), 1/m^(d+2), >= 0
+    eta2: float  # m^2, the Laplacian's regularisation eta^2 = 0.01 h^2
     w0: float
     dwdr_over_r: np.ndarray  # (m,) (dW/dr)/r, 1/m^(d+2): grad_i W_ij = dwdr_over_r (x_i - x_j)
 
@@ -98,16 +98,21 @@ def pair_kernel(pairs: PairList, kernel: Kernel) -> PairKernel:
     w, dwdr_over_r = kernel.w_and_dwdr_over_r(pairs.r)
     # Coincident particles (r = 0) have no direction: their grad W is zero through r_vec.
     grad_w = pairs.r_vec * dwdr_over_r[:, None]
-    eta2 = 0.01 * kernel.h**2
-    # -2 r dW/dr / (r^2 + eta^2) = -2 r^2 ((dW/dr)/r) / (r^2 + eta^2)
-    r2 = pairs.r * pairs.r
-    lap_weight = dwdr_over_r * r2
-    lap_weight *= -2.0
-    r2 += eta2
-    lap_weight /= r2
     return PairKernel(
-        pairs=pairs, w=w, grad_w=grad_w, lap_weight=lap_weight, w0=kernel.w0(), dwdr_over_r=dwdr_over_r
+        pairs=pairs, w=w, grad_w=grad_w, eta2=0.01 * kernel.h**2, w0=kernel.w0(), dwdr_over_r=dwdr_over_r
     )
+
+
+def laplacian_weight(pk: PairKernel) -> np.ndarray:
+    """-2 (r . grad_i W_ij)/(r^2 + eta^2) per pair (1/m^(d+2), >= 0), made where it is used
+    rather than held through the step with the pair kernel."""
+    # -2 r dW/dr / (r^2 + eta^2) = -2 r^2 ((dW/dr)/r) / (r^2 + eta^2)
+    r2 = pk.pairs.r * pk.pairs.r
+    weight = pk.dwdr_over_r * r2
+    weight *= -2.0
+    r2 += pk.eta2
+    weight /= r2
+    return weight
 
 
 def _scatter(pk: PairKernel, on_i: np.ndarray, on_j: np.ndarray) -> np.ndarray:
@@ -277,7 +282,9 @@ def inverse_3x3(a: np.ndarray) -> np.ndarray:
 def laplacian_coefficients(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
     """Symmetric c_ij >= 0 of lap f_i = sum_j c_ij (f_j - f_i) (1/m^2)."""
     v_i, v_j = end_volumes(pk, volume)
-    return 0.5 * (v_i + v_j) * pk.lap_weight
+    weight = laplacian_weight(pk)
+    weight *= 0.5 * (v_i + v_j)
+    return weight
 
 
 def laplacian(pk: PairKernel, coefficients: np.ndarray, f: np.ndarray) -> np.ndarray:

@@ -123,10 +123,7 @@ def assemble_ppe(
     `density_rhs`, for the same matrix."""
     index = np.flatnonzero(unknown)
     m = index.size
-    local = np.full(pk.n, -1)
-    local[index] = np.arange(m)
-    both = np.flatnonzero(unknown.take(pk.i) & unknown.take(pk.j))
-    li, lj, c = local.take(pk.i.take(both)), local.take(pk.j.take(both)), coefficients.take(both)
+    li, lj, c = _unknown_pairs(pk, coefficients, unknown, index)
 
     offset = np.zeros(m) if reference is None else reference[index]
     dirichlet = free_surface[index].copy()
@@ -207,6 +204,18 @@ def assemble_ppe(
     )
 
 
+def _unknown_pairs(
+    pk: PairKernel, coefficients: np.ndarray, unknown: np.ndarray, index: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Row numbers (positions in `index`) of both ends of the pairs between two unknowns,
+    and their coefficients; the pairs' selection is let go on return, before the matrix
+    is made (the step's peak of memory)."""
+    local = np.full(pk.n, -1)
+    local[index] = np.arange(index.size)
+    both = np.flatnonzero(unknown.take(pk.i) & unknown.take(pk.j))
+    return local.take(pk.i.take(both)), local.take(pk.j.take(both)), coefficients.take(both)
+
+
 def _dirichlet_scale(diag: np.ndarray, dirichlet: np.ndarray) -> float:
     """The diagonal given to Dirichlet rows: the mean free diagonal, so that the
     identity rows do not spoil the matrix's conditioning (1/m^2)."""
@@ -227,18 +236,30 @@ def _matrix(
     m = diag.size
     scale = _dirichlet_scale(diag, dirichlet)
     diag = np.where(dirichlet | (diag <= 0.0), scale, diag)
-    keep = np.flatnonzero(free_pair)
-    ci, cj, cv = li.take(keep), lj.take(keep), -c.take(keep)
-    # int32 indices (what scipy would convert them to) written as the arrays are joined
-    diagonal = np.arange(m)
-    rows = np.concatenate([ci, cj, diagonal], dtype=np.int32, casting="same_kind")
-    cols = np.concatenate([cj, ci, diagonal], dtype=np.int32, casting="same_kind")
-    vals = np.concatenate([cv, cv, diag])
-    coo = sp.coo_matrix((vals, (rows, cols)), shape=(m, m))
+    coo = sp.coo_matrix(_triplets(li, lj, c, free_pair, diag), shape=(m, m))
     # Pairs are unique, so there are no duplicates to sum: skipping that pass (a sort of
     # every row) halves the conversion. Rows stay unsorted; pyamg sorts what it needs.
     coo.has_canonical_format = True
     return coo.tocsr()
+
+
+def _triplets(
+    li: np.ndarray, lj: np.ndarray, c: np.ndarray, free_pair: np.ndarray, diag: np.ndarray
+) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """(values, (rows, cols)) of -L: -c_ij at (i, j) and (j, i) of the free pairs, then the
+    diagonal. Rows and columns are int32 (what scipy would convert them to), written as
+    they are joined; the pairs' gathered parts are let go before the conversion to CSR
+    that follows, which is the step's peak of memory (0.29 KB a particle in 2D)."""
+    keep = np.flatnonzero(free_pair)
+    diagonal = np.arange(diag.size)
+    ci, cj = li.take(keep), lj.take(keep)
+    rows = np.concatenate([ci, cj, diagonal], dtype=np.int32, casting="same_kind")
+    cols = np.concatenate([cj, ci, diagonal], dtype=np.int32, casting="same_kind")
+    del ci, cj
+    cv = c.take(keep)
+    np.negative(cv, out=cv)
+    values = np.concatenate([cv, cv, diag])
+    return values, (rows, cols)
 
 
 COARSE_DENSE_LIMIT = 2000  # coarsest levels up to this size are solved by a dense inverse
