@@ -199,16 +199,9 @@ def kernel_sum_gradient(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
     return pk.pair_matrix(v_j, -v_i) @ pk.grad_w
 
 
-def gradient_correction(pk: PairKernel, volume: np.ndarray, min_eigenvalue: float = 0.2) -> np.ndarray:
-    """Kernel gradient correction (Bonet & Lok 1999, CMAME 180, eq. 41), (n, d, d):
-
-        L_i = [sum_j V_j (x_j - x_i) (x) grad_i W_ij]^-1
-
-    so that L_i sum_j V_j (f_j - f_i) grad_i W_ij is exact for linear f even where the
-    support is cut by a free surface. Where the moment matrix is near singular (its
-    smallest eigenvalue below `min_eigenvalue`, e.g. spray with few neighbours) the
-    identity is used instead.
-    """
+def moment_matrix(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
+    """M_i = sum_j V_j (x_j - x_i) (x) grad_i W_ij, (n, d, d), symmetric: the difference-form
+    gradient of a linear f is M_i grad f (gradient_correction inverts it)."""
     d = pk.grad_w.shape[1]
     # grad_i W_ij is parallel to x_i - x_j, so the moment matrix is symmetric:
     # M_ab = -sum_j V_j (dW/dr / r) r_a r_b; only its upper triangle is summed.
@@ -226,6 +219,21 @@ def gradient_correction(pk: PairKernel, volume: np.ndarray, min_eigenvalue: floa
     moment = np.empty((pk.n, d, d))
     for k, (a, b) in enumerate(upper):
         moment[:, a, b] = moment[:, b, a] = summed[:, k]
+    return moment
+
+
+def gradient_correction(pk: PairKernel, volume: np.ndarray, min_eigenvalue: float = 0.2) -> np.ndarray:
+    """Kernel gradient correction (Bonet & Lok 1999, CMAME 180, eq. 41), (n, d, d):
+
+        L_i = [sum_j V_j (x_j - x_i) (x) grad_i W_ij]^-1
+
+    so that L_i sum_j V_j (f_j - f_i) grad_i W_ij is exact for linear f even where the
+    support is cut by a free surface. Where the moment matrix is near singular (its
+    smallest eigenvalue below `min_eigenvalue`, e.g. spray with few neighbours) the
+    identity is used instead.
+    """
+    d = pk.grad_w.shape[1]
+    moment = moment_matrix(pk, volume)
     if d == 2:
         a, b, c, e = moment[:, 0, 0], moment[:, 0, 1], moment[:, 1, 0], moment[:, 1, 1]
         off = 0.5 * (b + c)

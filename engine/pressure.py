@@ -111,6 +111,7 @@ def assemble_ppe(
     prescribed: tuple[np.ndarray, np.ndarray] | None = None,
     reference: np.ndarray | None = None,
     separate_density: bool = False,
+    surface_ghost: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> PPESystem:
     """Assemble -L q = -[(rho0/dt) div u* + alpha rho0 (1 - rho/rho0)/dt^2 - B] over the
     unknowns, where B_i = sum_w c_iw (q_w - q_i) is the known wall part (see module doc).
@@ -120,7 +121,13 @@ def assemble_ppe(
     pressure less the reference, and `boundary_laplacian` is the wall part of q alone
     (zero for the hydrostatic reference). With `separate_density` the density term is
     left out of `rhs` and returned alone, with homogeneous Dirichlet rows, as
-    `density_rhs`, for the same matrix."""
+    `density_rhs`, for the same matrix.
+
+    `surface_ghost` (per particle: a diagonal c* >= 0, 1/m^2, and a right-hand side, Pa/m^2)
+    adds the virtual neighbours of the free-surface conditions that keep the surface
+    particles as unknowns (engine/free_surface.py): row i reads
+    (sum_j c_ij + c*_i) q_i - sum_j c_ij q_j = b_i + ghost_rhs_i. A set of unknowns with a
+    row of c* > 0 is anchored by it and needs no pin."""
     index = np.flatnonzero(unknown)
     m = index.size
     li, lj, c = _unknown_pairs(pk, coefficients, unknown, index)
@@ -134,6 +141,10 @@ def assemble_ppe(
         value = np.where(held[index], held_value[index] - offset, value)
     free_pair = ~(dirichlet[li] | dirichlet[lj])
     diag = np.bincount(li, c, minlength=m) + np.bincount(lj, c, minlength=m)
+    ghost_diag = ghost_rhs = None
+    if surface_ghost is not None:
+        ghost_diag, ghost_rhs = (np.where(dirichlet, 0.0, part[index]) for part in surface_ghost)
+        diag = diag + ghost_diag
 
     matrix = _matrix(li, lj, c, free_pair, diag, dirichlet)
 
@@ -148,6 +159,8 @@ def assemble_ppe(
     anchored = np.zeros(n_comp, dtype=bool)
     anchored[label[toucher]] = True
     anchored[label[dirichlet]] = True  # a Dirichlet row's own component needs no pin
+    if ghost_diag is not None:
+        anchored[label[ghost_diag > 0.0]] = True  # held by its virtual neighbours
     floating = np.flatnonzero(~anchored)
     pinned = 0
     if floating.size:
@@ -188,6 +201,8 @@ def assemble_ppe(
     if density_rows is not None:
         density_term = np.where(density_rows[index], density_term, 0.0)
     source = (rho0 / dt) * div_u_star[index] - boundary_laplacian[index]
+    if ghost_rhs is not None:
+        source = source - ghost_rhs  # b = -source
     density_rhs = None
     if separate_density:
         density_rhs = right_hand_side(density_term, np.zeros(m))

@@ -209,6 +209,17 @@ class Numerics(_Model):
     free_surface_threshold: float = Field(
         0.9, gt=0, lt=1, description="kernel sum below which a particle is on the free surface"
     )
+    free_surface_condition: Literal["dirichlet", "ghost"] = Field(
+        "dirichlet",
+        description=(
+            "dirichlet: free-surface particles held at p = 0; ghost: the rows whose kernel support "
+            "the surface cuts stay unknowns, with virtual neighbours putting p = 0 at the surface "
+            "the kernel sum places (engine/free_surface.py, docs/stability.md)"
+        ),
+    )
+    free_surface_dirichlet_below: float = Field(
+        0.5, ge=0, lt=1, description="ghost: kernel sum below which a particle keeps p = 0 (spray)"
+    )
     pressure_gradient: Literal["corrected", "difference", "symmetric"] = "corrected"
     clamp_negative_pressure: bool = False
 
@@ -218,6 +229,17 @@ class Numerics(_Model):
         if v not in KERNEL_NAMES:
             raise ValueError(f"unknown kernel {v!r}; choose from {', '.join(KERNEL_NAMES)}")
         return v
+
+    @model_validator(mode="after")
+    def _ghost_needs_corrected_gradient(self) -> "Numerics":
+        # The ghosts' pressure gradient is the corrected one's; with the solve's ghosts
+        # alone (another gradient) a still tank ran away within 700 steps.
+        if self.free_surface_condition == "ghost" and self.pressure_gradient != "corrected":
+            raise ValueError(
+                "free_surface_condition 'ghost' needs pressure_gradient 'corrected', "
+                f"not {self.pressure_gradient!r}"
+            )
+        return self
 
 
 class Output(_Model):

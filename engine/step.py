@@ -69,6 +69,14 @@ from scipy.sparse.csgraph import connected_components
 from .context import StepContext
 from .effects import EffectImpl
 from .errors import SimulationError
+from .free_surface import (
+    full_support_coefficient,
+    full_support_moment,
+    ghost_gradient,
+    ghost_terms,
+    missing_moment,
+    surface_profile,
+)
 from .geometry import BODY, WALL, contains, push_outside, wall_normals
 from .kernels import Kernel
 from .neighbours import PairList, PairSearch, Periodicity, column_bounds
@@ -77,6 +85,7 @@ from .operators import (
     kernel_sum,
     laplacian_coefficients,
     max_speed,
+    moment_matrix,
     pair_gradient,
     pair_kernel,
     plain_and_corrected_divergence,
@@ -214,6 +223,14 @@ class Stepper:
         self.clamp_negative = num.clamp_negative_pressure
         self.open_top = scene.domain.open_top
         self.surface_threshold = num.free_surface_threshold
+        # The free-surface condition of the pressure solve (engine/free_surface.py).
+        self._surface_condition = (
+            self._ghost_surface if num.free_surface_condition == "ghost" else self._dirichlet_surface
+        )
+        self.surface_dirichlet_below = num.free_surface_dirichlet_below
+        self._full_support = full_support_coefficient(self.kernel, self.dx, self.dim)
+        self._surface_profile = surface_profile(self.kernel, self.dx, self.dim)
+        self._full_moment = full_support_moment(self.kernel, self.dx, self.dim)
 
     # --- what a checkpoint keeps -------------------------------------------------
 
@@ -367,8 +384,10 @@ class Stepper:
         state.free_surface = ~state.wall & (state.sigma < self.surface_threshold)
         # Held pressures depend on positions alone, which do not change before the solve.
         ctx.prescribed = self._prescribed_pressure(state)
+        ctx.hidden_surface = None
         if self._mirrors_gravity:
-            state.free_surface |= self._hidden_surface(ctx)
+            ctx.hidden_surface = self._hidden_surface(ctx)
+            state.free_surface |= ctx.hidden_surface
         # The free surface is final here; the pressure and the correction stages both ask.
         ctx.near_surface = touching(ctx.pk, state.free_surface)
         ctx.rho = self._projection_density(state)
@@ -615,13 +634,14 @@ class Stepper:
         div_u_star = self._source_divergence(ctx, density_rows)
         separate = self.alpha > 0.0 and bool(density_rows.any())
         coefficients, boundary = self._projection_coefficients(ctx, unknown, reference, boundary)
+        held, ghost = self._surface_condition(ctx, unknown, coefficients, reference)
         system = assemble_ppe(
             pk,
             coefficients,
             div_u_star,
             state.sigma,
             unknown,
-            state.free_surface,
+            held,
             boundary,
             self.rho0,
             ctx.dt,
@@ -630,6 +650,7 @@ class Stepper:
             prescribed=ctx.prescribed,
             reference=reference,
             separate_density=separate,
+            surface_ghost=ghost,
         )
         rows = system.index
         # CG starts from the last step's pressure less the part its density term gave:
@@ -654,6 +675,80 @@ class Stepper:
             ppe_rebuilt=report.rebuilt_hierarchy,
             ppe_pinned=system.pinned,
         )
+
+    GHOST_MOMENT = 5e-3  # |m| below this times C_full dx: a whole support, no ghost row
+    GHOST_SIGMA = 0.99  # "ghost" rows: kernel sum below this (a lattice surface's second row: 0.995)
+
+    def _dirichlet_surface(self, ctx: StepContext, unknown, coefficients, reference):
+        """The rows held at p = 0 (the free surface), and no virtual neighbours."""
+        return ctx.state.free_surface, None
+
+    def _ghost_surface(self, ctx: StepContext, unknown, coefficients, reference):
+        """The rows held at p = 0, the virtual neighbours' diagonal and right-hand side of the
+        others (engine/free_surface.py), and ctx.surface_ghost for the correction stage's
+        gradient. Ghost rows: every unknown at or next to the free surface whose support is
+        cut (kernel sum below GHOST_SIGMA, walls in the air not counted: _without_air_walls),
+        with c* = |m_i| / d(sigma_i). Rows with a moment |m| of round-off have no direction
+        and keep their plain row. Spray below free_surface_dirichlet_below and water hidden on
+        a wall face (_hidden_surface) stay at p = 0.
+
+        GHOST_SIGMA leaves out the rows whose support is barely cut: with the second row of
+        a lattice surface (kernel sum 0.995, c* 1.7% of C_full) as ghost rows too, a still
+        tank's second row grew a mode by about 0.5% a step from step 400 (5.6e-6 to 3.2e-3
+        m/s by step 1400); without them it stays at 5e-8 m/s after 1400 steps."""
+        state = ctx.state
+        held = state.free_surface & (state.sigma < self.surface_dirichlet_below)
+        if ctx.hidden_surface is not None:
+            held |= ctx.hidden_surface
+        moment = missing_moment(ctx.pk, coefficients)
+        surface_sigma, moment = self._without_air_walls(ctx, coefficients, moment)
+        cut = surface_sigma < self.GHOST_SIGMA  # a support cut by the surface
+        rows = (state.free_surface | ctx.near_surface) & cut & unknown & ~held
+        distance = np.interp(surface_sigma, *self._surface_profile)
+        length = np.linalg.norm(moment, axis=1)
+        c_star = length / distance
+        # A whole support leaves a moment of round-off, and no direction: not a ghost row.
+        rows &= (c_star > 0.0) & (length > self.GHOST_MOMENT * self._full_support * self.dx)
+        wet = self._wet(ctx, unknown)
+        ghost = ghost_terms(rows, c_star, moment, reference, wet, self.rho0, self.reference_acceleration)
+        k = np.flatnonzero(rows)
+        normal = moment[k] / length[k, None]
+        ctx.surface_ghost = (k, moment_matrix(ctx.pk, state.volume)[k], normal, distance[k])
+        return held, ghost
+
+    def _air_walls(self, ctx: StepContext, moment: np.ndarray) -> np.ndarray:
+        """The wall pairs (bool over ctx.wall_pairs) whose wall particle is in the air for the
+        "ghost" condition: further from the water particle along n = m/|m| (m the missing
+        moment, free_surface.missing_moment) than d - dx/2, d the distance its kernel sum
+        gives (which the wall lifts: on a lattice this keeps the wall rows below the surface
+        and drops those above, also with n tilted away from the wall). A tank's side wall
+        above the water filled the kernel sum of the water in the corner (0.83 against 0.79
+        along the surface) and tilted its n by 16 degrees: its surface was 0.2 dx higher
+        than its neighbours', then 2.5% of its pressure lower, and still water moved."""
+        state = ctx.state
+        water, wall = ctx.wall_pair_water, ctx.wall_pair_wall
+        length = np.linalg.norm(moment, axis=1)
+        normal = moment / np.where(length > 0.0, length, 1.0)[:, None]
+        reach = np.interp(state.sigma, *self._surface_profile) - 0.5 * self.dx
+        along = np.einsum("kd,kd->k", normal[water], state.x[wall] - state.x[water])
+        return along > reach[water]
+
+    def _without_air_walls(self, ctx: StepContext, coefficients, moment) -> tuple[np.ndarray, np.ndarray]:
+        """The kernel sum and the missing moment with the walls in the air (_air_walls)
+        counted as missing: sigma less their V_w W_iw / sigma_ref, m plus their
+        c_iw (x_w - x_i). Their pairs add nothing to the solve's rows (q_w = q_i there), so
+        the virtual neighbours take their place."""
+        state, pk = ctx.state, ctx.pk
+        if ctx.wall_pairs.size == 0:
+            return state.sigma, moment
+        air = self._air_walls(ctx, moment)
+        k, water, wall = ctx.wall_pairs[air], ctx.wall_pair_water[air], ctx.wall_pair_wall[air]
+        lifted = np.bincount(water, state.volume[wall] * pk.w[k], minlength=state.n)
+        offset = coefficients[k, None] * (state.x[wall] - state.x[water])
+        filled = np.stack(
+            [np.bincount(water, offset[:, a], minlength=state.n) for a in range(self.dim)], axis=1
+        )
+        return state.sigma - lifted / state.sigma_ref, moment + filled
 
     def _prescribed_pressure(self, state: ParticleState):
         """Rows held at a known pressure by effects (an inflow reservoir), or None."""
@@ -685,7 +780,18 @@ class Stepper:
     def _corrected_pressure_acceleration(self, ctx: StepContext, p=None, hydrostatic=True) -> np.ndarray:
         correction = ctx.gradient_correction()
         raw = self._difference_pressure_acceleration(ctx, p, hydrostatic)
-        return np.einsum("nab,nb->na", correction, raw)
+        acc = np.einsum("nab,nb->na", correction, raw)
+        if ctx.surface_ghost is not None:
+            # Rows with the solve's virtual neighbours: their support is whole with them
+            # (free_surface.ghost_gradient).
+            k, moment, normal, distance = ctx.surface_ghost
+            p = ctx.state.p if p is None else p
+            rho = ctx.rho[k, None]
+            grad = ghost_gradient(
+                -rho * raw[k], -rho * acc[k], p[k], moment, normal, distance, self._full_moment
+            )
+            acc[k] = -grad / rho
+        return acc
 
     def _correct(self, ctx: StepContext) -> None:
         state = ctx.state

@@ -13,10 +13,10 @@ import math
 
 import numpy as np
 import pytest
-from cases import CASES, thin_layer_over_a_floor
+from cases import CASES, isolated_spray, thin_layer_over_a_floor
 from harness import watched_run
 
-from engine import build_preset, run
+from engine import build_preset, load_scene, run
 from engine.errors import SimulationError
 from engine.state import ParticleState
 from engine.step import Stepper
@@ -139,3 +139,30 @@ def test_a_runaway_flow_stops_with_where_and_what_to_change():
     assert time.size == summary.steps + 1 and 0.29 < time[-1] < 0.4
     speed = np.asarray(summary.history["diagnostics/max_speed"])
     assert speed.max() < 10.0 * 3.163  # the rows kept end before the step that ran away
+
+
+def _with_ghost_surface(scene):
+    data = scene.model_dump()
+    data["numerics"]["free_surface_condition"] = "ghost"
+    return load_scene(data)
+
+
+def test_isolated_spray_keeps_to_the_energy_bound_with_the_ghost_surface():
+    """With numerics.free_surface_condition = "ghost" (engine/free_surface.py) the spray case,
+    a strict xfail with the default condition (+1.7e-3 M g H against the bound 1e-3), passes
+    every invariant of the watch: its energy excess was 0, and over 6 cfl numbers times 8
+    drop speeds 48 of 48 runs passed (25 of 48 with the default; docs/stability.md)."""
+    summary, watch = watched_run(_with_ghost_surface(isolated_spray()), 0.5)
+    print(f"\nisolated spray, ghost surface: {summary.status}, {watch.summary()}")
+    assert summary.status == "complete", summary.error
+    watch.verify()
+
+
+def test_thin_layer_at_cfl_0_1_completes_with_the_ghost_surface():
+    """The thin layer at cfl 0.1, which runs away with the default condition (the runaway
+    guard's test above), completes with the ghost surface and no particle past the speed
+    scale; its energy excess (+0.34 M g H measured) is still above the bound, so the
+    thin layer stays a known failure of the suite."""
+    summary = run(_with_ghost_surface(thin_layer_over_a_floor(cfl=0.1)))
+    assert summary.status == "complete", summary.error
+    assert np.asarray(summary.history["diagnostics/max_speed"]).max() < 3.163
