@@ -41,7 +41,8 @@ def measure(target: int, repeats: int) -> dict:
     x = particles.x.copy()
     x[fluid] += rng.uniform(-0.1 * dx, 0.1 * dx, size=(int(fluid.sum()), 2))
     cutoff = Kernel(scene.numerics.kernel, 2, scene.numerics.h_factor * dx).support
-    searches = {threads: PairSearch(cutoff, threads=threads) for threads in (1, 2)}
+    # split_min=0: the two slabs at every size, to show where they pay (the engine splits from 50k)
+    searches = {threads: PairSearch(cutoff, threads=threads, split_min=0) for threads in (1, 2)}
     seconds: dict[int, list[float]] = {1: [], 2: []}
     counts = {threads: search.pairs(x, wall).count for threads, search in searches.items()}
     if counts[1] != counts[2]:

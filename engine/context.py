@@ -6,7 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .operators import PairKernel, gradient_correction
+from .operators import PairKernel, gradient_correction, moment_matrix
 from .state import ParticleState
 
 
@@ -34,10 +34,19 @@ class StepContext:
     density_pressure: np.ndarray | None = None  # Pa: the part of p from the density term
     density_velocity: np.ndarray | None = None  # m/s: dt (-grad p_rho)/rho0, moves x but is not kept in u
     report: dict = field(default_factory=dict)
+    _moment_matrix: np.ndarray | None = None
     _gradient_correction: np.ndarray | None = None
+
+    def moment_matrix(self) -> np.ndarray:
+        """The moment matrices of this step's pairs (operators.moment_matrix), made once."""
+        if self._moment_matrix is None:
+            self._moment_matrix = moment_matrix(self.pk, self.state.volume)
+        return self._moment_matrix
 
     def gradient_correction(self) -> np.ndarray:
         """Kernel gradient correction of this step's pairs, computed once when first needed."""
         if self._gradient_correction is None:
-            self._gradient_correction = gradient_correction(self.pk, self.state.volume)
+            self._gradient_correction = gradient_correction(
+                self.pk, self.state.volume, moment=self.moment_matrix()
+            )
         return self._gradient_correction

@@ -222,7 +222,9 @@ def moment_matrix(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
     return moment
 
 
-def gradient_correction(pk: PairKernel, volume: np.ndarray, min_eigenvalue: float = 0.2) -> np.ndarray:
+def gradient_correction(
+    pk: PairKernel, volume: np.ndarray, min_eigenvalue: float = 0.2, moment: np.ndarray | None = None
+) -> np.ndarray:
     """Kernel gradient correction (Bonet & Lok 1999, CMAME 180, eq. 41), (n, d, d):
 
         L_i = [sum_j V_j (x_j - x_i) (x) grad_i W_ij]^-1
@@ -230,10 +232,10 @@ def gradient_correction(pk: PairKernel, volume: np.ndarray, min_eigenvalue: floa
     so that L_i sum_j V_j (f_j - f_i) grad_i W_ij is exact for linear f even where the
     support is cut by a free surface. Where the moment matrix is near singular (its
     smallest eigenvalue below `min_eigenvalue`, e.g. spray with few neighbours) the
-    identity is used instead.
+    identity is used instead. `moment`: the pairs' moment_matrix where already made.
     """
     d = pk.grad_w.shape[1]
-    moment = moment_matrix(pk, volume)
+    moment = moment_matrix(pk, volume) if moment is None else moment
     if d == 2:
         a, b, c, e = moment[:, 0, 0], moment[:, 0, 1], moment[:, 1, 0], moment[:, 1, 1]
         off = 0.5 * (b + c)

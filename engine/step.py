@@ -85,7 +85,6 @@ from .operators import (
     kernel_sum,
     laplacian_coefficients,
     max_speed,
-    moment_matrix,
     pair_gradient,
     pair_kernel,
     plain_and_corrected_divergence,
@@ -713,7 +712,7 @@ class Stepper:
         ghost = ghost_terms(rows, c_star, moment, reference, wet, self.rho0, self.reference_acceleration)
         k = np.flatnonzero(rows)
         normal = moment[k] / length[k, None]
-        ctx.surface_ghost = (k, moment_matrix(ctx.pk, state.volume)[k], normal, distance[k])
+        ctx.surface_ghost = (k, ctx.moment_matrix()[k], normal, distance[k])
         return held, ghost
 
     def _air_walls(self, ctx: StepContext, moment: np.ndarray) -> np.ndarray:
