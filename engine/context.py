@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .free_surface import GhostRows
 from .operators import PairKernel, gradient_correction, moment_matrix
 from .state import ParticleState
 
@@ -28,7 +29,7 @@ class StepContext:
     rho: np.ndarray | None = None  # kg/m^3: each particle's density in the projection
     near_surface: np.ndarray | None = None  # particles with a pair to the step's free surface
     hidden_surface: np.ndarray | None = None  # water on a wall face held as free surface (step.py)
-    surface_ghost: tuple | None = None  # ghost rows, their moment matrices, normals, distances (step.py)
+    surface_ghost: GhostRows | None = None  # rows with the free surface's virtual neighbours
     u_star: np.ndarray | None = None
     u_start: np.ndarray | None = None  # velocities at the start of the step
     density_pressure: np.ndarray | None = None  # Pa: the part of p from the density term

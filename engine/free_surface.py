@@ -43,10 +43,22 @@ the corner and put its surface too high. Measured against the default: docs/stab
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from .kernels import Kernel
 from .operators import PairKernel
+
+
+@dataclass(frozen=True)
+class GhostRows:
+    """The rows with virtual neighbours, as the pressure gradient needs them (ghost_gradient)."""
+
+    index: np.ndarray  # (k,) particle ids
+    moment: np.ndarray  # (k, d, d) their present moment matrices M_i
+    normal: np.ndarray  # (k, d) n_i = m_i/|m_i|, out of the water
+    distance: np.ndarray  # (k,) m, where the virtual neighbours put p = 0 along n_i
 
 
 def _lattice_support(kernel: Kernel, dx: float, dim: int) -> np.ndarray:

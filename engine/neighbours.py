@@ -121,7 +121,8 @@ def share_one_malloc_arena() -> bool:
     freed in it for that thread: with the pair search's two threads allocating their
     pairs (tens of MB at 100k particles), the step's peak memory rose from 3.1 to 3.7 KB
     a particle (2D dam break, 100k particles, 6 steps); with one arena it stays at 3.1.
-    The setting is the process's, so it is made once a search with threads is set up."""
+    The setting is the process's: each search with threads makes it as it is set up
+    (again for every one, which changes nothing), before any of its threads allocates."""
     try:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
         return bool(libc.mallopt(M_ARENA_MAX, 1))

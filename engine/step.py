@@ -70,6 +70,7 @@ from .context import StepContext
 from .effects import EffectImpl
 from .errors import SimulationError
 from .free_surface import (
+    GhostRows,
     full_support_coefficient,
     full_support_moment,
     ghost_gradient,
@@ -712,7 +713,7 @@ class Stepper:
         ghost = ghost_terms(rows, c_star, moment, reference, wet, self.rho0, self.reference_acceleration)
         k = np.flatnonzero(rows)
         normal = moment[k] / length[k, None]
-        ctx.surface_ghost = (k, ctx.moment_matrix()[k], normal, distance[k])
+        ctx.surface_ghost = GhostRows(k, ctx.moment_matrix()[k], normal, distance[k])
         return held, ghost
 
     def _air_walls(self, ctx: StepContext, moment: np.ndarray) -> np.ndarray:
@@ -783,11 +784,18 @@ class Stepper:
         if ctx.surface_ghost is not None:
             # Rows with the solve's virtual neighbours: their support is whole with them
             # (free_surface.ghost_gradient).
-            k, moment, normal, distance = ctx.surface_ghost
+            ghost = ctx.surface_ghost
+            k = ghost.index
             p = ctx.state.p if p is None else p
             rho = ctx.rho[k, None]
             grad = ghost_gradient(
-                -rho * raw[k], -rho * acc[k], p[k], moment, normal, distance, self._full_moment
+                -rho * raw[k],
+                -rho * acc[k],
+                p[k],
+                ghost.moment,
+                ghost.normal,
+                ghost.distance,
+                self._full_moment,
             )
             acc[k] = -grad / rho
         return acc
