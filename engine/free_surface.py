@@ -48,7 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .kernels import Kernel
-from .operators import PairKernel
+from .operators import PairKernel, eta_squared, radial_laplacian_weight
 
 
 @dataclass(frozen=True)
@@ -78,7 +78,7 @@ def full_support_coefficient(kernel: Kernel, dx: float, dim: int) -> float:
     r = np.linalg.norm(points, axis=1)
     points, r = points[r > 0], r[r > 0]
     _w, dwdr_over_r = kernel.w_and_dwdr_over_r(r)
-    weight = -2.0 * dwdr_over_r * r**2 / (r**2 + 0.01 * kernel.h**2)
+    weight = radial_laplacian_weight(r, dwdr_over_r, eta_squared(kernel))
     return float(dx**dim * weight.sum())
 
 

@@ -153,10 +153,6 @@ class _Cut:
     axis: int
     at: float  # m
 
-    def slabs(self, x: np.ndarray) -> list[np.ndarray]:
-        below = x[:, self.axis] < self.at
-        return [np.flatnonzero(below), np.flatnonzero(~below)]
-
 
 class PairSearch:
     """Pairs within `cutoff` (m) but none between two fixed particles (walls): nothing
@@ -224,12 +220,12 @@ class PairSearch:
         moving_x = x.take(moving, axis=0)
         fixed_tree = self._tree_of_fixed(x.take(still, axis=0)) if still.size and moving.size else None
         ends = _Ends(moving, still)
-        cut = self._cut(moving_x)
-        if cut is None:
+        split = self._split(moving_x)
+        if split is None:
             found = [self._search_slab(moving_x, None, fixed_tree, ends)]
             i, j = _joined(found)
             return _pair_list(x, i, j, None)
-        slabs = cut.slabs(moving_x)
+        cut, slabs = split
         with ThreadPoolExecutor(max_workers=len(slabs)) as pool:
             futures = [pool.submit(self._search_slab, moving_x, slab, fixed_tree, ends) for slab in slabs]
             across = self._across_cut(moving_x, cut, slabs, ends)
@@ -242,15 +238,20 @@ class PairSearch:
                 done.result()
         return PairList(i=i, j=j, r_vec=r_vec, r=r, n=x.shape[0])
 
-    def _cut(self, moving_x: np.ndarray) -> _Cut | None:
-        """Where to cut the moving particles in two, or None to search them whole."""
+    def _split(self, moving_x: np.ndarray) -> tuple[_Cut, list[np.ndarray]] | None:
+        """Where to cut the moving particles in two, and the two slabs (their local
+        indices, increasing, both non-empty); None to search them whole."""
         if self.threads < 2 or moving_x.shape[0] < self.split_min:
             return None
         low, high = column_bounds(moving_x)
         axis = int(np.argmax(high - low))
-        cut = _Cut(axis, float(np.median(moving_x[:, axis])))
-        below = int(np.count_nonzero(moving_x[:, axis] < cut.at))
-        return cut if 0 < below < moving_x.shape[0] else None  # not all on one coordinate
+        coordinate = moving_x[:, axis]
+        cut = _Cut(axis, float(np.median(coordinate)))
+        below = coordinate < cut.at
+        first, second = np.flatnonzero(below), np.flatnonzero(~below)
+        if first.size == 0 or second.size == 0:  # all on one coordinate
+            return None
+        return cut, [first, second]
 
     def _search_slab(
         self, moving_x: np.ndarray, slab: np.ndarray | None, fixed_tree: cKDTree | None, ends: _Ends

@@ -99,20 +99,30 @@ def pair_kernel(pairs: PairList, kernel: Kernel) -> PairKernel:
     # Coincident particles (r = 0) have no direction: their grad W is zero through r_vec.
     grad_w = pairs.r_vec * dwdr_over_r[:, None]
     return PairKernel(
-        pairs=pairs, w=w, grad_w=grad_w, eta2=0.01 * kernel.h**2, w0=kernel.w0(), dwdr_over_r=dwdr_over_r
+        pairs=pairs, w=w, grad_w=grad_w, eta2=eta_squared(kernel), w0=kernel.w0(), dwdr_over_r=dwdr_over_r
     )
 
 
-def laplacian_weight(pk: PairKernel) -> np.ndarray:
-    """-2 (r . grad_i W_ij)/(r^2 + eta^2) per pair (1/m^(d+2), >= 0), made where it is used
-    rather than held through the step with the pair kernel."""
-    # -2 r dW/dr / (r^2 + eta^2) = -2 r^2 ((dW/dr)/r) / (r^2 + eta^2)
-    r2 = pk.pairs.r * pk.pairs.r
-    weight = pk.dwdr_over_r * r2
+def eta_squared(kernel: Kernel) -> float:
+    """The Laplacian's regularisation eta^2 = 0.01 h^2 (m^2; module doc)."""
+    return 0.01 * kernel.h**2
+
+
+def radial_laplacian_weight(r: np.ndarray, dwdr_over_r: np.ndarray, eta2: float) -> np.ndarray:
+    """-2 (r . grad W)/(r^2 + eta^2) = -2 r^2 ((dW/dr)/r)/(r^2 + eta^2) at distances r
+    (1/m^(d+2), >= 0): the Laplacian's pair weight, before the volumes."""
+    r2 = r * r
+    weight = dwdr_over_r * r2
     weight *= -2.0
-    r2 += pk.eta2
+    r2 += eta2
     weight /= r2
     return weight
+
+
+def laplacian_weight(pk: PairKernel) -> np.ndarray:
+    """radial_laplacian_weight of every pair, made where it is used rather than held
+    through the step with the pair kernel."""
+    return radial_laplacian_weight(pk.pairs.r, pk.dwdr_over_r, pk.eta2)
 
 
 def _scatter(pk: PairKernel, on_i: np.ndarray, on_j: np.ndarray) -> np.ndarray:

@@ -585,12 +585,10 @@ class Stepper:
             boundary = np.bincount(pk.i, on_i, minlength=pk.n) + np.bincount(pk.j, on_j, minlength=pk.n)
         return reference, boundary
 
-    def _density_rows(self, state: ParticleState, pk, near_surface: np.ndarray | None = None) -> np.ndarray:
+    def _density_rows(self, state: ParticleState, near_surface: np.ndarray) -> np.ndarray:
         """Fluid whose kernel support holds no free-surface particle: elsewhere a kernel
         sum below 1 is the cut support, not expanded water. `near_surface`: the particles
-        touching the free surface where already known (the density stage's)."""
-        if near_surface is None:
-            near_surface = touching(pk, state.free_surface)
+        touching the free surface (the density stage's ctx.near_surface)."""
         return state.fluid & ~state.free_surface & ~near_surface
 
     def _plain_source_divergence(self, ctx: StepContext, density_rows: np.ndarray) -> np.ndarray:
@@ -630,7 +628,7 @@ class Stepper:
         pk = ctx.pk
         unknown = ~state.wall
         reference, boundary = self._hydrostatic_reference(ctx, unknown)
-        density_rows = self._density_rows(state, pk, ctx.near_surface)
+        density_rows = self._density_rows(state, ctx.near_surface)
         div_u_star = self._source_divergence(ctx, density_rows)
         separate = self.alpha > 0.0 and bool(density_rows.any())
         coefficients, boundary = self._projection_coefficients(ctx, unknown, reference, boundary)
@@ -727,11 +725,12 @@ class Stepper:
         than its neighbours', then 2.5% of its pressure lower, and still water moved."""
         state = ctx.state
         water, wall = ctx.wall_pair_water, ctx.wall_pair_wall
-        length = np.linalg.norm(moment, axis=1)
-        normal = moment / np.where(length > 0.0, length, 1.0)[:, None]
-        reach = np.interp(state.sigma, *self._surface_profile) - 0.5 * self.dx
-        along = np.einsum("kd,kd->k", normal[water], state.x[wall] - state.x[water])
-        return along > reach[water]
+        at_water = moment[water]  # only the wall pairs' water ends are asked
+        length = np.linalg.norm(at_water, axis=1)
+        normal = at_water / np.where(length > 0.0, length, 1.0)[:, None]
+        reach = np.interp(state.sigma[water], *self._surface_profile) - 0.5 * self.dx
+        along = np.einsum("kd,kd->k", normal, state.x[wall] - state.x[water])
+        return along > reach
 
     def _without_air_walls(self, ctx: StepContext, coefficients, moment) -> tuple[np.ndarray, np.ndarray]:
         """The kernel sum and the missing moment with the walls in the air (_air_walls)
