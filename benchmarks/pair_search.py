@@ -31,7 +31,8 @@ def measure(target: int, repeats: int) -> dict:
     from engine import build_preset
     from engine.geometry import FLUID, WALL, build_particles
     from engine.kernels import Kernel
-    from engine.neighbours import PairSearch, available_cores
+    from engine.neighbours import PairSearch
+    from engine.workers import Workers, available_cores
 
     dx = dx_for(target, 2)
     scene = build_preset("dam_break", dx=dx, dim=2)
@@ -42,7 +43,7 @@ def measure(target: int, repeats: int) -> dict:
     x[fluid] += rng.uniform(-0.1 * dx, 0.1 * dx, size=(int(fluid.sum()), 2))
     cutoff = Kernel(scene.numerics.kernel, 2, scene.numerics.h_factor * dx).support
     # split_min=0: the two slabs at every size, to show where they pay (the engine splits from 50k)
-    searches = {threads: PairSearch(cutoff, threads=threads, split_min=0) for threads in (1, 2)}
+    searches = {threads: PairSearch(cutoff, workers=Workers(threads), split_min=0) for threads in (1, 2)}
     seconds: dict[int, list[float]] = {1: [], 2: []}
     counts = {threads: search.pairs(x, wall).count for threads, search in searches.items()}
     if counts[1] != counts[2]:

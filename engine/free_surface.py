@@ -48,7 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .kernels import Kernel
-from .operators import PairKernel, eta_squared, radial_laplacian_weight
+from .operators import PairKernel, eta_squared, over_parts, radial_laplacian_weight
 
 
 @dataclass(frozen=True)
@@ -105,7 +105,12 @@ def surface_profile(kernel: Kernel, dx: float, dim: int) -> tuple[np.ndarray, np
 def missing_moment(pk: PairKernel, coefficients: np.ndarray) -> np.ndarray:
     """m_i = -sum_j c_ij (x_j - x_i) over every pair (1/m, (n, d); r_vec = x_i - x_j on
     the pair's i end): the missing neighbours' c-weighted first moment (module doc)."""
-    return pk.pair_matrix(coefficients, -coefficients) @ pk.pairs.r_vec
+
+    def pair_sum(part: PairKernel, span: slice) -> np.ndarray:
+        c = coefficients[span]
+        return part.pair_matrix(c, -c) @ part.pairs.r_vec
+
+    return over_parts(pk, pair_sum)
 
 
 def ghost_terms(

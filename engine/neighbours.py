@@ -7,14 +7,12 @@ grad_i W_ij = dW/dr * r_vec / r.
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
-import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
+
+from .workers import Workers
 
 
 def column_bounds(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -103,33 +101,6 @@ def _separations(x: np.ndarray, i: np.ndarray, j: np.ndarray, r_vec: np.ndarray,
     _lengths(r_vec, r)
 
 
-def available_cores() -> int:
-    """Cores this process may run on (its affinity, not the machine's count)."""
-    if hasattr(os, "sched_getaffinity"):
-        return max(1, len(os.sched_getaffinity(0)))
-    return max(1, os.cpu_count() or 1)
-
-
-M_ARENA_MAX = -8  # glibc's mallopt parameter (malloc.h)
-
-
-def share_one_malloc_arena() -> bool:
-    """Have every thread of this process allocate from glibc's main arena (mallopt
-    M_ARENA_MAX = 1); False where that cannot be set (not glibc).
-
-    By default glibc gives each new thread an arena of its own, which keeps the memory
-    freed in it for that thread: with the pair search's two threads allocating their
-    pairs (tens of MB at 100k particles), the step's peak memory rose from 3.1 to 3.7 KB
-    a particle (2D dam break, 100k particles, 6 steps); with one arena it stays at 3.1.
-    The setting is the process's: each search with threads makes it as it is set up
-    (again for every one, which changes nothing), before any of its threads allocates."""
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        return bool(libc.mallopt(M_ARENA_MAX, 1))
-    except (OSError, AttributeError):
-        return False
-
-
 def _tree(x: np.ndarray) -> cKDTree:
     # An unbalanced, non-compact tree builds twice as fast and queries no slower.
     return cKDTree(x, balanced_tree=False, compact_nodes=False)
@@ -162,7 +133,7 @@ class PairSearch:
     kept while their positions stay the same; the moving particles get a tree each step,
     queried for their pairs among themselves and with the fixed tree.
 
-    With `threads` >= 2 and at least `split_min` moving particles, the moving particles
+    With two or more `workers` threads and at least `split_min` moving particles, the moving particles
     are cut at the median of their widest axis into two slabs, each searched (tree,
     pairs among its particles, pairs with the fixed tree) in a thread of its own, and
     the pairs' separations are computed half in each thread: the KD-tree and numpy
@@ -182,15 +153,13 @@ class PairSearch:
         self,
         cutoff: float,
         periodicity: Periodicity | None = None,
-        threads: int | None = None,
+        workers: Workers | None = None,
         split_min: int = 50_000,
     ) -> None:
         self.cutoff = cutoff
         self.periodicity = periodicity
-        self.threads = min(2, available_cores()) if threads is None else threads
+        self.workers = Workers() if workers is None else workers
         self.split_min = split_min
-        if self.threads >= 2:
-            share_one_malloc_arena()
         self._fixed_x: np.ndarray | None = None
         self._fixed_tree: cKDTree | None = None
 
@@ -226,22 +195,20 @@ class PairSearch:
             i, j = _joined(found)
             return _pair_list(x, i, j, None)
         cut, slabs = split
-        with ThreadPoolExecutor(max_workers=len(slabs)) as pool:
-            futures = [pool.submit(self._search_slab, moving_x, slab, fixed_tree, ends) for slab in slabs]
-            across = self._across_cut(moving_x, cut, slabs, ends)
-            i, j = _joined([future.result() for future in futures] + [across])
-            # The separations too, half of the pairs in each thread (numpy releases the GIL).
-            r_vec, r = np.empty((i.size, x.shape[1])), np.empty(i.size)
-            half = i.size // 2
-            halves = [slice(0, half), slice(half, i.size)]
-            for done in [pool.submit(_separations, x, i[h], j[h], r_vec[h], r[h]) for h in halves]:
-                done.result()
+        futures = [self.workers.submit(self._search_slab, moving_x, slab, fixed_tree, ends) for slab in slabs]
+        across = self._across_cut(moving_x, cut, slabs, ends)
+        i, j = _joined([future.result() for future in futures] + [across])
+        # The separations too, half of the pairs in each thread (numpy releases the GIL).
+        r_vec, r = np.empty((i.size, x.shape[1])), np.empty(i.size)
+        half = i.size // 2
+        halves = [slice(0, half), slice(half, i.size)]
+        self.workers.map(lambda h: _separations(x, i[h], j[h], r_vec[h], r[h]), halves)
         return PairList(i=i, j=j, r_vec=r_vec, r=r, n=x.shape[0])
 
     def _split(self, moving_x: np.ndarray) -> tuple[_Cut, list[np.ndarray]] | None:
         """Where to cut the moving particles in two, and the two slabs (their local
         indices, increasing, both non-empty); None to search them whole."""
-        if self.threads < 2 or moving_x.shape[0] < self.split_min:
+        if not self.workers.parallel or moving_x.shape[0] < self.split_min:
             return None
         low, high = column_bounds(moving_x)
         axis = int(np.argmax(high - low))

@@ -26,6 +26,14 @@ import scipy.sparse as sp
 
 from .kernels import Kernel
 from .neighbours import PairList
+from .workers import Workers
+
+# Sums over at least this many pairs are made half in each of two threads (over_parts).
+# Alone, the two threads took 0.65-0.89 of one thread's time at 925k pairs (100k
+# particles of the 2D dam break), 0.59-0.73 at 9.7M, but 0.77-1.46 at 260k and
+# 1.07-1.33 at 78k (benchmarks/pair_sums.py): the threads' overhead is worth it from
+# about 50k particles in 2D, as for the pair search.
+PARTS_MIN = 500_000
 
 
 def max_speed(u: np.ndarray, mask: np.ndarray) -> float:
@@ -51,6 +59,7 @@ class PairKernel:
     eta2: float  # m^2, the Laplacian's regularisation eta^2 = 0.01 h^2
     w0: float
     dwdr_over_r: np.ndarray  # (m,) (dW/dr)/r, 1/m^(d+2): grad_i W_ij = dwdr_over_r (x_i - x_j)
+    workers: Workers | None = None  # threads for the sums over its parts (over_parts)
 
     @property
     def i(self) -> np.ndarray:
@@ -75,6 +84,30 @@ class PairKernel:
         rows[1::2] = self.j
         return rows, np.arange(0, 2 * m + 1, 2, dtype=np.int32)
 
+    @cached_property
+    def parts(self) -> tuple[tuple[slice, PairKernel], ...]:
+        """The pairs in as many contiguous parts as the workers have threads, each with its
+        slice and a kernel of its own over it (views, without workers); () where the pairs
+        are summed whole: no workers, one thread, or fewer than PARTS_MIN pairs."""
+        spans = _spans(self.i.size, self.workers)
+        if len(spans) < 2:
+            return ()
+        return tuple((span, self._part(span)) for span in spans)
+
+    def _part(self, span: slice) -> PairKernel:
+        whole = self.pairs
+        pairs = PairList(
+            i=whole.i[span], j=whole.j[span], r_vec=whole.r_vec[span], r=whole.r[span], n=whole.n
+        )
+        return PairKernel(
+            pairs=pairs,
+            w=self.w[span],
+            grad_w=self.grad_w[span],
+            eta2=self.eta2,
+            w0=self.w0,
+            dwdr_over_r=self.dwdr_over_r[span],
+        )
+
     def pair_matrix(self, on_i: np.ndarray | float, on_j: np.ndarray | float) -> sp.csc_matrix:
         """(n, m) matrix S with S[i_k, k] = on_i[k] and S[j_k, k] = on_j[k] (numbers or per
         pair): S @ v sums on_i v onto the pairs' i ends and on_j v onto their j ends, all
@@ -94,12 +127,58 @@ def end_volumes(pk: PairKernel, volume: np.ndarray) -> tuple[np.ndarray | float,
     return volume.take(pk.i), volume.take(pk.j)
 
 
-def pair_kernel(pairs: PairList, kernel: Kernel) -> PairKernel:
-    w, dwdr_over_r = kernel.w_and_dwdr_over_r(pairs.r)
-    # Coincident particles (r = 0) have no direction: their grad W is zero through r_vec.
-    grad_w = pairs.r_vec * dwdr_over_r[:, None]
+def _spans(count: int, workers: Workers | None) -> list[slice]:
+    """`count` pairs cut into one contiguous slice per worker thread, or one slice of all."""
+    if workers is None or not workers.parallel or count < PARTS_MIN:
+        return [slice(0, count)]
+    bounds = np.linspace(0, count, workers.threads + 1).astype(int)
+    return [slice(int(a), int(b)) for a, b in zip(bounds[:-1], bounds[1:])]
+
+
+def over_parts(pk: PairKernel, task):
+    """A sum over the pairs, task(kernel, span), as the sum of the task over pk.parts made
+    in the workers' threads (numpy's loops and gathers and scipy's sparse products release
+    the GIL), or task(pk, slice(None)) where pk has no parts. `span` is the part's slice
+    of the pairs, for the task to take its share of per-pair arrays. The task returns an
+    array or a tuple of arrays, summed element by element: results differ from one
+    thread's by rounding only."""
+    if not pk.parts:
+        return task(pk, slice(None))
+    results = pk.workers.map(lambda part: task(part[1], part[0]), pk.parts)
+    total = results[0]
+    for more in results[1:]:
+        if isinstance(total, tuple):
+            for into, add in zip(total, more):
+                into += add
+        else:
+            total += more
+    return total
+
+
+def pair_kernel(pairs: PairList, kernel: Kernel, workers: Workers | None = None) -> PairKernel:
+    """W, (dW/dr)/r and grad W on every pair; with workers, half the pairs in each thread."""
+    spans = _spans(pairs.i.size, workers)
+    if len(spans) == 1:
+        w, dwdr_over_r = kernel.w_and_dwdr_over_r(pairs.r)
+        # Coincident particles (r = 0) have no direction: their grad W is zero through r_vec.
+        grad_w = pairs.r_vec * dwdr_over_r[:, None]
+    else:
+        w, dwdr_over_r = np.empty(pairs.i.size), np.empty(pairs.i.size)
+        grad_w = np.empty_like(pairs.r_vec)
+
+        def fill(span: slice) -> None:
+            w[span], dwdr_over_r[span] = kernel.w_and_dwdr_over_r(pairs.r[span])
+            np.multiply(pairs.r_vec[span], dwdr_over_r[span, None], out=grad_w[span])
+
+        workers.map(fill, spans)
     return PairKernel(
-        pairs=pairs, w=w, grad_w=grad_w, eta2=eta_squared(kernel), w0=kernel.w0(), dwdr_over_r=dwdr_over_r
+        pairs=pairs,
+        w=w,
+        grad_w=grad_w,
+        eta2=eta_squared(kernel),
+        w0=kernel.w0(),
+        dwdr_over_r=dwdr_over_r,
+        workers=workers,
     )
 
 
@@ -142,8 +221,12 @@ def touching(pk: PairKernel, mask: np.ndarray) -> np.ndarray:
 
 def kernel_sum(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
     """sigma_i = sum_j V_j W_ij including the particle itself (dimensionless, 1 in the bulk)."""
-    v_i, v_j = end_volumes(pk, volume)
-    return volume * pk.w0 + _scatter(pk, v_j * pk.w, v_i * pk.w)
+
+    def pair_sum(part: PairKernel, _span: slice) -> np.ndarray:
+        v_i, v_j = end_volumes(part, volume)
+        return _scatter(part, v_j * part.w, v_i * part.w)
+
+    return volume * pk.w0 + over_parts(pk, pair_sum)
 
 
 def neighbour_count(pk: PairKernel) -> np.ndarray:
@@ -153,16 +236,20 @@ def neighbour_count(pk: PairKernel) -> np.ndarray:
 
 def divergence(pk: PairKernel, u: np.ndarray, volume: np.ndarray) -> np.ndarray:
     """div u_i = sum_j V_j (u_j - u_i) . grad_i W_ij (1/s for u in m/s)."""
-    du_dot = np.einsum("md,md->m", rows(u, pk.j) - rows(u, pk.i), pk.grad_w)
-    # For the j end grad_j W_ji = -grad_i W_ij and u_i - u_j = -(u_j - u_i): same product.
-    v_i, v_j = end_volumes(pk, volume)
-    return _scatter(pk, v_j * du_dot, v_i * du_dot)
+
+    def pair_sum(part: PairKernel, _span: slice) -> np.ndarray:
+        du_dot = np.einsum("md,md->m", rows(u, part.j) - rows(u, part.i), part.grad_w)
+        # For the j end grad_j W_ji = -grad_i W_ij and u_i - u_j = -(u_j - u_i): same product.
+        v_i, v_j = end_volumes(part, volume)
+        return _scatter(part, v_j * du_dot, v_i * du_dot)
+
+    return over_parts(pk, pair_sum)
 
 
 def gradient(pk: PairKernel, f: np.ndarray, volume: np.ndarray) -> np.ndarray:
     """grad f_i = sum_j V_j (f_j - f_i) grad_i W_ij (difference form; on a lattice about 2.6%
     low for h = 1.3 dx, exact for linear f after `gradient_correction`)."""
-    return pair_gradient(pk, f.take(pk.i), f.take(pk.j), volume)
+    return over_parts(pk, lambda part, _span: _pair_gradient(part, f.take(part.i), f.take(part.j), volume))
 
 
 def plain_and_corrected_divergence(
@@ -182,6 +269,20 @@ def plain_and_corrected_divergence(
     L is symmetric, so only G's diagonal and the sums G_ab + G_ba are needed: d(d+1)/2
     columns summed in one pass over the pairs, which give both divergences (summing only
     the pairs with an end where the corrected one is used cost as much, in 2D and 3D)."""
+    sums = over_parts(pk, lambda part, _span: _velocity_gradient_sums(part, u, volume))
+    d = u.shape[1]
+    upper = [(a, b) for a in range(d) for b in range(a, d)]
+    plain = np.zeros(pk.n)
+    corrected = np.zeros(pk.n)
+    for k, (a, b) in enumerate(upper):
+        if a == b:
+            plain += sums[:, k]
+        corrected += correction[:, a, b] * sums[:, k]
+    return plain, corrected
+
+
+def _velocity_gradient_sums(pk: PairKernel, u: np.ndarray, volume: np.ndarray) -> np.ndarray:
+    """(n, d(d+1)/2): G_i,aa and G_i,ab + G_i,ba (a < b) of plain_and_corrected_divergence."""
     d = u.shape[1]
     du = rows(u, pk.j) - rows(u, pk.i)
     g = pk.grad_w
@@ -193,25 +294,33 @@ def plain_and_corrected_divergence(
             products[:, k] += du[:, b] * g[:, a]
     # the j end: sum_i V_i (u_i - u_j) grad_j W_ji = V_i (u_j - u_i) grad_i W_ij, the same product
     v_i, v_j = end_volumes(pk, volume)
-    sums = pk.pair_matrix(v_j, v_i) @ products
-    plain = np.zeros(pk.n)
-    corrected = np.zeros(pk.n)
-    for k, (a, b) in enumerate(upper):
-        if a == b:
-            plain += sums[:, k]
-        corrected += correction[:, a, b] * sums[:, k]
-    return plain, corrected
+    return pk.pair_matrix(v_j, v_i) @ products
 
 
 def kernel_sum_gradient(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
     """grad sigma_i = sum_j V_j grad_i W_ij: points towards denser packing (1/m)."""
-    v_i, v_j = end_volumes(pk, volume)
-    return pk.pair_matrix(v_j, -v_i) @ pk.grad_w
+
+    def pair_sum(part: PairKernel, _span: slice) -> np.ndarray:
+        v_i, v_j = end_volumes(part, volume)
+        return part.pair_matrix(v_j, -v_i) @ part.grad_w
+
+    return over_parts(pk, pair_sum)
 
 
 def moment_matrix(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
     """M_i = sum_j V_j (x_j - x_i) (x) grad_i W_ij, (n, d, d), symmetric: the difference-form
     gradient of a linear f is M_i grad f (gradient_correction inverts it)."""
+    d = pk.grad_w.shape[1]
+    upper = [(a, b) for a in range(d) for b in range(a, d)]
+    summed = over_parts(pk, lambda part, _span: _moment_sums(part, volume))
+    moment = np.empty((pk.n, d, d))
+    for k, (a, b) in enumerate(upper):
+        moment[:, a, b] = moment[:, b, a] = summed[:, k]
+    return moment
+
+
+def _moment_sums(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
+    """(n, d(d+1)/2): the upper triangle of moment_matrix, row by row."""
     d = pk.grad_w.shape[1]
     # grad_i W_ij is parallel to x_i - x_j, so the moment matrix is symmetric:
     # M_ab = -sum_j V_j (dW/dr / r) r_a r_b; only its upper triangle is summed.
@@ -225,11 +334,7 @@ def moment_matrix(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
         np.multiply(r_vec[:, a], r_vec[:, b], out=products[:, k])
     # The volume weights go into the pair matrix's data rather than into two more
     # (m, components) arrays: in 3D those were 0.3 GB at 84k particles.
-    summed = pk.pair_matrix(v_j, v_i) @ products
-    moment = np.empty((pk.n, d, d))
-    for k, (a, b) in enumerate(upper):
-        moment[:, a, b] = moment[:, b, a] = summed[:, k]
-    return moment
+    return pk.pair_matrix(v_j, v_i) @ products
 
 
 def gradient_correction(
@@ -309,11 +414,16 @@ def laplacian_coefficients(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
 
 def laplacian(pk: PairKernel, coefficients: np.ndarray, f: np.ndarray) -> np.ndarray:
     """lap f_i = sum_j c_ij (f_j - f_i) for scalar (n,) or vector (n, d) fields."""
-    df = rows(f, pk.j) - rows(f, pk.i)
-    if df.ndim == 2:  # on i: c (f_j - f_i); on j: c (f_i - f_j)
-        return pk.pair_matrix(coefficients, -coefficients) @ df
-    contrib = coefficients * df
-    return _scatter(pk, contrib, -contrib)
+
+    def pair_sum(part: PairKernel, span: slice) -> np.ndarray:
+        c = coefficients[span]
+        df = rows(f, part.j) - rows(f, part.i)
+        if df.ndim == 2:  # on i: c (f_j - f_i); on j: c (f_i - f_j)
+            return part.pair_matrix(c, -c) @ df
+        contrib = c * df
+        return _scatter(part, contrib, -contrib)
+
+    return over_parts(pk, pair_sum)
 
 
 def pressure_pair_forces(pk: PairKernel, p_i: np.ndarray, p_j: np.ndarray, volume: np.ndarray) -> np.ndarray:
@@ -326,11 +436,15 @@ def pressure_pair_forces(pk: PairKernel, p_i: np.ndarray, p_j: np.ndarray, volum
 
 def scatter_pair_forces(pk: PairKernel, pair_force: np.ndarray) -> np.ndarray:
     """Total force per particle from antisymmetric pair forces (+F on i, -F on j)."""
-    return pk.pair_matrix(1.0, -1.0) @ pair_force
+    return over_parts(pk, lambda part, span: part.pair_matrix(1.0, -1.0) @ pair_force[span])
 
 
 def pair_gradient(pk: PairKernel, f_i: np.ndarray, f_j: np.ndarray, volume: np.ndarray) -> np.ndarray:
     """Difference-form gradient with per-pair end values: sum_j V_j (f_j - f_i) grad_i W_ij."""
+    return over_parts(pk, lambda part, span: _pair_gradient(part, f_i[span], f_j[span], volume))
+
+
+def _pair_gradient(pk: PairKernel, f_i: np.ndarray, f_j: np.ndarray, volume: np.ndarray) -> np.ndarray:
     df = f_j - f_i
     v_i, v_j = end_volumes(pk, volume)
     return pk.pair_matrix(v_j * df, v_i * df) @ pk.grad_w

@@ -69,7 +69,6 @@ import scipy.sparse as sp
 import scipy.sparse.linalg
 from pyamg import amg_core
 from pyamg.relaxation import relaxation
-from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import LinearOperator, cg
 
 from .operators import PairKernel
@@ -139,7 +138,7 @@ def assemble_ppe(
         held, held_value = prescribed
         dirichlet |= held[index]
         value = np.where(held[index], held_value[index] - offset, value)
-    free_pair = ~(dirichlet[li] | dirichlet[lj])
+    known_i, known_j, free_pair = _pair_ends(li, lj, dirichlet)
     diag = np.bincount(li, c, minlength=m) + np.bincount(lj, c, minlength=m)
     ghost_diag = ghost_rhs = None
     if surface_ghost is not None:
@@ -151,11 +150,9 @@ def assemble_ppe(
     # Every connected set of unknowns needs a Dirichlet neighbour, else pin one of it.
     # Dirichlet rows have no off-diagonal entries, so the matrix's own graph gives the
     # components of the free rows (each Dirichlet row is a component of its own).
-    # The matrix is structurally symmetric, so its strong components are the connected
-    # ones, and finding them needs no transposed copy of it.
-    n_comp, label = connected_components(matrix, directed=True, connection="strong")
-    cross = ~free_pair & (dirichlet[li] ^ dirichlet[lj])
-    toucher = np.concatenate([li[cross & ~dirichlet[li]], lj[cross & ~dirichlet[lj]]])
+    n_comp, label = _components(matrix)
+    known = _known_pairs(li, lj, c, known_i, known_j)
+    toucher = np.concatenate([free_rows for free_rows, _, _ in known])  # has a Dirichlet neighbour
     anchored = np.zeros(n_comp, dtype=bool)
     anchored[label[toucher]] = True
     anchored[label[dirichlet]] = True  # a Dirichlet row's own component needs no pin
@@ -170,11 +167,11 @@ def assemble_ppe(
         dirichlet[first[floating]] = True
         value[first[floating]] = -offset[first[floating]]  # the pinned pressure is 0
         pinned = int(floating.size)
-        free_pair = ~(dirichlet[li] | dirichlet[lj])
+        known_i, known_j, free_pair = _pair_ends(li, lj, dirichlet)
         matrix = _matrix(li, lj, c, free_pair, diag, dirichlet)
+        known = _known_pairs(li, lj, c, known_i, known_j)
+    del known_i, known_j, free_pair
 
-    known_j = dirichlet[lj] & ~dirichlet[li]
-    known_i = dirichlet[li] & ~dirichlet[lj]
     in_floating = np.zeros(n_comp, dtype=bool)
     in_floating[floating] = True
     scale = _dirichlet_scale(diag, dirichlet)
@@ -192,8 +189,8 @@ def assemble_ppe(
             b = np.where(in_floating[label], b - (sums / np.maximum(counts, 1))[label], b)
         # Known pressures of Dirichlet neighbours move to the right-hand side.
         if np.any(held != 0.0):
-            b = b + np.bincount(li[known_j], c[known_j] * held[lj[known_j]], minlength=m)
-            b = b + np.bincount(lj[known_i], c[known_i] * held[li[known_i]], minlength=m)
+            for free_rows, held_rows, held_c in known:
+                b = b + np.bincount(free_rows, held_c * held.take(held_rows), minlength=m)
         return np.where(dirichlet, scale * held, b)
 
     # The density term corrects the packing of water; rigid bodies keep their own.
@@ -217,6 +214,39 @@ def assemble_ppe(
         dirichlet_value=value,
         density_rhs=density_rhs,
     )
+
+
+def _pair_ends(
+    li: np.ndarray, lj: np.ndarray, dirichlet: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per pair of rows: its i end alone Dirichlet, its j end alone Dirichlet, neither."""
+    at_i, at_j = dirichlet.take(li), dirichlet.take(lj)
+    either = at_i | at_j
+    known_i = at_i & ~at_j
+    known_j = either ^ at_i  # at_j & ~at_i
+    np.logical_not(either, out=either)
+    return known_i, known_j, either
+
+
+def _known_pairs(
+    li: np.ndarray, lj: np.ndarray, c: np.ndarray, known_i: np.ndarray, known_j: np.ndarray
+) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """(free row, Dirichlet row, coefficient) of the pairs with a Dirichlet j end, then of
+    those with a Dirichlet i end: the known pressures' shares in the free rows' equations."""
+    at_j, at_i = np.flatnonzero(known_j), np.flatnonzero(known_i)
+    return [(li.take(at_j), lj.take(at_j), c.take(at_j)), (lj.take(at_i), li.take(at_i), c.take(at_i))]
+
+
+def _components(matrix: sp.csr_matrix) -> tuple[int, np.ndarray]:
+    """The connected components of a structurally symmetric matrix's graph: their count
+    and each row's label. pyamg's amg_core.connected_components (a search over the CSR
+    arrays) took 4.7 ms where scipy.sparse.csgraph.connected_components took 25 (92k rows
+    of a developed dam break's PPE, the same 647 components); it needs the symmetric
+    structure, which the PPE matrix has."""
+    label = np.empty(matrix.shape[0], dtype=matrix.indices.dtype)
+    indptr = matrix.indptr.astype(label.dtype, copy=False)
+    amg_core.connected_components(matrix.shape[0], indptr, matrix.indices, label)
+    return (int(label.max()) + 1 if label.size else 0), label
 
 
 def _unknown_pairs(

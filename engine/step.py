@@ -96,6 +96,7 @@ from .operators import (
 from .pressure import PressureSolver, assemble_ppe
 from .scene import Scene, speed_scale
 from .state import ParticleState
+from .workers import Workers
 
 Stage = tuple[str, Callable[[StepContext], None]]
 
@@ -188,7 +189,9 @@ class Stepper:
         self.stage_seconds: dict[str, float] = {}
         self._pressure_sources = [e for e in effects if hasattr(e, "prescribed_pressure")]
         self._pair_filter = _without_body_wall_pairs if scene.bodies else _all_pairs
-        self._pair_search = PairSearch(self.kernel.support, self.periodicity)
+        # Threads for the pair search and the sums over the pairs (engine/workers.py).
+        self.workers = Workers()
+        self._pair_search = PairSearch(self.kernel.support, self.periodicity, self.workers)
         self._first_dt: float | None = None
         # m/s; 0: no check. The scale's fall is through the domain's whole height.
         height = float(scene.domain.hi[-1] - scene.domain.lo[-1])
@@ -335,7 +338,7 @@ class Stepper:
     def _neighbours(self, ctx: StepContext) -> None:
         state = ctx.state
         pairs, ctx.body_pairs = self._pair_filter(state, self._pair_search.pairs(state.x, state.wall))
-        ctx.pk = pair_kernel(pairs, self.kernel)
+        ctx.pk = pair_kernel(pairs, self.kernel, self.workers)
         ctx.lap_coefficients = laplacian_coefficients(ctx.pk, state.volume)
         wall = state.wall
         # The pairs with a wall end, where the pressure seen is a ghost's (_pair_pressures):

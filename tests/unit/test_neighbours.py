@@ -8,6 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from engine.neighbours import PairSearch, Periodicity, find_pairs
+from engine.workers import Workers
 
 
 def brute_force(x, cutoff, lo=None, hi=None, periodic=None):
@@ -121,7 +122,7 @@ def test_pair_search_gives_every_pair_but_fixed_fixed_ones(dim, periodic_axis, s
     per = Periodicity(lo=lo, hi=hi, periodic=periodic)
     x = rng.uniform(lo, hi, size=(400, dim))
     fixed = rng.random(400) < 0.4
-    search = PairSearch(0.3, per, threads=2, split_min=1 if split else 10**9)
+    search = PairSearch(0.3, per, Workers(2), split_min=1 if split else 10**9)
     for step in range(4):
         if step == 3:
             moved = np.flatnonzero(fixed)[:5]  # walls do not move, but if they did

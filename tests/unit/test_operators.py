@@ -314,3 +314,51 @@ def test_closed_form_3x3_eigenvalue_and_inverse_match_numpy():
         smallest_eigenvalue_3x3(matrices), np.linalg.eigvalsh(matrices)[:, 0], rtol=1e-7, atol=1e-12
     )
     np.testing.assert_allclose(inverse_3x3(matrices), np.linalg.inv(matrices), rtol=1e-8, atol=1e-10)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_sums_in_two_threads_equal_one_threads(dim, monkeypatch):
+    """Every sum over the pairs made in parts on two worker threads (operators.over_parts)
+    equals the whole sum in one thread to rounding, on a random cloud with uneven volumes."""
+    import engine.operators as operators
+    from engine.free_surface import missing_moment
+    from engine.operators import moment_matrix
+    from engine.workers import Workers
+
+    rng = np.random.default_rng(7)
+    x = rng.uniform(0.0, 1.0, size=(600 if dim == 2 else 900, dim))
+    kernel = Kernel("wendland_c2", dim, 0.06 if dim == 2 else 0.12)
+    pairs = find_pairs(x, kernel.support)
+    volume = rng.uniform(0.5, 1.5, x.shape[0]) * 1e-3
+    u = rng.normal(size=x.shape)
+    f = rng.normal(size=x.shape[0])
+    one = pair_kernel(pairs, kernel)
+    monkeypatch.setattr(operators, "PARTS_MIN", 1)
+    two = pair_kernel(pairs, kernel, Workers(2))
+    assert len(two.parts) == 2 and not one.parts
+    assert sum(part.i.size for _span, part in two.parts) == pairs.count > 100
+    for name in ("w", "grad_w", "dwdr_over_r"):
+        assert np.array_equal(getattr(one, name), getattr(two, name))
+    coefficients = laplacian_coefficients(one, volume)
+    p_i, p_j = f.take(pairs.i), f.take(pairs.j)
+    correction = gradient_correction(one, volume)
+    sums = {
+        "kernel_sum": lambda pk: kernel_sum(pk, volume),
+        "divergence": lambda pk: divergence(pk, u, volume),
+        "corrected divergence": lambda pk: np.stack(
+            plain_and_corrected_divergence(pk, u, volume, correction)
+        ),
+        "gradient": lambda pk: gradient(pk, f, volume),
+        "kernel_sum_gradient": lambda pk: kernel_sum_gradient(pk, volume),
+        "moment_matrix": lambda pk: moment_matrix(pk, volume),
+        "laplacian of a scalar": lambda pk: laplacian(pk, coefficients, f),
+        "laplacian of a vector": lambda pk: laplacian(pk, coefficients, u),
+        "pair_gradient": lambda pk: pair_gradient(pk, p_i, p_j, volume),
+        "pair forces": lambda pk: scatter_pair_forces(pk, pressure_pair_forces(pk, p_i, p_j, volume)),
+        "missing_moment": lambda pk: missing_moment(pk, coefficients),
+    }
+    for name, total in sums.items():
+        whole, halves = total(one), total(two)
+        scale = np.abs(whole).max()
+        assert scale > 0, name
+        np.testing.assert_allclose(halves, whole, rtol=0, atol=1e-12 * scale, err_msg=name)

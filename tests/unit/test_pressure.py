@@ -479,3 +479,26 @@ def test_kept_hierarchy_recomputes_its_coarse_operators_once_it_falls_behind():
         assert recomputed.converged and not recomputed.rebuilt_hierarchy
         new = PressureSolver(method="ruge_stuben", rtol=1e-8).solve(system)[1]
         assert recomputed.iterations <= new.iterations + 4 < behind.iterations
+
+
+def test_components_are_scipys():
+    """The PPE's connected sets (pressure._components, pyamg's search) are those of
+    scipy.sparse.csgraph, on a random cloud in blobs with pairs from the kernel's support."""
+    from scipy.sparse.csgraph import connected_components
+
+    from engine.pressure import _components
+
+    rng = np.random.default_rng(3)
+    centres = rng.uniform(0.0, 3.0, size=(25, 2))
+    x = np.concatenate([c + rng.uniform(0.0, 0.12, size=(rng.integers(1, 40), 2)) for c in centres])
+    pairs = find_pairs(x, 0.06)
+    n = x.shape[0]
+    i, j = pairs.i, pairs.j
+    rows = np.concatenate([i, j, np.arange(n)])
+    cols = np.concatenate([j, i, np.arange(n)])
+    matrix = sp.csr_matrix((np.ones(rows.size), (rows, cols)), shape=(n, n))
+    count, label = _components(matrix)
+    expected_count, expected = connected_components(matrix, directed=False)
+    assert count == expected_count > 25
+    # the same partition: each label of one is one label of the other
+    assert len(set(zip(label.tolist(), expected.tolist()))) == count

@@ -1,0 +1,87 @@
+"""A run's worker threads, for the work that releases the GIL: cKDTree's queries, numpy's
+loops and gathers over the pair arrays, scipy's sparse products.
+
+One set per run (the Stepper's), shared by the pair search and the sums over the pairs,
+made at the first task and let go with the run: a pool made per call cost about 0.15 ms
+each time, and a step makes about a dozen such calls.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import os
+from concurrent.futures import Future, ThreadPoolExecutor
+from typing import Callable, Iterable, TypeVar
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+
+def available_cores() -> int:
+    """Cores this process may run on (its affinity, not the machine's count)."""
+    if hasattr(os, "sched_getaffinity"):
+        return max(1, len(os.sched_getaffinity(0)))
+    return max(1, os.cpu_count() or 1)
+
+
+M_ARENA_MAX = -8  # glibc's mallopt parameter (malloc.h)
+
+
+def share_one_malloc_arena() -> bool:
+    """Have every thread of this process allocate from glibc's main arena (mallopt
+    M_ARENA_MAX = 1); False where that cannot be set (not glibc).
+
+    By default glibc gives each new thread an arena of its own, which keeps the memory
+    freed in it for that thread: with the pair search's two threads allocating their
+    pairs (tens of MB at 100k particles), the step's peak memory rose from 3.1 to 3.7 KB
+    a particle (2D dam break, 100k particles, 6 steps); with one arena it stays at 3.1.
+    The setting is the process's: it is made before any worker thread allocates (again
+    for every set of workers, which changes nothing)."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        return bool(libc.mallopt(M_ARENA_MAX, 1))
+    except (OSError, AttributeError):
+        return False
+
+
+class Workers:
+    """`threads` worker threads (default: two where the process has two cores, else
+    none); `map` runs its tasks on them and returns their results in order, or runs
+    them in the caller's thread when there are fewer than two threads. A task must
+    not itself call `map` on the same workers (with every thread busy it would wait
+    for ever)."""
+
+    def __init__(self, threads: int | None = None) -> None:
+        self.threads = min(2, available_cores()) if threads is None else int(threads)
+        self._pool: ThreadPoolExecutor | None = None
+        if self.threads >= 2:
+            share_one_malloc_arena()
+
+    @property
+    def parallel(self) -> bool:
+        return self.threads >= 2
+
+    def map(self, task: Callable[[T], R], items: Iterable[T]) -> list[R]:
+        if not self.parallel:
+            return [task(item) for item in items]
+        return list(self._executor().map(task, items))
+
+    def submit(self, task: Callable[..., R], *args) -> Future:
+        """A future of task(*args) on a worker thread (run at once where there are none)."""
+        if self.parallel:
+            return self._executor().submit(task, *args)
+        done: Future = Future()
+        done.set_result(task(*args))
+        return done
+
+    def _executor(self) -> ThreadPoolExecutor:
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=self.threads, thread_name_prefix="isph")
+        return self._pool
+
+    def close(self) -> None:
+        """Let the threads go (the next task makes them again)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
