@@ -19,7 +19,6 @@ example `amg_rebuild_interval=60`), to see what they cost in this flow.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import sys
@@ -29,8 +28,8 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).parent
-OUTPUT = HERE / "output"
 sys.path.insert(0, str(HERE))
+from bench_output import OUTPUT, save_csv  # noqa: E402 (benchmarks/ is not a package)
 
 G = 9.81
 FROM_REST_STEPS = 6
@@ -135,12 +134,8 @@ def main() -> None:
 
     numerics = parse_sets(args.numerics, "--numerics")  # strings: the scene's models coerce them
     result, rows = measure(args.target, args.from_T, args.to_T, numerics)
-    OUTPUT.mkdir(exist_ok=True)
     stem = "developed_step" + (f"-{args.tag}" if args.tag else "")
-    with open(OUTPUT / f"{stem}.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    save_csv(rows, f"{stem}.csv")
     (OUTPUT / f"{stem}.json").write_text(json.dumps(result, indent=2))
     plot(rows, result, OUTPUT / f"{stem}.png")
     print(json.dumps(result, indent=2))

@@ -13,7 +13,6 @@ where the process has a second core to itself: the ratio says what it does on th
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 import time
 from pathlib import Path
@@ -21,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).parent
-OUTPUT = HERE / "output"
 sys.path.insert(0, str(HERE))
+from bench_output import OUTPUT, save_csv  # noqa: E402 (benchmarks/ is not a package)
 
 
 def measure(target: int, repeats: int) -> dict:
@@ -89,11 +88,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=9)
     args = parser.parse_args()
     rows = [measure(int(size), args.repeats) for size in args.sizes.split(",")]
-    OUTPUT.mkdir(exist_ok=True)
-    with open(OUTPUT / "pair_search.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    save_csv(rows, "pair_search.csv")
     plot(rows, OUTPUT / "pair_search.png")
     print(f"{'particles':>10} {'pairs':>10} {'1 thread ms':>12} {'2 threads ms':>13} {'ratio':>6}")
     for r in rows:

@@ -16,7 +16,6 @@ operators.PARTS_MIN pairs: the ratio at each size says where that pays.
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 import time
 from pathlib import Path
@@ -24,8 +23,8 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).parent
-OUTPUT = HERE / "output"
 sys.path.insert(0, str(HERE))
+from bench_output import OUTPUT, save_csv  # noqa: E402 (benchmarks/ is not a package)
 
 
 def _sums(x: np.ndarray, volume: np.ndarray) -> dict:
@@ -121,11 +120,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=7)
     args = parser.parse_args()
     rows = [row for size in args.sizes.split(",") for row in measure(int(size), args.repeats)]
-    OUTPUT.mkdir(exist_ok=True)
-    with open(OUTPUT / "pair_sums.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    save_csv(rows, "pair_sums.csv")
     plot(rows, OUTPUT / "pair_sums.png")
     columns = [("particles", 10), ("pairs", 10), ("sum", 30)]
     columns += [("1 thread ms", 12), ("2 threads ms", 13), ("ratio", 6)]

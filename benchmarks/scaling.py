@@ -16,7 +16,6 @@ about 100k particles in 2D.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 import subprocess
@@ -27,8 +26,8 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).parent
-OUTPUT = HERE / "output"
 sys.path.insert(0, str(HERE))
+from bench_output import OUTPUT, save_csv  # noqa: E402 (benchmarks/ is not a package)
 
 
 def one(dim: int, target: int, steps: int) -> dict:
@@ -148,11 +147,7 @@ def main() -> None:
         a, b = two[-2], two[-1]
         slope = (b["peak_rss_bytes"] - a["peak_rss_bytes"]) / (b["particles"] - a["particles"])
         print(f"2D marginal memory between the two largest sizes: {slope / 1e3:.2f} KB per particle")
-    OUTPUT.mkdir(exist_ok=True)
-    with open(OUTPUT / "scaling.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    save_csv(rows, "scaling.csv")
     plot(rows, exponent, OUTPUT / "scaling.png")
     print(f"saved {OUTPUT / 'scaling.csv'} and {OUTPUT / 'scaling.png'}")
 

@@ -14,7 +14,6 @@ benchmarks/output/step_ab.csv and step_ab.md (the table docs/performance.md quot
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import subprocess
@@ -25,7 +24,8 @@ from pathlib import Path
 
 HERE = Path(__file__).parent
 ROOT = HERE.parent
-OUTPUT = HERE / "output"
+sys.path.insert(0, str(HERE))
+from bench_output import OUTPUT, save_csv  # noqa: E402 (benchmarks/ is not a package)
 
 CHILD = """
 import json, sys, time
@@ -123,11 +123,7 @@ def main() -> None:
             subprocess.run(
                 ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(baseline)], capture_output=True
             )
-    OUTPUT.mkdir(exist_ok=True)
-    with open(OUTPUT / "step_ab.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    save_csv(rows, "step_ab.csv")
     stamp = time.strftime("%Y-%m-%d %H:%M")
     (OUTPUT / "step_ab.md").write_text(
         f"Measured {stamp} with `benchmarks/step_ab.py`\n" + "\n".join(lines) + "\n"

@@ -144,10 +144,16 @@ def _resume_scene(args):
     return load_scene(json.loads(load(Path(args.out)).scene_json))
 
 
+def _check_threads(threads: int | None) -> None:
+    if threads is not None and threads < 1:
+        raise SceneError(f"--threads: must be at least 1, not {threads}")
+
+
 def cmd_run(args) -> int:
     from .estimate import estimate
     from .run import run
 
+    _check_threads(args.threads)
     scene = _resume_scene(args) if args.resume else _scene_from_args(args)
     out = Path(args.out)
     if not args.quiet:
@@ -161,7 +167,7 @@ def cmd_run(args) -> int:
                 bar(info)
 
         try:
-            summary = run(scene, out=out, progress=progress, resume=args.resume)
+            summary = run(scene, out=out, progress=progress, resume=args.resume, threads=args.threads)
         finally:
             if bar is not None:
                 bar.close()
@@ -258,10 +264,11 @@ def cmd_sweep(args) -> int:
         raise SceneError(f"preset: unknown preset {args.preset!r}; choose from {', '.join(PRESETS)}")
     if args.workers is not None and args.workers < 1:
         raise SceneError(f"--workers: must be at least 1, not {args.workers}")
+    _check_threads(args.threads)
     grid = _parse_grid(args.grid)
     workers = args.workers or len(os.sched_getaffinity(0))
     out = Path(args.out)
-    rows = run_local(args.preset, grid, parse_sets(args.set), out, workers)
+    rows = run_local(args.preset, grid, parse_sets(args.set), out, workers, threads=args.threads)
     print(summary_table(rows))
     print(f"summary: {out / 'summary.csv'}", file=sys.stderr)
     return 0 if all(row["status"] == "successful" for row in rows) else 1
@@ -303,6 +310,11 @@ def build_parser() -> argparse.ArgumentParser:
                 action="store_true",
                 help="continue from the checkpoint in --out (see checkpoint_interval)",
             )
+            p.add_argument(
+                "--threads",
+                type=int,
+                help="threads for the pair search and the pair sums (default: 2 where there are 2 cores)",
+            )
         if name == "estimate":
             p.add_argument("--json", action="store_true", help="print the estimate as JSON")
         p.set_defaults(func=func)
@@ -334,6 +346,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--out", required=True, help="output directory: OUT/<case>/results.zarr, OUT/summary.csv"
     )
     sweep.add_argument("--workers", type=int, help="cases run at once (default: one per core)")
+    sweep.add_argument(
+        "--threads", type=int, help="threads of each case (default: the cores shared among the cases at once)"
+    )
     sweep.set_defaults(func=cmd_sweep)
     token = sub.add_parser("token", help="make a bearer token and its hashed line for a tokens file")
     token.add_argument("owner", help="who the token is for")

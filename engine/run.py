@@ -24,6 +24,7 @@ from .scene import Scene, SceneError, load_scene
 from .snapshots import SnapshotWriter
 from .state import ParticleState, initial_state
 from .step import Stepper
+from .workers import checked_threads
 
 
 @dataclass
@@ -34,6 +35,7 @@ class RunSummary:
     t: float
     wall_seconds: float
     stage_seconds: dict[str, float]
+    threads: int  # the pair search's and the pair sums' threads (run's `threads`)
     n_particles: int
     n_fluid: int
     n_wall: int
@@ -55,6 +57,7 @@ class RunSummary:
             "t": self.t,
             "wall_seconds": round(self.wall_seconds, 3),
             "stage_seconds": {k: round(v, 3) for k, v in self.stage_seconds.items()},
+            "threads": self.threads,
             "n_particles": self.n_particles,
             "n_fluid": self.n_fluid,
             "n_wall": self.n_wall,
@@ -235,6 +238,7 @@ def run(
     max_steps: int | None = None,
     flush_seconds: float = 5.0,
     resume: bool = False,
+    threads: int | None = None,
 ) -> RunSummary:
     """Run a scene to its t_end (or `max_steps`).
 
@@ -252,12 +256,19 @@ def run(
     at that interval and at a clean stop. `resume=True` continues from that checkpoint,
     so that the histories have no missing and no duplicated rows (ResumeError if it
     cannot: no checkpoint, another scene, another engine layout, a damaged file).
+
+    `threads` (default: two where the process may use two cores, else one) is how many
+    threads the pair search and the sums over the pairs use; they split only large
+    scenes (about 50k particles and up, engine/workers.py). Where several runs share the
+    cores, give each its share (the service and `isph sweep` do). The histories do not
+    depend on it beyond rounding.
     """
+    threads = checked_threads(threads)
     # The step's BLAS calls (norms and dot products of the pressure solve) are on vectors
     # too short to gain from threads, and on a busy machine OpenBLAS's waiting threads
     # made each of them several hundred times slower (docs/performance.md).
     with threadpool_limits(limits=1, user_api="blas"):
-        return _run(scene, out, progress, max_steps, flush_seconds, resume)
+        return _run(scene, out, progress, max_steps, flush_seconds, resume, threads)
 
 
 def _run(
@@ -267,6 +278,7 @@ def _run(
     max_steps: int | None,
     flush_seconds: float,
     resume: bool,
+    threads: int,
 ) -> RunSummary:
     scene = scene if isinstance(scene, Scene) else load_scene(scene)
     out_dir = Path(out) if out is not None else None
@@ -280,7 +292,7 @@ def _run(
     else:
         state = _start(scene)
     resumed_from = state.t if saved is not None else None
-    stepper = Stepper(scene, build_effects(scene))
+    stepper = Stepper(scene, build_effects(scene), threads)
     recorder = Recorder(scene, state)
     if saved is not None:
         stepper.restore(saved.stepper)
@@ -359,6 +371,7 @@ def _run(
         writer.close("failed", f"interrupted by the user at t = {state.t:.6g} s")
         raise
     wall = time.perf_counter() - start
+    stepper.workers.close()
     stage_seconds = dict(stepper.stage_seconds)
     writer.close(
         "failed" if status == "stopped" else status,
@@ -367,6 +380,7 @@ def _run(
         wall_seconds=wall,
         steps=state.step,
         n_particles=state.n,
+        threads=threads,
         release_times={b.name: b.release_time for b in state.bodies if b.mode == "bearing"},
     )
     return RunSummary(
@@ -376,6 +390,7 @@ def _run(
         t=state.t,
         wall_seconds=wall,
         stage_seconds=stage_seconds,
+        threads=threads,
         n_particles=state.n,
         n_fluid=int((state.kind == FLUID).sum()),
         n_wall=int((state.kind == WALL).sum()),

@@ -141,7 +141,7 @@ class Stepper:
     # few times U (the stability suite's bore: 22 m/s against U = 27 m/s).
     RUNAWAY_FACTOR = 10.0
 
-    def __init__(self, scene: Scene, effects: list[EffectImpl]) -> None:
+    def __init__(self, scene: Scene, effects: list[EffectImpl], threads: int | None = None) -> None:
         num = scene.numerics
         self.scene = scene
         self.dim = scene.dim
@@ -190,7 +190,7 @@ class Stepper:
         self._pressure_sources = [e for e in effects if hasattr(e, "prescribed_pressure")]
         self._pair_filter = _without_body_wall_pairs if scene.bodies else _all_pairs
         # Threads for the pair search and the sums over the pairs (engine/workers.py).
-        self.workers = Workers()
+        self.workers = Workers(threads)
         self._pair_search = PairSearch(self.kernel.support, self.periodicity, self.workers)
         self._first_dt: float | None = None
         # m/s; 0: no check. The scale's fall is through the domain's whole height.

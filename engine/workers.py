@@ -45,15 +45,33 @@ def share_one_malloc_arena() -> bool:
         return False
 
 
+def checked_threads(threads: int | None) -> int:
+    """The thread count a run asks for, checked: None gives the default, two where the
+    process has two cores or more, else one (the engine's sums are cut in two parts, so
+    a third thread would have nothing to do)."""
+    if threads is None:
+        return min(2, available_cores())
+    if isinstance(threads, bool) or not isinstance(threads, int) or threads < 1:
+        raise ValueError(f"threads: must be a whole number of at least 1, got {threads!r}")
+    return threads
+
+
+def share_of_cores(runs_at_once: int) -> int:
+    """Threads for each of `runs_at_once` runs sharing this process's cores: the cores
+    divided among them, at least one, at most the engine's two. Two runs on two cores get
+    one thread each: four threads on two cores would take turns, each half of a sum
+    waiting for the other."""
+    return max(1, min(2, available_cores() // max(1, runs_at_once)))
+
+
 class Workers:
-    """`threads` worker threads (default: two where the process has two cores, else
-    none); `map` runs its tasks on them and returns their results in order, or runs
-    them in the caller's thread when there are fewer than two threads. A task must
-    not itself call `map` on the same workers (with every thread busy it would wait
-    for ever)."""
+    """`threads` worker threads (checked_threads: default two where the process has two
+    cores, else one, which means none: the tasks run in the caller's thread); `map` runs
+    its tasks on them and returns their results in order. A task must not itself call
+    `map` on the same workers (with every thread busy it would wait for ever)."""
 
     def __init__(self, threads: int | None = None) -> None:
-        self.threads = min(2, available_cores()) if threads is None else int(threads)
+        self.threads = checked_threads(threads)
         self._pool: ThreadPoolExecutor | None = None
         if self.threads >= 2:
             share_one_malloc_arena()

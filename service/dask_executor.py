@@ -139,6 +139,8 @@ class DaskExecutor:
                 str(self.settings.job_dir(job.id)),
                 self.settings.heartbeat_seconds,
                 None,
+                0,
+                self.settings.job_threads,
                 key=f"isph-job-{job.id}-{time.time_ns()}",
                 pure=False,
             )

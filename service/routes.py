@@ -770,6 +770,9 @@ def health(svc: Svc) -> Health:
         executor=svc.settings.executor,
         executor_error=error,
         workers=workers,
+        threads_per_job=(
+            svc.settings.threads_per_job() if svc.settings.executor == "local" else svc.settings.job_threads
+        ),
         busy_workers=executor.busy() if executor is not None else 0,
         dispatcher_alive=alive,
         queued=queued,

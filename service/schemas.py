@@ -281,6 +281,10 @@ class Health(BaseModel):
     executor: Literal["local", "dask"]
     executor_error: str | None = Field(None, description="why the executor cannot run jobs, if it cannot")
     workers: int
+    threads_per_job: int | None = Field(
+        None,
+        description="engine threads of each job (None on dask without job_threads: each worker's share)",
+    )
     busy_workers: int
     dispatcher_alive: bool
     queued: int

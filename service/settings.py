@@ -35,6 +35,11 @@ class Settings(BaseSettings):
     workers: int = Field(
         default_factory=_cores, ge=0, description="jobs run at once, one process each (0: queue only)"
     )
+    job_threads: int | None = Field(
+        None,
+        ge=1,
+        description="engine threads of each job (default: the cores shared by the jobs at once, at most 2)",
+    )
     job_nice: int = Field(
         10, ge=0, le=19, description="niceness of job processes, so the API stays responsive while they run"
     )
@@ -75,6 +80,13 @@ class Settings(BaseSettings):
     @property
     def database(self) -> Path:
         return self.data_dir / "jobs.sqlite3"
+
+    def threads_per_job(self) -> int:
+        """The engine threads of a local job: job_threads, or its share of the cores
+        among the `workers` jobs that may run at once."""
+        from engine.workers import share_of_cores
+
+        return self.job_threads if self.job_threads is not None else share_of_cores(self.workers)
 
     def job_dir(self, job_id: str) -> Path:
         return self.data_dir / "jobs" / job_id

@@ -213,9 +213,9 @@ def read_peaks(job_dir: Path) -> dict | None:
 # --- `isph sweep`: every case on this machine -----------------------------------------
 
 
-def _run_case(scene: dict, out: str, name: str, report_seconds: float) -> dict:
-    """One case, in a worker process: the engine's run into `out`, with a progress line
-    on stderr every `report_seconds`."""
+def _run_case(scene: dict, out: str, name: str, report_seconds: float, threads: int) -> dict:
+    """One case, in a worker process: the engine's run into `out` on `threads` threads,
+    with a progress line on stderr every `report_seconds`."""
     from engine import load_scene, run
 
     last = time.monotonic()
@@ -233,7 +233,7 @@ def _run_case(scene: dict, out: str, name: str, report_seconds: float) -> dict:
                 flush=True,
             )
 
-    summary = run(load_scene(scene), out=out, progress=progress)
+    summary = run(load_scene(scene), out=out, progress=progress, threads=threads)
     return {
         "status": "successful" if summary.status == "complete" else "failed",
         "t": summary.t,
@@ -266,16 +266,21 @@ def run_local(
     workers: int,
     echo: Callable[[str], None] = lambda line: print(line, file=sys.stderr, flush=True),
     report_seconds: float = 5.0,
+    threads: int | None = None,
 ) -> list[dict]:
     """Run every case of a grid, at most `workers` at once, each in its own process into
     out/<case name>/results.zarr; write out/sweep.json (the cases) and out/summary.csv.
-    Returns the summary rows, in case order."""
+    Each case runs on `threads` threads (default: its share of the cores among the cases
+    run at once, engine.workers.share_of_cores). Returns the summary rows, in case order."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     from engine.estimate import estimate
+    from engine.workers import checked_threads, share_of_cores
 
     built = build_cases(preset, grid, parameters)
+    at_once = min(len(built), max(1, workers))
+    threads = share_of_cores(at_once) if threads is None else checked_threads(threads)
     out.mkdir(parents=True, exist_ok=True)
     plan = {
         "preset": preset,
@@ -292,11 +297,16 @@ def run_local(
     try:
         futures = {
             pool.submit(
-                _run_case, scene.model_dump(mode="json"), str(out / case.name), case.name, report_seconds
+                _run_case,
+                scene.model_dump(mode="json"),
+                str(out / case.name),
+                case.name,
+                report_seconds,
+                threads,
             ): case
             for case, scene in built
         }
-        echo(f"{len(built)} cases, {min(len(built), max(1, workers))} at once")
+        echo(f"{len(built)} cases, {at_once} at once, {threads} thread(s) each")
         for future in as_completed(futures):
             case = futures[future]
             try:

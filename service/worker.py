@@ -55,11 +55,19 @@ def _heartbeat(
 
 
 def run_job(
-    job_id: str, database: str, job_dir: str, heartbeat_seconds: float, parent_pid: int | None, nice: int = 0
+    job_id: str,
+    database: str,
+    job_dir: str,
+    heartbeat_seconds: float,
+    parent_pid: int | None,
+    nice: int = 0,
+    threads: int | None = None,
 ) -> None:
     """Run one job: the entry point of a job's child process (local executor), or a task
     in a Dask worker (then not in the main thread: no signals, no niceness, and no
-    parent to watch; the job stops when the store says it is no longer running)."""
+    parent to watch; the job stops when the store says it is no longer running).
+    `threads` are the engine's for this job; None: the job's share of the cores among
+    the tasks its Dask worker runs at once (_dask_tasks_at_once)."""
     flag = _StopFlag()
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service stops its jobs itself
@@ -81,6 +89,10 @@ def run_job(
     from engine import load_scene, run
     from engine.checkpoint import saved_time
     from engine.errors import RunStopped
+    from engine.workers import share_of_cores
+
+    if threads is None:
+        threads = share_of_cores(_dask_tasks_at_once())
 
     last_report = 0.0
 
@@ -105,7 +117,12 @@ def run_job(
         else:
             store.report(job_id, 0.0, 0.0, 0, "building particles")
         summary = run(
-            load_scene(job.scene), out=out, progress=progress, flush_seconds=1.0, resume=resume_at is not None
+            load_scene(job.scene),
+            out=out,
+            progress=progress,
+            flush_seconds=1.0,
+            resume=resume_at is not None,
+            threads=threads,
         )
         _report_end(store, job_id, summary, saved_time(out))
     except BaseException as exc:  # noqa: BLE001 - a job process must always leave a final state
@@ -113,6 +130,17 @@ def run_job(
         store.finish(job_id, "failed", f"internal error in the job process: {type(exc).__name__}: {exc}")
     finally:
         done.set()
+
+
+def _dask_tasks_at_once() -> int:
+    """How many tasks the Dask worker running this one runs at once (its nthreads; 1
+    outside a Dask worker)."""
+    try:
+        from distributed import get_worker
+
+        return max(1, int(get_worker().state.nthreads))
+    except (ImportError, ValueError, AttributeError):
+        return 1
 
 
 def _report_end(store: JobStore, job_id: str, summary, checkpoint_time: float | None) -> None:
@@ -298,6 +326,7 @@ class LocalExecutor:
                 self.settings.heartbeat_seconds,
                 os.getpid(),
                 self.settings.job_nice,
+                self.settings.threads_per_job(),
             ),
             name=f"isph-job-{job.id[:8]}",
             daemon=True,

@@ -240,3 +240,17 @@ def test_the_queue_limit_holds_under_concurrent_submissions(make_settings):
             codes = list(pool.map(lambda _: client.post("/jobs", json=SHORT_JOB).status_code, range(12)))
         assert sorted(codes) == [201] * 3 + [429] * 9
         assert client.get("/jobs").json()["total"] == 3
+
+
+def test_each_job_gets_its_share_of_the_cores_and_health_says_how_many(make_settings, monkeypatch):
+    import engine.workers
+    from service.settings import Settings
+
+    monkeypatch.setattr(engine.workers, "available_cores", lambda: 2)
+    assert make_settings(workers=1).threads_per_job() == 2
+    assert make_settings(workers=2).threads_per_job() == 1  # not four threads on two cores
+    assert make_settings(workers=2, job_threads=2).threads_per_job() == 2
+    with pytest.raises(ValueError, match="job_threads"):
+        Settings(job_threads=0)
+    with client_for(make_settings(workers=2)) as client:
+        assert client.get("/health").json()["threads_per_job"] == 1

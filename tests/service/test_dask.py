@@ -129,3 +129,18 @@ def test_a_sweep_on_the_cluster_matches_its_cases_stores(dask_settings):
             assert row["bodies"][0]["peak_force_x"] == values[:, 0].max()
         peaks = [r["bodies"][0]["peak_force_x"] for r in rows]
         assert peaks == sorted(peaks)  # a faster bore pushes harder
+
+
+def test_a_task_reads_how_many_tasks_its_worker_runs_at_once():
+    """The job's threads on Dask (job_threads unset) are its share of the cores among the
+    worker's nthreads tasks: here 3 in a worker thread, 1 outside any worker."""
+    from service.worker import _dask_tasks_at_once
+
+    assert _dask_tasks_at_once() == 1
+    with (
+        distributed.LocalCluster(
+            n_workers=1, threads_per_worker=3, processes=False, dashboard_address=None
+        ) as local,
+        distributed.Client(local, set_as_default=False) as client,
+    ):
+        assert client.submit(_dask_tasks_at_once, pure=False).result(timeout=30) == 3

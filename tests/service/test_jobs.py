@@ -16,6 +16,7 @@ from service_helpers import LONG_JOB, SHORT_JOB, client_for, finished, running_w
 
 from engine import build_preset, load_scene, run
 from engine.checkpoint import saved_time
+from engine.workers import share_of_cores
 from service.store import JobStore
 from service.worker import pid_alive
 
@@ -42,6 +43,8 @@ def test_submit_run_succeed_histories_match_the_engine(make_settings):
     # The API serves exactly what the job's store holds ...
     store = settings.job_dir(job["id"]) / "results.zarr"
     stored = xr.open_zarr(store, group="bodies/girder", consolidated=False)
+    # ... from a run on the job's share of the cores (one worker: both of two cores)
+    assert xr.open_zarr(store, consolidated=False).attrs["threads"] == share_of_cores(1)
     np.testing.assert_array_equal(np.array(force["values"]), stored.force.values)
     # ... and the job's run is the engine's own run of the same scene.
     direct = run(build_preset("bridge_washout", **SHORT_JOB["parameters"]))

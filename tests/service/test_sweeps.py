@@ -17,6 +17,7 @@ import zarr
 from service_helpers import ALICE, BOB, client_for, wait_for
 
 from engine.forces import force_figures, running_mean_peak
+from engine.workers import share_of_cores
 from service.auth import digest
 from service.store import JobStore
 from service.worker import pid_alive
@@ -358,6 +359,8 @@ def test_isph_sweep_runs_every_case_and_writes_the_summary(tmp_path):
     )
     assert result.returncode == 0, result.stderr
     assert "[2/2]" in result.stderr and "girder_peak_force_x" in result.stdout
+    threads = share_of_cores(2)  # two cases at once share the cores
+    assert f"2 cases, 2 at once, {threads} thread(s) each" in result.stderr
     rows = list(csv.DictReader(io.StringIO((out / "summary.csv").read_text())))
     assert [r["name"] for r in rows] == ["case00-inflow_velocity=8", "case01-inflow_velocity=12"]
     assert list(rows[0]) == [
@@ -377,6 +380,7 @@ def test_isph_sweep_runs_every_case_and_writes_the_summary(tmp_path):
     for row in rows:
         store = zarr.open_group(str(out / row["name"] / "results.zarr"), mode="r")
         assert row["status"] == "successful" and float(row["sim_time"]) == pytest.approx(0.2)
+        assert store.attrs["threads"] == threads
         force = np.asarray(store["bodies/girder/force"][:])
         assert float(row["girder_peak_force_x"]) == force[:, 0].max() > 0
         time_ = np.asarray(store["time"][:])

@@ -18,6 +18,7 @@ from engine.results import ResultsWriter, Series, open_store, read_series, store
 from engine.run import run
 from engine.scene import load_scene
 from engine.step import Stepper
+from engine.workers import checked_threads
 
 L = 0.146
 DX = L / 10
@@ -72,6 +73,7 @@ def test_root_attributes(complete):
     assert all(v >= 0.0 for v in stages.values())
     assert attrs["steps"] == summary.steps
     assert attrs["n_particles"] == summary.n_particles
+    assert attrs["threads"] == summary.threads == checked_threads(None)
 
 
 def test_component_coordinate(complete):

@@ -275,6 +275,14 @@ def test_cli_invalid_preset_parameter(tmp_path):
     assert proc.stdout == ""
 
 
+def test_cli_threads_below_one_refused(tmp_path):
+    proc = _isph(
+        "run", "dam_break", "--threads", "0", "--out", str(tmp_path / "out"), "--quiet", cwd=tmp_path
+    )
+    _assert_one_line_error(proc, "--threads", "at least 1")
+    assert not (tmp_path / "out").exists()
+
+
 def test_cli_overlap_found_at_run_time(tmp_path, base):
     """A scene that only fails when filled (block in a wall): still one line on
     stderr, even with the progress bar on (no --quiet)."""

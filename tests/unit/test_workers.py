@@ -1,0 +1,65 @@
+"""A run's threads: the count it asks for, checked; each run's share of the cores where
+several run at once (the service's jobs, a sweep's cases); and the run's record of it."""
+
+from __future__ import annotations
+
+import pytest
+
+import engine.workers as workers
+from engine import build_preset, run
+from engine.workers import Workers, checked_threads, share_of_cores
+
+
+@pytest.mark.parametrize("bad", [0, -2, 1.5, "2", True])
+def test_threads_must_be_a_whole_number_of_at_least_one(bad):
+    with pytest.raises(ValueError, match="threads: must be a whole number of at least 1"):
+        checked_threads(bad)
+
+
+@pytest.mark.parametrize(
+    ("cores", "runs", "threads"),
+    [(1, 1, 1), (2, 1, 2), (2, 2, 1), (2, 3, 1), (4, 2, 2), (8, 2, 2), (8, 5, 1), (3, 0, 2)],
+)
+def test_each_run_gets_its_share_of_the_cores(monkeypatch, cores, runs, threads):
+    monkeypatch.setattr(workers, "available_cores", lambda: cores)
+    assert share_of_cores(runs) == threads
+    assert checked_threads(None) == min(2, cores)
+
+
+def test_one_thread_runs_the_tasks_in_the_callers_thread():
+    import threading
+
+    one = Workers(1)
+    names = one.map(lambda _: threading.current_thread().name, range(3))
+    assert not one.parallel and names == [threading.current_thread().name] * 3
+    two = Workers(2)
+    try:
+        names = two.map(lambda _: threading.current_thread().name, range(2))
+        assert two.parallel and all(name.startswith("isph") for name in names)
+    finally:
+        two.close()
+
+
+def test_a_run_refuses_bad_threads_before_any_work(tmp_path):
+    with pytest.raises(ValueError, match="threads"):
+        run(build_preset("dam_break", dx=0.146 / 10), out=tmp_path / "out", threads=0)
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_run_records_its_threads_and_leaves_no_thread_behind():
+    """A dam break of 58k particles, above the pair search's split (50k moving
+    particles): its threads are there during the step and gone after the run."""
+    import threading
+
+    def ours() -> set[str]:
+        return {t.name for t in threading.enumerate() if t.name.startswith("isph")}
+
+    before = ours()
+    during: list[set[str]] = []
+    scene = build_preset("dam_break", dx=0.146 / 170)
+    summary = run(scene, max_steps=1, threads=2, progress=lambda info: during.append(ours() - before))
+    assert summary.status == "complete" and summary.steps == 1, summary.error
+    assert summary.n_fluid > 50_000
+    assert summary.threads == 2 and summary.as_dict()["threads"] == 2
+    assert len(during[0]) == 2, during
+    assert ours() - before == set()
