@@ -3,6 +3,7 @@ several run at once (the service's jobs, a sweep's cases); and the run's record 
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 import engine.workers as workers
@@ -63,3 +64,34 @@ def test_a_run_records_its_threads_and_leaves_no_thread_behind():
     assert summary.threads == 2 and summary.as_dict()["threads"] == 2
     assert len(during[0]) == 2, during
     assert ours() - before == set()
+
+
+@pytest.mark.parametrize(
+    ("density_ratio", "condition", "gradient"), [(0.5, "ghost", "corrected"), (2.0, "dirichlet", "symmetric")]
+)
+def test_a_body_in_water_on_two_threads_follows_one_threads_run(density_ratio, condition, gradient):
+    """The floating box at 63.5k particles (the pair search and the pair sums split in two,
+    the body's forces among them), a light box with the ghost free-surface condition and a
+    heavy one with p = 0 held and the symmetric pressure force (summed by
+    operators.scatter_pair_forces): four steps on two threads give one thread's histories to
+    rounding (measured: 1e-9 of each series' largest value at most, in the body's moment,
+    which is near zero); a half of a sum lost or counted twice would differ by order one."""
+    from engine import load_scene
+
+    data = build_preset("floating_box", dx=0.0033, density_ratio=density_ratio, t_end=1.0).model_dump(
+        mode="json"
+    )
+    data["numerics"]["free_surface_condition"] = condition
+    data["numerics"]["pressure_gradient"] = gradient
+    histories = {}
+    for threads in (1, 2):
+        summary = run(load_scene(data), max_steps=4, threads=threads)
+        assert summary.status == "complete" and summary.steps == 4, summary.error
+        histories[threads] = summary.history
+    assert summary.n_particles > 60_000
+    for name, one in histories[1].items():
+        if name.endswith("wall_seconds"):
+            continue
+        one, two = np.asarray(one, dtype=float), np.asarray(histories[2][name], dtype=float)
+        scale = float(np.max(np.abs(one))) if one.size else 0.0
+        np.testing.assert_allclose(two, one, rtol=0, atol=1e-6 * scale, err_msg=name)
