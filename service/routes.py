@@ -764,6 +764,7 @@ def health(svc: Svc) -> Health:
     workers = svc.settings.workers
     queue_only = executor is None and svc.settings.executor == "local" and workers == 0
     error = getattr(executor, "error", None) if executor is not None and not alive else None
+    busy = executor.busy() if executor is not None else 0
     return Health(
         status="ok" if alive or queue_only else "degraded",
         version=__version__,
@@ -771,9 +772,11 @@ def health(svc: Svc) -> Health:
         executor_error=error,
         workers=workers,
         threads_per_job=(
-            svc.settings.threads_per_job() if svc.settings.executor == "local" else svc.settings.job_threads
+            svc.settings.threads_per_job(min(busy + 1, max(1, workers)))
+            if svc.settings.executor == "local"
+            else svc.settings.job_threads
         ),
-        busy_workers=executor.busy() if executor is not None else 0,
+        busy_workers=busy,
         dispatcher_alive=alive,
         queued=queued,
         running=running,

@@ -283,7 +283,9 @@ class Health(BaseModel):
     workers: int
     threads_per_job: int | None = Field(
         None,
-        description="engine threads of each job (None on dask without job_threads: each worker's share)",
+        description="engine threads of a job that started now: job_threads, or its share of the cores "
+        "among the jobs then running (a job keeps the threads it starts with; None on dask without "
+        "job_threads: each worker's share)",
     )
     busy_workers: int
     dispatcher_alive: bool

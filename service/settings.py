@@ -81,12 +81,15 @@ class Settings(BaseSettings):
     def database(self) -> Path:
         return self.data_dir / "jobs.sqlite3"
 
-    def threads_per_job(self) -> int:
+    def threads_per_job(self, jobs_at_once: int | None = None) -> int:
         """The engine threads of a local job: job_threads, or its share of the cores
-        among the `workers` jobs that may run at once."""
+        among `jobs_at_once` jobs running together, itself included (default: all of
+        the `workers`). A job keeps the threads it starts with."""
         from engine.workers import share_of_cores
 
-        return self.job_threads if self.job_threads is not None else share_of_cores(self.workers)
+        if self.job_threads is not None:
+            return self.job_threads
+        return share_of_cores(self.workers if jobs_at_once is None else jobs_at_once)
 
     def job_dir(self, job_id: str) -> Path:
         return self.data_dir / "jobs" / job_id

@@ -309,13 +309,21 @@ class LocalExecutor:
         recover(self.store, self.settings, job, how)
 
     def _start_accepted(self) -> None:
-        while self.busy() < self.settings.workers and not self._stop.is_set():
+        claimed: list[Job] = []
+        while self.busy() + len(claimed) < self.settings.workers and not self._stop.is_set():
             job = self.store.claim_next()
             if job is None:
-                return
-            self._spawn(job)
+                break
+            claimed.append(job)
+        # Each job's engine threads are its share of the cores among the jobs running once
+        # these have started: a job that starts alone takes both cores (its developed flow
+        # 1.14x faster at 100k particles), one that joins a running job takes what is left
+        # (benchmarks/shared_cores.py, docs/performance.md).
+        at_once = self.busy() + len(claimed)
+        for job in claimed:
+            self._spawn(job, self.settings.threads_per_job(at_once))
 
-    def _spawn(self, job: Job) -> None:
+    def _spawn(self, job: Job, threads: int) -> None:
         job_dir = self.settings.job_dir(job.id)
         proc = self.context.Process(
             target=run_job,
@@ -326,7 +334,7 @@ class LocalExecutor:
                 self.settings.heartbeat_seconds,
                 os.getpid(),
                 self.settings.job_nice,
-                self.settings.threads_per_job(),
+                threads,
             ),
             name=f"isph-job-{job.id[:8]}",
             daemon=True,
@@ -334,7 +342,7 @@ class LocalExecutor:
         proc.start()
         self.procs[job.id] = proc
         self.store.set_pid(job.id, proc.pid)
-        log.info("job %s started in process %d", job.id, proc.pid)
+        log.info("job %s started in process %d on %d thread(s)", job.id, proc.pid, threads)
 
 
 def requeue_for_stop(store: JobStore, job: Job) -> None:

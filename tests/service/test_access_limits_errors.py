@@ -248,9 +248,13 @@ def test_each_job_gets_its_share_of_the_cores_and_health_says_how_many(make_sett
 
     monkeypatch.setattr(engine.workers, "available_cores", lambda: 2)
     assert make_settings(workers=1).threads_per_job() == 2
-    assert make_settings(workers=2).threads_per_job() == 1  # not four threads on two cores
+    assert make_settings(workers=2).threads_per_job() == 1  # all busy: not four threads on two cores
+    assert make_settings(workers=2).threads_per_job(jobs_at_once=1) == 2  # a job alone
     assert make_settings(workers=2, job_threads=2).threads_per_job() == 2
+    assert make_settings(workers=2, job_threads=1).threads_per_job(jobs_at_once=1) == 1
     with pytest.raises(ValueError, match="job_threads"):
         Settings(job_threads=0)
     with client_for(make_settings(workers=2)) as client:
+        assert client.get("/health").json()["threads_per_job"] == 2  # idle: a job would start alone
+    with client_for(make_settings(workers=2, job_threads=1)) as client:
         assert client.get("/health").json()["threads_per_job"] == 1

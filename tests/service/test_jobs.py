@@ -54,6 +54,32 @@ def test_submit_run_succeed_histories_match_the_engine(make_settings):
     )
 
 
+def _store_threads(settings, job_id: str) -> int:
+    return xr.open_zarr(settings.job_dir(job_id) / "results.zarr", consolidated=False).attrs["threads"]
+
+
+def test_a_job_takes_its_share_of_the_cores_among_the_jobs_running_when_it_starts(make_settings, monkeypatch):
+    import engine.workers
+
+    # Two cores as the dispatcher sees them, whatever this machine has: the threads it
+    # hands a job are then 2 alone and 1 beside another.
+    monkeypatch.setattr(engine.workers, "available_cores", lambda: 2)
+    settings = make_settings(workers=0)  # queue only: the first two jobs wait
+    with client_for(settings) as client:
+        together = [client.post("/jobs", json=SHORT_JOB).json()["id"] for _ in range(2)]
+    with client_for(make_settings(workers=2)) as client:
+        for job_id in together:  # both claimed in one turn of the dispatcher
+            assert wait_for(client, job_id, finished)["status"] == "successful"
+        deadline = time.monotonic() + 30  # the finished jobs' processes exit and are reaped
+        while client.get("/health").json()["busy_workers"] and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert client.get("/health").json()["threads_per_job"] == 2  # idle: the next job is alone
+        alone = client.post("/jobs", json=SHORT_JOB).json()["id"]
+        assert wait_for(client, alone, finished)["status"] == "successful"
+    assert [_store_threads(settings, job_id) for job_id in together] == [1, 1]
+    assert _store_threads(settings, alone) == 2
+
+
 def test_csv_time_window_and_store_zip(make_settings):
     with client_for(make_settings()) as client:
         job_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
