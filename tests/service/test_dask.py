@@ -139,7 +139,7 @@ def test_a_task_reads_how_many_tasks_its_worker_runs_at_once():
     assert _dask_tasks_at_once() == 1
     with (
         distributed.LocalCluster(
-            n_workers=1, threads_per_worker=3, processes=False, dashboard_address=None
+            n_workers=1, threads_per_worker=3, processes=False, dashboard_address=":0"
         ) as local,
         distributed.Client(local, set_as_default=False) as client,
     ):
