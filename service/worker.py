@@ -246,6 +246,12 @@ class LocalExecutor:
     def busy(self) -> int:
         return sum(1 for p in self.procs.values() if p.is_alive())
 
+    def jobs_running(self) -> int:
+        """Our jobs still running by the store: a process whose job has ended there is only
+        exiting, and its cores are about to be free."""
+        alive = {job_id for job_id, proc in self.procs.items() if proc.is_alive()}
+        return sum(1 for job in self.store.running() if job.id in alive)
+
     # the loop
     def _loop(self) -> None:
         while not self._stop.is_set():
@@ -319,7 +325,7 @@ class LocalExecutor:
         # these have started: a job that starts alone takes both cores (its developed flow
         # 1.14x faster at 100k particles), one that joins a running job takes what is left
         # (benchmarks/shared_cores.py, docs/performance.md).
-        at_once = self.busy() + len(claimed)
+        at_once = self.jobs_running() + len(claimed)
         for job in claimed:
             self._spawn(job, self.settings.threads_per_job(at_once))
 

@@ -80,6 +80,27 @@ def test_a_job_takes_its_share_of_the_cores_among_the_jobs_running_when_it_start
     assert _store_threads(settings, alone) == 2
 
 
+def test_a_job_whose_row_has_ended_does_not_hold_cores_while_its_process_exits(make_settings):
+    from service.worker import LocalExecutor
+
+    settings = make_settings(workers=0)
+    with client_for(settings) as client:
+        client.post("/jobs", json=SHORT_JOB)
+    store = JobStore(settings.database)
+    executor = LocalExecutor(settings, store)
+    job = store.claim_next()
+    exiting = executor.context.Process(target=time.sleep, args=(30,))  # stands for the job's process
+    exiting.start()
+    try:
+        executor.procs[job.id] = exiting
+        assert executor.busy() == 1 and executor.jobs_running() == 1
+        store.finish(job.id, "successful", "complete")
+        assert executor.busy() == 1 and executor.jobs_running() == 0  # the next job gets both cores
+    finally:
+        exiting.kill()
+        exiting.join()
+
+
 def test_csv_time_window_and_store_zip(make_settings):
     with client_for(make_settings()) as client:
         job_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
