@@ -322,9 +322,9 @@ class LocalExecutor:
                 break
             claimed.append(job)
         # Each job's engine threads are its share of the cores among the jobs running once
-        # these have started: a job that starts alone takes both cores (its developed flow
-        # 1.14x faster at 100k particles), one that joins a running job takes what is left
-        # (benchmarks/shared_cores.py, docs/performance.md).
+        # these have started: a job that starts alone takes both cores (0.86 of one thread's
+        # time a step in the developed flow at 100k particles), one that joins a running job
+        # takes what is left (benchmarks/shared_cores.py, docs/performance.md).
         at_once = self.jobs_running() + len(claimed)
         for job in claimed:
             self._spawn(job, self.settings.threads_per_job(at_once))
