@@ -307,7 +307,15 @@ def _triplets(
     return values, (rows, cols)
 
 
-COARSE_DENSE_LIMIT = 2000  # coarsest levels up to this size are solved by a dense inverse
+# Coarsest levels up to this size are solved by a dense inverse, larger ones by a sparse LU
+# (_coarse_solve): measured on the PPE matrices of small dam breaks with one BLAS thread,
+# the inverse's set-up (Cholesky, then n right-hand sides) against splu's was 1.9 against
+# 1.1 ms at 242 rows and 101 against 6.9 at 1152, each application 13.5 against 19 us and
+# 202 against 96; with 10-20 applications a step and a set-up every step or every 20, the
+# two cost the same near 300 rows. pyamg stops coarsening at 200 rows (max_coarse), so
+# only a hierarchy that could not coarsen (a single level: still water that is all free
+# surface, a scene of a few hundred unknowns) has more.
+COARSE_DENSE_LIMIT = 300
 
 # Pre-smoothing by a forward Gauss-Seidel sweep and post-smoothing by a backward one keep
 # the V-cycle symmetric (the post-smoother is the pre-smoother's adjoint), as CG needs,
@@ -361,7 +369,7 @@ def _coarse_solve(A: sp.csr_matrix):
     """The coarsest level's solve: its dense inverse (by Cholesky, the level being SPD)
     applied as a matrix product when the level is small, about 5 us against pyamg's
     sparse LU behind a wrapper at about 100 us for 155 unknowns; a sparse LU of its own
-    when the level is large or not positive definite."""
+    when the level is large (COARSE_DENSE_LIMIT) or not positive definite."""
     if A.shape[0] <= COARSE_DENSE_LIMIT:
         try:
             factor = scipy.linalg.cho_factor(A.toarray(), check_finite=False)

@@ -303,6 +303,39 @@ def test_v_cycle_is_pyamgs_v_cycle(method):
         np.testing.assert_allclose(v_cycle(ml).matvec(b), want, rtol=0, atol=1e-12 * np.abs(want).max())
 
 
+@pytest.mark.parametrize(
+    "matrix",
+    ["poisson_small", "poisson_large", "diagonal_large"],
+)
+def test_coarsest_solve_is_exact_and_a_large_level_gets_no_dense_inverse(matrix):
+    """The coarsest level's solve is a direct one whatever its size; a level above
+    COARSE_DENSE_LIMIT (a hierarchy that could not coarsen, such as all-Dirichlet rows at
+    the start of a washout: 1248 rows, whose dense inverse took 120-140 ms a step) is
+    factorised sparse, without an n x n array (traced peak below a tenth of n^2 doubles)."""
+    import tracemalloc
+
+    import pyamg
+
+    from engine.pressure import COARSE_DENSE_LIMIT, _coarse_solve
+
+    A = {
+        "poisson_small": lambda: pyamg.gallery.poisson((12, 12), format="csr"),
+        "poisson_large": lambda: pyamg.gallery.poisson((30, 30), format="csr"),
+        "diagonal_large": lambda: sp.diags(np.linspace(1.0, 3.0, 1248), format="csr"),
+    }[matrix]()
+    n = A.shape[0]
+    assert (n <= COARSE_DENSE_LIMIT) == (matrix == "poisson_small")
+    tracemalloc.start()
+    solve = _coarse_solve(A)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    b = np.random.default_rng(3).standard_normal(n)
+    x = solve(b)
+    np.testing.assert_allclose(A @ x, b, rtol=0, atol=1e-10 * np.abs(b).max())
+    if n > COARSE_DENSE_LIMIT:
+        assert peak < 0.1 * n * n * 8
+
+
 def test_a_dropped_v_cycle_and_its_matrices_are_freed_at_once():
     """The cycle holds no reference to itself, so the hierarchy a replaced preconditioner
     used (its finest matrix is a whole PPE matrix) goes when the last reference does, not
