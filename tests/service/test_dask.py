@@ -18,6 +18,18 @@ from service.store import JobStore
 distributed = pytest.importorskip("distributed")
 
 
+@pytest.fixture(scope="module", autouse=True)
+def _environment_kept():
+    """distributed writes its workers' pre-spawn environment (MALLOC_TRIM_THRESHOLD_=65536,
+    OMP_NUM_THREADS=1, ...) into this process's os.environ, and every later subprocess of
+    the suite inherited it: under that malloc trim threshold the engine gives memory back
+    and faults it in again, and test_estimate's washout run took 16-21 s against 9-11."""
+    saved = dict(os.environ)
+    yield
+    os.environ.clear()
+    os.environ.update(saved)
+
+
 @pytest.fixture(scope="module")
 def cluster():
     with distributed.LocalCluster(
