@@ -12,7 +12,7 @@ import ctypes
 import ctypes.util
 import os
 from concurrent.futures import Future, ThreadPoolExecutor
-from typing import Callable, Iterable, TypeVar
+from typing import Callable, Iterable, Mapping, TypeVar
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -41,6 +41,32 @@ def share_one_malloc_arena() -> bool:
     try:
         libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
         return bool(libc.mallopt(M_ARENA_MAX, 1))
+    except (OSError, AttributeError):
+        return False
+
+
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt parameters (malloc.h)
+MMAP_THRESHOLD_BYTES = 32 * 1024 * 1024  # glibc's own ceiling for its dynamic mmap threshold
+TRIM_THRESHOLD_BYTES = 2 * MMAP_THRESHOLD_BYTES  # what glibc pairs with it as that ceiling grows
+
+
+def undo_small_malloc_thresholds(environ: Mapping[str, str]) -> bool:
+    """Where the process was started with glibc's MALLOC_TRIM_THRESHOLD_ or
+    MALLOC_MMAP_THRESHOLD_ set (a Dask nanny sets MALLOC_TRIM_THRESHOLD_=65536 for its
+    workers), set the mmap threshold to 32 MiB and the trim threshold to 64 MiB; True if set.
+
+    Either variable fixes glibc's thresholds, so that every array above 128 KB is mapped
+    and unmapped again and its pages faulted in each time it is made: the fixed washout at
+    dx = 0.25 m (6.6k particles, 346 steps) took 15.1-16.3 s under MALLOC_TRIM_THRESHOLD_=65536
+    against 8.2-8.4 s without, and 6.7 s with these thresholds set. They are what glibc's
+    dynamic thresholds grow to at most; a process started without the variables keeps its own."""
+    if not any(key in environ for key in ("MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_")):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        return bool(libc.mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)) and bool(
+            libc.mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES)
+        )
     except (OSError, AttributeError):
         return False
 

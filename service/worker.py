@@ -89,10 +89,12 @@ def run_job(
     from engine import load_scene, run
     from engine.checkpoint import saved_time
     from engine.errors import RunStopped
-    from engine.workers import share_of_cores
+    from engine.workers import share_of_cores, undo_small_malloc_thresholds
 
     if threads is None:
         threads = share_of_cores(_dask_tasks_at_once())
+    if undo_small_malloc_thresholds(os.environ):  # a Dask nanny's worker (its doc)
+        logging.info("glibc's malloc thresholds set to 32 MiB (mmap) and 64 MiB (trim)")
 
     last_report = 0.0
 

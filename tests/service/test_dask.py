@@ -46,7 +46,7 @@ def dask_settings(make_settings, cluster):
     return make
 
 
-def test_a_job_runs_on_the_cluster_and_matches_the_engine(dask_settings, tmp_path):
+def test_a_job_runs_on_the_cluster_and_matches_the_engine(dask_settings, cluster, tmp_path):
     settings = dask_settings()
     with client_for(settings) as client:
         job_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
@@ -54,6 +54,11 @@ def test_a_job_runs_on_the_cluster_and_matches_the_engine(dask_settings, tmp_pat
         assert done["status"] == "successful", done["message"]
         force = client.get(f"/jobs/{job_id}/results/bodies/girder", params={"quantity": "force"}).json()
         scene = JobStore(settings.database).get(job_id).scene
+    # The nanny's MALLOC_TRIM_THRESHOLD_ (engine.workers.undo_small_malloc_thresholds) is undone.
+    with distributed.Client(cluster.scheduler_address) as dask_client:
+        trims = set(dask_client.run(lambda: os.environ.get("MALLOC_TRIM_THRESHOLD_")).values())
+    log = (settings.job_dir(job_id) / "job.log").read_text()
+    assert ("malloc thresholds set" in log) == (trims != {None}), (trims, log)
     run(load_scene(scene), out=tmp_path / "direct")
     direct = zarr.open_group(str(tmp_path / "direct" / "results.zarr"), mode="r")["bodies/girder/force"][:]
     np.testing.assert_array_equal(np.array(force["values"]), direct)

@@ -3,6 +3,9 @@ several run at once (the service's jobs, a sweep's cases); and the run's record 
 
 from __future__ import annotations
 
+import os
+import platform
+
 import numpy as np
 import pytest
 
@@ -95,3 +98,26 @@ def test_a_body_in_water_on_two_threads_follows_one_threads_run(density_ratio, c
         one, two = np.asarray(one, dtype=float), np.asarray(histories[2][name], dtype=float)
         scale = float(np.max(np.abs(one))) if one.size else 0.0
         np.testing.assert_allclose(two, one, rtol=0, atol=1e-6 * scale, err_msg=name)
+
+
+def test_small_malloc_thresholds_are_undone_only_where_the_environment_set_them():
+    """A process started with MALLOC_TRIM_THRESHOLD_ (as a Dask nanny starts its workers)
+    gets glibc's thresholds set to 32/64 MiB; one started without keeps glibc's own. Run in
+    child processes: mallopt is the process's."""
+    import subprocess
+    import sys
+
+    from engine.workers import undo_small_malloc_thresholds
+
+    assert undo_small_malloc_thresholds({}) is False
+    snippet = "import os; from engine.workers import undo_small_malloc_thresholds as u; print(u(os.environ))"
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MALLOC_")}
+
+    def child(environ: dict) -> str:
+        done = subprocess.run([sys.executable, "-c", snippet], env=environ, capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
+        return done.stdout.strip()
+
+    assert child(env) == "False"
+    glibc = platform.libc_ver()[0] == "glibc"
+    assert child({**env, "MALLOC_TRIM_THRESHOLD_": "65536"}) == ("True" if glibc else "False")
