@@ -25,7 +25,20 @@ def available_cores() -> int:
     return max(1, os.cpu_count() or 1)
 
 
-M_ARENA_MAX = -8  # glibc's mallopt parameter (malloc.h)
+# glibc's mallopt parameters (malloc.h)
+M_TRIM_THRESHOLD, M_MMAP_THRESHOLD, M_ARENA_MAX = -1, -3, -8
+MMAP_THRESHOLD_BYTES = 32 * 1024 * 1024  # glibc's own ceiling for its dynamic mmap threshold
+TRIM_THRESHOLD_BYTES = 2 * MMAP_THRESHOLD_BYTES  # what glibc pairs with it as that ceiling grows
+
+
+def mallopt(*settings: tuple[int, int]) -> bool:
+    """glibc's mallopt(parameter, value) for each setting, in order; False where one
+    cannot be made (not glibc), True if every one was."""
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        return all(bool(libc.mallopt(parameter, value)) for parameter, value in settings)
+    except (OSError, AttributeError):
+        return False
 
 
 def share_one_malloc_arena() -> bool:
@@ -38,16 +51,7 @@ def share_one_malloc_arena() -> bool:
     a particle (2D dam break, 100k particles, 6 steps); with one arena it stays at 3.1.
     The setting is the process's: it is made before any worker thread allocates (again
     for every set of workers, which changes nothing)."""
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        return bool(libc.mallopt(M_ARENA_MAX, 1))
-    except (OSError, AttributeError):
-        return False
-
-
-M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3  # glibc's mallopt parameters (malloc.h)
-MMAP_THRESHOLD_BYTES = 32 * 1024 * 1024  # glibc's own ceiling for its dynamic mmap threshold
-TRIM_THRESHOLD_BYTES = 2 * MMAP_THRESHOLD_BYTES  # what glibc pairs with it as that ceiling grows
+    return mallopt((M_ARENA_MAX, 1))
 
 
 def undo_small_malloc_thresholds(environ: Mapping[str, str]) -> bool:
@@ -62,13 +66,7 @@ def undo_small_malloc_thresholds(environ: Mapping[str, str]) -> bool:
     dynamic thresholds grow to at most; a process started without the variables keeps its own."""
     if not any(key in environ for key in ("MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_")):
         return False
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
-        return bool(libc.mallopt(M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES)) and bool(
-            libc.mallopt(M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES)
-        )
-    except (OSError, AttributeError):
-        return False
+    return mallopt((M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES), (M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES))
 
 
 def checked_threads(threads: int | None) -> int:
