@@ -25,22 +25,13 @@ from bench_output import OUTPUT, save_csv  # noqa: E402 (benchmarks/ is not a pa
 
 
 def measure(target: int, repeats: int) -> dict:
-    from step_cost import dx_for
+    from step_cost import disturbed_dam_break
 
-    from engine import build_preset
-    from engine.geometry import FLUID, WALL, build_particles
-    from engine.kernels import Kernel
     from engine.neighbours import PairSearch
     from engine.workers import Workers, available_cores
 
-    dx = dx_for(target, 2)
-    scene = build_preset("dam_break", dx=dx, dim=2)
-    particles = build_particles(scene)
-    fluid, wall = particles.kind == FLUID, particles.kind == WALL
-    rng = np.random.default_rng(7)
-    x = particles.x.copy()
-    x[fluid] += rng.uniform(-0.1 * dx, 0.1 * dx, size=(int(fluid.sum()), 2))
-    cutoff = Kernel(scene.numerics.kernel, 2, scene.numerics.h_factor * dx).support
+    _, x, wall, kernel = disturbed_dam_break(target)
+    cutoff = kernel.support
     # split_min=0: the two slabs at every size, to show where they pay (the engine splits from 50k)
     searches = {threads: PairSearch(cutoff, workers=Workers(threads), split_min=0) for threads in (1, 2)}
     seconds: dict[int, list[float]] = {1: [], 2: []}

@@ -49,22 +49,13 @@ def _sums(x: np.ndarray, volume: np.ndarray) -> dict:
 
 
 def measure(target: int, repeats: int) -> list[dict]:
-    from step_cost import dx_for
+    from step_cost import disturbed_dam_break
 
-    from engine import build_preset, operators
-    from engine.geometry import FLUID, WALL, build_particles
-    from engine.kernels import Kernel
+    from engine import operators
     from engine.neighbours import PairSearch
     from engine.workers import Workers, available_cores
 
-    dx = dx_for(target, 2)
-    scene = build_preset("dam_break", dx=dx, dim=2)
-    particles = build_particles(scene)
-    fluid, wall = particles.kind == FLUID, particles.kind == WALL
-    rng = np.random.default_rng(7)
-    x = particles.x.copy()
-    x[fluid] += rng.uniform(-0.1 * dx, 0.1 * dx, size=(int(fluid.sum()), 2))
-    kernel = Kernel(scene.numerics.kernel, 2, scene.numerics.h_factor * dx)
+    dx, x, wall, kernel = disturbed_dam_break(target)
     pairs = PairSearch(kernel.support, workers=Workers(1)).pairs(x, wall)
     volume = np.full(x.shape[0], dx**2)
     operators.PARTS_MIN = 0  # split at every size, to show where it pays

@@ -31,6 +31,25 @@ def dx_for(target: int, dim: int) -> float:
     return L / n
 
 
+def disturbed_dam_break(target: int):
+    """The 2D dam break's particles at about `target` particles, the fluid moved off its
+    lattice by up to 0.1 dx (seeded), for the pair benchmarks: (dx, positions, wall mask,
+    kernel)."""
+    import numpy as np
+
+    from engine.geometry import FLUID, WALL, build_particles
+    from engine.kernels import Kernel
+
+    dx = dx_for(target, 2)
+    scene = build_preset("dam_break", dx=dx, dim=2)
+    particles = build_particles(scene)
+    fluid, wall = particles.kind == FLUID, particles.kind == WALL
+    rng = np.random.default_rng(7)
+    x = particles.x.copy()
+    x[fluid] += rng.uniform(-0.1 * dx, 0.1 * dx, size=(int(fluid.sum()), 2))
+    return dx, x, wall, Kernel(scene.numerics.kernel, 2, scene.numerics.h_factor * dx)
+
+
 def measure(dim: int, target: int, steps: int) -> dict:
     dx = dx_for(target, dim)
     scene = build_preset("dam_break", dx=dx, dim=dim, t_end=10.0)
