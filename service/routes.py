@@ -772,7 +772,10 @@ def health(svc: Svc) -> Health:
         executor_error=error,
         workers=workers,
         threads_per_job=(
-            svc.settings.threads_per_job(min(busy + 1, max(1, workers)))
+            # the dispatcher's own count (LocalExecutor.jobs_running), not the live processes
+            svc.settings.threads_per_job(
+                min((executor.jobs_running() if executor is not None else 0) + 1, max(1, workers))
+            )
             if svc.settings.executor == "local"
             else svc.settings.job_threads
         ),
