@@ -58,11 +58,14 @@ class Settings(BaseSettings):
     heartbeat_seconds: float = Field(1.0, gt=0, description="how often a running job reports")
     heartbeat_timeout: float = Field(30.0, gt=0, description="a running job silent this long is failed")
     cancel_grace_seconds: float = Field(5.0, gt=0, description="time a cancelled job has to stop cleanly")
-    checkpoint_fraction: float = Field(
-        0.05,
+    checkpoint_seconds: float = Field(
+        60.0,
         gt=0,
-        le=1,
-        description="checkpoint interval of a job that sets none, as a fraction of its t_end",
+        description=(
+            "estimated wall seconds between the checkpoints of a job that sets no interval: "
+            "the most work it loses if its worker dies (t_end * this / its estimated wall time, "
+            "so a job shorter than this checkpoints only when it is stopped)"
+        ),
     )
     max_resumes: int = Field(
         3, ge=0, description="times a job whose worker died is resumed before it is failed"

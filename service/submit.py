@@ -122,14 +122,18 @@ def check_limits(scene: Scene, settings) -> Estimate:
     return cost
 
 
-def with_checkpoints(scene: Scene, settings) -> Scene:
+def with_checkpoints(scene: Scene, cost: Estimate, settings) -> Scene:
     """The scene, with a checkpoint interval if it has none, so that a job whose worker
-    dies resumes instead of starting again (settings.checkpoint_fraction of its t_end)."""
+    dies resumes instead of starting again: t_end * settings.checkpoint_seconds / the
+    estimated wall time, a checkpoint every checkpoint_seconds of work. Each costs a flush
+    of the store and the state's write (75 ms for the demo's 2.6k particles, 20 of them
+    were 1.5 of its 5.1 s), so a job estimated shorter than that gets an interval past its
+    t_end: it writes a checkpoint only where it is stopped or re-queued, which needs the
+    interval set."""
     if scene.output.checkpoint_interval is not None:
         return scene
-    output = scene.output.model_copy(
-        update={"checkpoint_interval": scene.t_end * settings.checkpoint_fraction}
-    )
+    interval = scene.t_end * settings.checkpoint_seconds / max(cost.wall_seconds, 1e-9)
+    output = scene.output.model_copy(update={"checkpoint_interval": interval})
     return scene.model_copy(update={"output": output})
 
 
@@ -137,5 +141,6 @@ def resolve(request: JobRequest, settings) -> Resolved:
     """What a job request runs: its scene, with checkpoints, and its estimate, once the
     scene passes every per-job limit (422 naming the field otherwise). POST /jobs and
     every case of POST /sweeps go through here."""
-    scene = with_checkpoints(build_scene(request), settings)
-    return Resolved(scene, check_limits(scene, settings))
+    scene = build_scene(request)
+    cost = check_limits(scene, settings)
+    return Resolved(with_checkpoints(scene, cost, settings), cost)

@@ -17,6 +17,9 @@ def make_settings(tmp_path):
             "heartbeat_timeout": 15.0,
             "poll_seconds": 0.05,
             "cancel_grace_seconds": 3.0,
+            # Jobs here take seconds: a checkpoint every 0.1 s of estimated work lets the
+            # tests kill a worker that has one (the service's default, 60 s, would not).
+            "checkpoint_seconds": 0.1,
         }
         return Settings(**(base | overrides))
 

@@ -258,3 +258,25 @@ def test_each_job_gets_its_share_of_the_cores_and_health_says_how_many(make_sett
         assert client.get("/health").json()["threads_per_job"] == 2  # idle: a job would start alone
     with client_for(make_settings(workers=2, job_threads=1)) as client:
         assert client.get("/health").json()["threads_per_job"] == 1
+
+
+def test_a_job_checkpoints_every_checkpoint_seconds_of_its_estimated_work(tmp_path):
+    """The default checkpoint interval follows the estimate: t_end * checkpoint_seconds /
+    estimated wall seconds; a scene's own interval is kept."""
+    import dataclasses
+
+    from engine import build_preset
+    from engine.estimate import estimate
+    from service.settings import Settings
+    from service.submit import with_checkpoints
+
+    settings = Settings(data_dir=tmp_path, checkpoint_seconds=60.0)
+    scene = build_preset("bridge_washout", dx=0.5, girder="bearing", t_end=3.0)
+    cost = estimate(scene)
+    assert 1.0 < cost.wall_seconds < 60.0  # a short job: checkpoints only where it is stopped
+    short = with_checkpoints(scene, cost, settings).output.checkpoint_interval
+    assert short == pytest.approx(3.0 * 60.0 / cost.wall_seconds) and short > scene.t_end
+    hour = dataclasses.replace(cost, wall_seconds=3600.0)
+    assert with_checkpoints(scene, hour, settings).output.checkpoint_interval == pytest.approx(3.0 / 60)
+    own = build_preset("bridge_washout", dx=0.5, girder="bearing", t_end=3.0, checkpoint_interval=0.5)
+    assert with_checkpoints(own, hour, settings).output.checkpoint_interval == 0.5

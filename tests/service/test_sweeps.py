@@ -77,7 +77,8 @@ def test_a_grid_runs_every_case_and_its_summary_matches_each_jobs_histories(make
             assert job["estimate"]["n_particles"] > 1000
             assert {"rel": "up", "href": f"/sweeps/{sweep['id']}"}.items() <= job["links"][-1].items()
             scene = store.get(case["job_id"]).scene
-            assert scene["output"]["checkpoint_interval"] == pytest.approx(0.3 * settings.checkpoint_fraction)
+            every = settings.checkpoint_seconds / job["estimate"]["wall_seconds"]
+            assert scene["output"]["checkpoint_interval"] == pytest.approx(0.3 * every)
 
         done = wait_for_sweep(client, sweep["id"])
         assert done["status"] == "successful", [c["message"] for c in done["cases"]]
