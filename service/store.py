@@ -473,6 +473,17 @@ class JobStore:
             )
             return cursor.rowcount == 1
 
+    def unclaim(self, job_id: str, message: str) -> bool:
+        """A job claimed (running) whose process was never started goes back to the queue
+        in its old place, as if never claimed (a no-op once it has a process)."""
+        with self._connect() as db:
+            cursor = db.execute(
+                "UPDATE jobs SET status = 'accepted', message = ?, started = NULL, heartbeat = NULL, "
+                "updated = ? WHERE id = ? AND status = 'running' AND pid IS NULL",
+                (message, time.time(), job_id),
+            )
+            return cursor.rowcount == 1
+
     def dismiss(self, job_id: str, message: str) -> bool:
         """accepted or running -> dismissed; a finished job is dismissed too, keeping its results."""
         fields = {"status": "dismissed", "message": message}

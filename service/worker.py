@@ -328,8 +328,21 @@ class LocalExecutor:
         # time a step in the developed flow at 100k particles), one that joins a running job
         # takes what is left (benchmarks/shared_cores.py, docs/performance.md).
         at_once = self.jobs_running() + len(claimed)
-        for job in claimed:
-            self._spawn(job, self.settings.threads_per_job(at_once))
+        for index, job in enumerate(claimed):
+            try:
+                self._spawn(job, self.settings.threads_per_job(at_once))
+            except Exception as exc:  # noqa: BLE001 - the process limit, memory, a bad job folder
+                self._spawn_failed(job, claimed[index + 1 :], exc)
+                return
+
+    def _spawn_failed(self, job: Job, untried: list[Job], exc: Exception) -> None:
+        """The job whose process could not start fails, saying why; the jobs claimed with
+        it and not yet tried go back to the queue in their places, for the next turn."""
+        log.exception("job %s: its worker process could not start", job.id)
+        reason = f"{type(exc).__name__}: {exc}"
+        self.store.finish(job.id, "failed", f"its worker process could not start ({reason})")
+        for other in untried:
+            self.store.unclaim(other.id, "queued")
 
     def _spawn(self, job: Job, threads: int) -> None:
         job_dir = self.settings.job_dir(job.id)

@@ -321,3 +321,33 @@ def test_plots_are_served_as_png(make_settings):
             assert image.content.startswith(b"\x89PNG\r\n\x1a\n") and len(image.content) > 10_000
         unknown = client.get(f"/jobs/{job_id}/results/plots/temperature.png")
         assert unknown.status_code == 404 and "girder_force" in unknown.json()["detail"]
+
+
+def test_a_worker_that_cannot_start_fails_its_job_and_requeues_the_jobs_claimed_with_it(
+    make_settings, monkeypatch
+):
+    """Jobs claimed in one turn are spawned after all are claimed (they share the cores);
+    a spawn that raises fails only its own job, and the jobs after it go back to the queue."""
+    from service.worker import LocalExecutor
+
+    settings = make_settings(workers=2)
+    store = JobStore(settings.database)
+    scene = build_preset("bridge_washout", dx=0.5, t_end=0.3).model_dump(mode="json")
+    ids = [store.create("anonymous", scene, 0.3, f"digest-{k}")[0].id for k in range(2)]
+    executor = LocalExecutor(settings, store)
+
+    def refuse(job, threads):
+        raise OSError(11, "Resource temporarily unavailable")
+
+    monkeypatch.setattr(executor, "_spawn", refuse)
+    executor._start_accepted()
+    first, second = store.get(ids[0]), store.get(ids[1])
+    assert first.status == "failed" and "could not start (BlockingIOError" in first.message, first.message
+    assert "Resource temporarily unavailable" in first.message
+    assert second.status == "accepted" and second.pid is None and second.started is None
+    assert second.message == "queued"
+    started = []
+    monkeypatch.setattr(executor, "_spawn", lambda job, threads: started.append((job.id, threads)))
+    executor._start_accepted()  # the next turn starts it, alone on the cores
+    assert started == [(ids[1], settings.threads_per_job(1))]
+    assert store.get(ids[1]).status == "running"
