@@ -190,7 +190,8 @@ FIELDS = [
     "id", "case", "dim", "sweeps", "dx", "dx_label", "ppe_rtol", "alpha", "kernel", "t_end",
     "status", "error", "t_reached", "n_particles", "n_final", "n_fluid", "steps", "est_steps", "est_dt",
     "wall_seconds", "stepping_seconds", "setup_seconds", "maxrss_bytes", "baseline_bytes", "net_bytes",
-    "est_wall_engine", "est_memory_engine", "est_unknowns", "est_at_rest", "ppe_iterations_mean", "retries",
+    "est_wall_engine", "est_memory_engine", "est_unknowns", "est_added", "est_at_rest", "ppe_iterations_mean",
+    "retries",
     "front_rms", "pressure_error", "pressure_error_top_row", "density_drift", "density_error_end",
     "max_speed_ratio", "velocity_error", "energy_error",
     "impact_time", "peak_fx", "peak_fx_smoothed", "mean_fx", "peak_force_error",
@@ -434,6 +435,7 @@ def spec_row(spec: dict, estimate) -> dict:
         "est_wall_engine": estimate.wall_seconds,
         "est_memory_engine": estimate.memory_bytes,
         "est_unknowns": estimate.n_fluid + estimate.n_body,
+        "est_added": estimate.n_added,
         "est_at_rest": int(estimate.at_rest),
         "params": json.dumps(params),
     }
@@ -452,6 +454,7 @@ def reestimate(rows: list[dict]) -> None:
         row.update(est_steps=est.steps, est_dt=est.dt)
         row.update(est_wall_engine=est.wall_seconds, est_memory_engine=est.memory_bytes)
         row.update(est_unknowns=est.n_fluid + est.n_body, est_at_rest=int(est.at_rest))
+        row.update(est_added=est.n_added)
 
 
 def write_csv(rows: list[dict], path: Path) -> None:
@@ -683,6 +686,25 @@ def fit_affine_log(n: np.ndarray, y: np.ndarray, method: str = "minimax") -> tup
     return float(a), float(b)
 
 
+def added_particles(row: dict) -> float:
+    """Particles the run's inflow adds by t_end as the estimate counts them (engine.estimate:
+    the time takes the mean count, the memory the count at t_end); 0 in rows without it."""
+    value = row.get("est_added", 0.0)
+    return float(value) if _finite(value) else 0.0
+
+
+def mean_particles(row: dict) -> float:
+    return row["n_particles"] + 0.5 * added_particles(row)
+
+
+def mean_unknowns(row: dict) -> float:
+    return row["est_unknowns"] + 0.5 * added_particles(row)
+
+
+def end_particles(row: dict) -> float:
+    return row["n_particles"] + added_particles(row)
+
+
 def calibration_rows(rows: list[dict]) -> list[dict]:
     return [
         r
@@ -736,8 +758,10 @@ def fit_cost_model(rows: list[dict], method: str = "minimax") -> dict:
     per dimension and iteration_seconds shared (one CG iteration costs the same per unknown in
     2D and 3D; the few 3D runs alone do not separate it from the per-particle cost), fitted
     together by fit_log; peak RSS = base_bytes + particle_bytes N per dimension by fit_affine_log.
-    N is the scene's particles at the start, N_u its fluid and body particles, est_steps the steps
-    of the engine's time-step rule, all as engine.estimate counts them, so that the fitted
+    N is the scene's mean particle count over the run and N_u its mean fluid and body particles
+    (an inflow adds est_added particles at a steady rate: N = n_particles + est_added / 2), the
+    memory's N the count at t_end (n_particles + est_added), est_steps the steps of the engine's
+    time-step rule, all as engine.estimate counts them, so that the fitted
     constants make the estimate itself match the measurements (they absorb the rule's systematic
     difference from the steps taken, which the report gives); wall is the whole run() call, set-up
     included. The per-stage figures are each stage's seconds over the particle-steps taken, summed
@@ -748,8 +772,8 @@ def fit_cost_model(rows: list[dict], method: str = "minimax") -> dict:
     if not sel:
         return {}
     law = fit_iterations(sel, method)
-    n = np.array([r["n_particles"] for r in sel], dtype=float)
-    work = np.array([r["est_unknowns"] * expected_iterations(law, r) for r in sel])
+    n = np.array([mean_particles(r) for r in sel], dtype=float)
+    work = np.array([mean_unknowns(r) * expected_iterations(law, r) for r in sel])
     per_step = np.array([r["wall_seconds"] / r["est_steps"] for r in sel])
     slot = np.array([present.index(r["dim"]) for r in sel])
 
@@ -770,7 +794,7 @@ def fit_cost_model(rows: list[dict], method: str = "minimax") -> dict:
         a, b = p[2 * index], p[2 * index + 1]
         a = a if a >= 1e-6 else 0.0  # the fit sent the fixed cost to zero (log a -> -inf): write 0
         m0, m1 = fit_affine_log(
-            np.array([r["n_particles"] for r in mine], dtype=float),
+            np.array([end_particles(r) for r in mine], dtype=float),
             np.array([r["maxrss_bytes"] for r in mine], dtype=float),
             method,
         )
@@ -778,7 +802,7 @@ def fit_cost_model(rows: list[dict], method: str = "minimax") -> dict:
         for r in mine:
             for stage, secs in json.loads(r["stage_seconds"] or "{}").items():
                 totals[stage] = totals.get(stage, 0.0) + secs
-        particle_steps = sum(r["steps"] * r["n_particles"] for r in mine)
+        particle_steps = sum(r["steps"] * mean_particles(r) for r in mine)
         order = sorted(totals, key=lambda s: STAGES_ORDER.index(s) if s in STAGES_ORDER else 99)
         dims[str(dim)] = {
             "step_seconds": float(f"{a:.4g}"),
@@ -800,14 +824,14 @@ def ratios(rows: list[dict], dims: dict) -> list[dict]:
         c = dims.get(str(r["dim"]))
         if c is None:
             continue
-        n, steps = r["n_particles"], r["est_steps"]
+        steps = r["est_steps"]
         iterations = expected_iterations(c, r)
         wall = steps * (
             c["step_seconds"]
-            + c["particle_step_seconds"] * n
-            + c.get("iteration_seconds", 0.0) * r["est_unknowns"] * iterations
+            + c["particle_step_seconds"] * mean_particles(r)
+            + c.get("iteration_seconds", 0.0) * mean_unknowns(r) * iterations
         )
-        memory = c["base_bytes"] + c["particle_bytes"] * n
+        memory = c["base_bytes"] + c["particle_bytes"] * end_particles(r)
         out.append(
             {
                 "row": r,
@@ -1323,7 +1347,7 @@ def why_spread(rows: list[dict]) -> list[str]:
             f"wall ratio would be {w:.2f}."
         )
         if big:
-            per = [r["wall_seconds"] / (r["steps"] * r["n_particles"]) * 1e6 for r in big]
+            per = [r["wall_seconds"] / (r["steps"] * mean_particles(r)) * 1e6 for r in big]
             lo, hi = big[int(np.argmin(per))], big[int(np.argmax(per))]
             text += (
                 f" Over the runs of 2000 particles or more the seconds per particle-step range from "
@@ -1344,8 +1368,11 @@ def cost_section(rows, dims, stored, calibrated: bool, stem: str, method: str) -
         "## Cost model",
         "",
         "Model (`engine/estimate.py`): wall = steps (step_seconds + particle_step_seconds N + "
-        "iteration_seconds N_u I), memory = base_bytes + particle_bytes N, with N the particles at the "
-        "start, N_u the pressure solve's unknowns (fluid and body particles), steps from the engine's "
+        "iteration_seconds N_u I), memory = base_bytes + particle_bytes N_end, with N the mean count "
+        "of particles over the run, N_u that of the pressure solve's unknowns (fluid and body "
+        "particles; an inflow adds particles at a steady rate, so the means are the start's counts "
+        "plus half of what it adds by t_end) and N_end the count at t_end (what an outflow removes "
+        "not counted), steps from the engine's "
         "time-step rule and I the expected CG iterations per step: I = k log10(1/rtol) (1 + q alpha) "
         "for a scene in motion, I_rest for one at rest (a level free surface, no inflow, no initial "
         "velocity, no body, no body force; warm-started, its solve has next to nothing to do). "

@@ -12,10 +12,15 @@ unknowns (fluid and body particles), I the expected CG iterations per step,
     I = k log10(1/rtol) (1 + q alpha)    for a scene in motion,
     I = I_rest                           for water at rest (warm-started, nothing to solve),
 
-rtol the PPE tolerance and alpha the stabilization; memory is m0 + m1 N. The constants are
-calibrated on this engine by the accuracy-cost study (`benchmarks/accuracy_cost.py
---calibrate` writes them to `engine/data/cost_model.json`, read by `cost_figures`): c0, c1,
-m0, m1 per dimension, k, q, I_rest and c2 over both.
+rtol the PPE tolerance and alpha the stabilization; memory is m0 + m1 N. An inflow adds
+particles at a steady rate (a column each time its water travels dx), so N and N_u grow
+linearly: the time takes their means over the run, N + A/2 and N_u + A/2 with A the
+particles added by t_end, and the memory the count at t_end, N + A (an upper bound: what an
+outflow removes is not counted; the washout's 2005 particles at dx 0.5 end at 2641 by
+t = 3 s against 2725 counted). The constants are calibrated on this engine by the
+accuracy-cost study (`benchmarks/accuracy_cost.py --calibrate` writes them to
+`engine/data/cost_model.json`, read by `cost_figures`): c0, c1, m0, m1 per dimension, k, q,
+I_rest and c2 over both.
 """
 
 from __future__ import annotations
@@ -90,7 +95,7 @@ def cost_figures() -> dict[int, CostFigures]:
 
 @dataclass(frozen=True)
 class Estimate:
-    n_particles: int
+    n_particles: int  # at the start
     n_fluid: int
     n_wall: int
     n_body: int
@@ -102,13 +107,21 @@ class Estimate:
     velocity_scale: float
     at_rest: bool  # nothing drives a flow: the pressure solve has next to nothing to do
     ppe_iterations: float  # expected CG iterations per step
+    n_added: int = 0  # particles an inflow adds by t_end (module doc)
+
+    @property
+    def n_particles_end(self) -> int:
+        """Particles at t_end, outflow not counted (an upper bound)."""
+        return self.n_particles + self.n_added
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        return asdict(self) | {"n_particles_end": self.n_particles_end}
 
     def describe(self) -> str:
         return (
-            f"{self.n_particles} particles ({self.n_fluid} fluid, {self.n_wall} wall, {self.n_body} body), "
+            f"{self.n_particles} particles ({self.n_fluid} fluid, {self.n_wall} wall, {self.n_body} body"
+            + (f"; about {self.n_particles_end} by t_end with the inflow's" if self.n_added else "")
+            + "), "
             f"about {self.steps} steps of {self.dt:.3g} s to t = {self.t_end:g} s "
             f"with about {self.ppe_iterations:.0f} PPE iterations each, "
             f"about {_duration(self.wall_seconds)} and {self.memory_bytes / 1e6:.0f} MB"
@@ -156,12 +169,13 @@ def estimate(scene: Scene | dict) -> Estimate:
     figures = cost_figures()[scene.dim]
     n = state.n
     n_fluid, n_body = int((state.kind == FLUID).sum()), int((state.kind == BODY).sum())
+    added = sum(e.particles_added(scene.t_end) for e in stepper.effects if hasattr(e, "particles_added"))
     still = at_rest(scene, scale)
     iterations = figures.ppe_iterations(scene.numerics.ppe_rtol, scene.numerics.alpha, still)
     step_seconds = (
         figures.step_seconds
-        + figures.particle_step_seconds * n
-        + figures.iteration_seconds * (n_fluid + n_body) * iterations
+        + figures.particle_step_seconds * (n + 0.5 * added)
+        + figures.iteration_seconds * (n_fluid + n_body + 0.5 * added) * iterations
     )
     return Estimate(
         n_particles=n,
@@ -172,8 +186,9 @@ def estimate(scene: Scene | dict) -> Estimate:
         steps=int(steps),
         t_end=float(scene.t_end),
         wall_seconds=float(steps * step_seconds),
-        memory_bytes=float(figures.base_bytes + figures.particle_bytes * n),
+        memory_bytes=float(figures.base_bytes + figures.particle_bytes * (n + added)),
         velocity_scale=float(scale),
         at_rest=still,
         ppe_iterations=float(iterations),
+        n_added=int(added),
     )

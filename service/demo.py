@@ -125,8 +125,8 @@ def main(argv: list[str] | None = None) -> int:
             }
             estimate = client.post("/estimate", json=request).raise_for_status().json()
             print(
-                f"estimate: {estimate['n_particles']} particles, {estimate['steps']} steps, "
-                f"about {estimate['wall_seconds']:.0f} s"
+                f"estimate: {estimate['n_particles']} particles ({estimate['n_particles_end']} by t_end "
+                f"with the inflow's), {estimate['steps']} steps, about {estimate['wall_seconds']:.0f} s"
             )
             answer = client.post("/jobs", json=request, headers={"Idempotency-Key": f"demo-{time.time()}"})
             answer.raise_for_status()

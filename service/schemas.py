@@ -39,7 +39,11 @@ class Link(BaseModel):
 
 
 class EstimateInfo(BaseModel):
-    n_particles: int
+    n_particles: int = Field(description="particles at the start")
+    n_particles_end: int | None = Field(
+        None,
+        description="particles at t_end: the start's and those an inflow adds (an outflow's not counted)",
+    )
     n_fluid: int
     n_wall: int
     n_body: int
@@ -53,6 +57,7 @@ class EstimateInfo(BaseModel):
         None, description="nothing drives a flow, so the pressure solve has next to nothing to do"
     )
     ppe_iterations: float | None = Field(None, description="expected pressure-solve iterations per step")
+    n_added: int | None = Field(None, description="particles an inflow adds by t_end")
 
 
 class JobInfo(BaseModel):

@@ -92,8 +92,14 @@ def assess(scene: Scene, settings) -> tuple[Estimate, ApiError | None]:
     except SceneError as exc:
         field, _ = split_field(str(exc))
         raise ApiError(422, str(exc), field=field) from None
-    if cost.n_particles > settings.max_particles:
-        return cost, _particle_refusal(str(cost.n_particles), settings)
+    if cost.n_particles_end > settings.max_particles:
+        counted = str(cost.n_particles)
+        if cost.n_added:
+            counted = (
+                f"{cost.n_particles} (and its inflow adds {cost.n_added} by t_end, "
+                f"{cost.n_particles_end} in all)"
+            )
+        return cost, _particle_refusal(counted, settings)
     if cost.steps > settings.max_steps:
         return cost, ApiError(
             422,

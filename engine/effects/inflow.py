@@ -82,6 +82,13 @@ class InflowEffect:
         state.counters["inflow_travel"] = travel
         state.counters["injected"] = state.counters.get("injected", 0) + added
 
+    def particles_added(self, duration: float) -> int:
+        """Particles injected over `duration` s (none without injection): a column each
+        time the water travels dx, as __call__ places them; used by the cost estimate."""
+        if not self.inject or self.velocity[0] <= 0:
+            return 0
+        return int(math.floor(self.velocity[0] * duration / self.dx + 1e-9)) * self.column.shape[0]
+
     def prescribed_pressure(self, state) -> tuple[np.ndarray, np.ndarray]:
         """(mask, Pa): fluid in the zone held at rho0 g (water_level - z)."""
         mask = state.fluid & contains(self.zone, state.x, self.dim)

@@ -73,6 +73,13 @@ def test_limit_on_particles(make_settings):
         assert huge.status_code == 422 and huge.json()["limit"] == "max_particles"
         estimate = client.post("/estimate", json=SHORT_JOB).json()
         assert estimate["within_limits"] is False and "1500" in estimate["refusal"]
+    # The limit counts the particles the inflow adds: 2005 at the start, 2725 by t = 3 s.
+    with client_for(make_settings(workers=0, max_particles=2400)) as client:
+        assert client.post("/estimate", json=SHORT_JOB).json()["within_limits"]
+        longer = SHORT_JOB | {"parameters": SHORT_JOB["parameters"] | {"t_end": 3.0}}
+        estimate = client.post("/estimate", json=longer).json()
+        assert estimate["n_particles"] == 2005 and estimate["n_particles_end"] == 2725, estimate
+        assert estimate["within_limits"] is False and "its inflow adds 720" in estimate["refusal"]
 
 
 def test_limit_on_simulated_time(make_settings):

@@ -26,7 +26,7 @@ start = time.perf_counter()
 summary = run(build_preset(preset, **params))
 wall = time.perf_counter() - start
 print(json.dumps({"status": summary.status, "steps": summary.steps, "wall": wall,
-                  "peak": peak_resident_bytes()}))
+                  "peak": peak_resident_bytes(), "n_end": summary.n_particles}))
 """
 
 RUNS = [
@@ -59,6 +59,10 @@ def test_estimate_within_a_factor_two(preset, params):
     assert _within_factor(guess.steps, measured["steps"]), report
     assert _within_factor(guess.wall_seconds, measured["wall"]), report
     assert _within_factor(guess.memory_bytes, measured["peak"]), report
+    # The particles at t_end: those the inflow adds counted, those the outflow removes not,
+    # so an upper bound that is close while the bore has not reached the outflow.
+    assert measured["n_end"] <= guess.n_particles_end <= 1.1 * measured["n_end"], report
+    assert (guess.n_added > 0) == (preset == "bridge_washout"), report
 
 
 def test_estimate_of_a_scene_with_a_light_body_before_any_body_state_exists():
