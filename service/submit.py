@@ -92,14 +92,8 @@ def assess(scene: Scene, settings) -> tuple[Estimate, ApiError | None]:
     except SceneError as exc:
         field, _ = split_field(str(exc))
         raise ApiError(422, str(exc), field=field) from None
-    if cost.n_particles_end > settings.max_particles:
-        counted = str(cost.n_particles)
-        if cost.n_added:
-            counted = (
-                f"{cost.n_particles} (and its inflow adds {cost.n_added} by t_end, "
-                f"{cost.n_particles_end} in all)"
-            )
-        return cost, _particle_refusal(counted, settings)
+    if cost.n_particles > settings.max_particles:
+        return cost, _particle_refusal(str(cost.n_particles), settings)
     if cost.steps > settings.max_steps:
         return cost, ApiError(
             422,
@@ -116,6 +110,17 @@ def assess(scene: Scene, settings) -> tuple[Estimate, ApiError | None]:
             field="t_end",
             limit="max_t_end",
             limit_value=settings.max_t_end,
+        )
+    # Last: what the inflow adds grows with t_end, so a t_end above its own limit says so first.
+    if cost.n_particles_end > settings.max_particles:
+        return cost, ApiError(
+            422,
+            f"particles: the scene starts with {cost.n_particles} particles and its inflow adds "
+            f"{cost.n_added} by t_end ({cost.n_particles_end} in all), above this service's limit of "
+            f"{settings.max_particles}; use a shorter t_end or a larger dx",
+            field="t_end",
+            limit="max_particles",
+            limit_value=settings.max_particles,
         )
     return cost, None
 

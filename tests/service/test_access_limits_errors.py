@@ -79,7 +79,9 @@ def test_limit_on_particles(make_settings):
         longer = SHORT_JOB | {"parameters": SHORT_JOB["parameters"] | {"t_end": 3.0}}
         estimate = client.post("/estimate", json=longer).json()
         assert estimate["n_particles"] == 2005 and estimate["n_particles_end"] == 2725, estimate
-        assert estimate["within_limits"] is False and "its inflow adds 720" in estimate["refusal"]
+        assert estimate["within_limits"] is False and "its inflow adds 720 by t_end" in estimate["refusal"]
+        refused = client.post("/jobs", json=longer)
+        assert refused.status_code == 422 and refused.json()["field"] == "t_end", refused.json()
 
 
 def test_limit_on_simulated_time(make_settings):
