@@ -35,6 +35,7 @@ import numpy as np
 
 from .effects import build_effects
 from .geometry import BODY, FLUID, WALL, build_particles
+from .memory import gigabytes, physical_memory_bytes
 from .scene import Scene, SceneError, load_scene, speed_scale
 from .state import initial_state
 from .step import Stepper
@@ -149,6 +150,21 @@ def at_rest(scene: Scene, scale: float) -> bool:
     return scale == 0.0 and not scene.bodies and not any(e.kind == "body_force" for e in scene.effects)
 
 
+def check_memory_fits(dim: int, n_particles: int) -> None:
+    """Refuse (SceneError naming numerics.dx) a run of `n_particles` whose peak memory, even at
+    half the estimate's (within a factor 2 over the accuracy-cost study), is above this
+    machine's: it would be killed for memory or swap for hours, not fail with a message."""
+    figures = cost_figures()[dim]
+    need = figures.base_bytes + figures.particle_bytes * n_particles
+    memory = physical_memory_bytes()
+    if memory is not None and 0.5 * need > memory:
+        raise SceneError(
+            f"numerics.dx: {n_particles} particles need about {gigabytes(need)} at the peak by the cost "
+            f"model (at least {gigabytes(0.5 * need)}), more than this machine's {gigabytes(memory)}; "
+            "use a larger dx"
+        )
+
+
 def estimate(scene: Scene | dict) -> Estimate:
     """The cost of running `scene` to its t_end (see the module docstring)."""
     scene = scene if isinstance(scene, Scene) else load_scene(scene)
@@ -156,6 +172,8 @@ def estimate(scene: Scene | dict) -> Estimate:
     body_density = np.array([b.density for b in scene.bodies], dtype=float)
     state = initial_state(particles, scene.numerics.dx, scene.fluid.rho0, body_density)
     stepper = Stepper(scene, build_effects(scene))
+    added = sum(e.particles_added(scene.t_end) for e in stepper.effects if hasattr(e, "particles_added"))
+    check_memory_fits(scene.dim, state.n + added)  # before the pairs of the free-surface stage
     z_surface = state.x[stepper.free_surface(state) & (state.kind == FLUID), -1]
     with np.errstate(over="ignore", invalid="ignore"):  # absurd speeds and forces are refused below
         scale = velocity_scale(scene, z_surface)
@@ -169,7 +187,6 @@ def estimate(scene: Scene | dict) -> Estimate:
     figures = cost_figures()[scene.dim]
     n = state.n
     n_fluid, n_body = int((state.kind == FLUID).sum()), int((state.kind == BODY).sum())
-    added = sum(e.particles_added(scene.t_end) for e in stepper.effects if hasattr(e, "particles_added"))
     still = at_rest(scene, scale)
     iterations = figures.ppe_iterations(scene.numerics.ppe_rtol, scene.numerics.alpha, still)
     step_seconds = (

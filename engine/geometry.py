@@ -7,6 +7,7 @@ the layers within the kernel support of open (non-solid) space.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -14,6 +15,7 @@ from matplotlib.path import Path
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
+from .memory import gigabytes, physical_memory_bytes
 from .scene import Box, Circle, Polygon, Scene, SceneError
 
 FLUID, WALL, BODY = 0, 1, 2
@@ -172,6 +174,31 @@ def _towards_nearest(open_points: np.ndarray, points: np.ndarray) -> np.ndarray:
     return mean / np.linalg.norm(mean, axis=1)[:, None]
 
 
+# build_particles' traced peak per lattice point of the domain, the least of 75 (2D dam break,
+# 647k points), 80 (2D washout, 830k) and 104 B (3D dam break, 325k): the points and the
+# wall, block and body index of each are laid out over the whole domain before any is kept.
+LATTICE_POINT_BYTES = 75
+
+
+def lattice_points(lo: np.ndarray, hi: np.ndarray, dx: float) -> float:
+    """How many points `lattice(lo, hi, dx)` lays out, counted without laying them (a float:
+    a dx typed a thousand times too small must not overflow)."""
+    return math.prod(float(np.floor((b - a) / dx + 1e-9)) for a, b in zip(lo, hi))
+
+
+def check_lattice_fits(lo: np.ndarray, hi: np.ndarray, dx: float) -> None:
+    """Refuse (SceneError naming numerics.dx) a lattice whose laying out alone would take more
+    than this machine's memory, before allocating any of it."""
+    count = lattice_points(lo, hi, dx)
+    memory = physical_memory_bytes()
+    if memory is not None and count * LATTICE_POINT_BYTES > memory:
+        raise SceneError(
+            f"numerics.dx: {dx:g} m puts {count:.3g} lattice points in the domain, which take at least "
+            f"{gigabytes(count * LATTICE_POINT_BYTES)} to lay out, more than this machine's "
+            f"{gigabytes(memory)}; use a larger dx or a smaller domain"
+        )
+
+
 def lattice(lo: np.ndarray, hi: np.ndarray, dx: float) -> np.ndarray:
     """Cell-centred lattice points lo + (k + 1/2) dx inside [lo, hi] (m)."""
     axes = []
@@ -200,6 +227,7 @@ def build_particles(scene: Scene) -> ParticleSet:
     dim = scene.dim
     dx = scene.numerics.dx
     lo, hi = np.asarray(scene.domain.lo), np.asarray(scene.domain.hi)
+    check_lattice_fits(lo, hi, dx)
     points = lattice(lo, hi, dx)
     support = 2.0 * scene.numerics.h_factor * dx
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import resource
 from pathlib import Path
 
@@ -21,3 +22,24 @@ def peak_resident_bytes() -> int:
                 return int(line.split()[1]) * 1024
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
     return int(peak) if peak > 1 << 32 else int(peak) * 1024
+
+
+def physical_memory_bytes() -> int | None:
+    """The memory this process may use at most: the machine's physical memory, or its
+    control group's limit (cgroup v2 memory.max) where that is lower; None if unknown."""
+    try:
+        memory = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        memory = None
+    limit_file = Path("/sys/fs/cgroup/memory.max")
+    try:
+        text = limit_file.read_text().strip()
+    except OSError:
+        text = "max"
+    if text.isdigit():
+        memory = int(text) if memory is None else min(memory, int(text))
+    return memory
+
+
+def gigabytes(nbytes: float) -> str:
+    return f"{nbytes / 1e9:.3g} GB"

@@ -16,6 +16,7 @@ from .diagnostics import DIAGNOSTIC_UNITS, Recorder
 from .effects import build_effects
 from .effects.bodies import init_bodies
 from .errors import ResumeError, RunStopped, SimulationError
+from .estimate import check_memory_fits
 from .geometry import FLUID, WALL, build_particles, lattice
 from .kernels import Kernel
 from .results import ResultsWriter, Series
@@ -189,6 +190,7 @@ def _advance(at: float, interval: float, t: float) -> float:
 
 def _start(scene: Scene):
     particles = build_particles(scene)
+    check_memory_fits(scene.dim, particles.x.shape[0])
     body_density = np.array([b.density for b in scene.bodies], dtype=float)
     state = initial_state(particles, scene.numerics.dx, scene.fluid.rho0, body_density)
     state.sigma_ref = lattice_kernel_sum(scene)

@@ -4,12 +4,13 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from dataclasses import dataclass
 
+import numpy as np
 from pydantic import BaseModel
 
 from engine.estimate import Estimate, estimate
+from engine.geometry import lattice_points
 from engine.presets import PRESETS, build_preset
 from engine.scene import Scene, SceneError, load_scene
 
@@ -60,12 +61,10 @@ def build_scene(request: JobRequest) -> Scene:
 
 
 def _lattice_bound(scene: Scene) -> float:
-    """An upper bound on the particle count: the domain's volume over dx**dim, with
-    room for the wall layers outside it. Computed before building anything, so that a
-    tiny dx is refused without first allocating billions of particles."""
-    extent = [hi - lo for lo, hi in zip(scene.domain.lo, scene.domain.hi)]
-    pad = 8 * scene.numerics.dx
-    return math.prod((e + 2 * pad) / scene.numerics.dx for e in extent)
+    """An upper bound on the particle count: the lattice points build_particles lays over
+    the domain, counted before building anything, so that a tiny dx is refused without
+    first allocating billions of particles."""
+    return lattice_points(np.asarray(scene.domain.lo), np.asarray(scene.domain.hi), scene.numerics.dx)
 
 
 def _particle_refusal(n: str, settings) -> ApiError:

@@ -291,3 +291,36 @@ def test_cli_overlap_found_at_run_time(tmp_path, base):
     bad.write_text(json.dumps(data))
     proc = _isph("run", "--scene", str(bad), "--out", str(tmp_path / "out"), cwd=tmp_path)
     _assert_one_line_error(proc, "blocks[0]", "right")
+
+
+# --- scenes too large for the machine ----------------------------------------------
+
+
+def test_cli_dx_too_small_for_the_machine_is_refused_before_allocating(tmp_path):
+    """A dx typed far too small (3.4e11 lattice points for the dam break) is refused with one
+    line naming numerics.dx, by the estimate and by the run, in well under the 60 s timeout and
+    without laying out a point (it would have raised MemoryError with a traceback)."""
+    for command in (("estimate", "dam_break"), ("run", "dam_break", "--out", str(tmp_path / "out"))):
+        proc = _isph(*command, "--set", "dx=1e-6", cwd=tmp_path)
+        _assert_one_line_error(proc, "numerics.dx", "lattice points", "use a larger dx")
+    assert not (tmp_path / "out" / "results.zarr").exists()
+
+
+def test_particles_beyond_the_machines_memory_are_refused_before_the_run(tmp_path, monkeypatch):
+    """The run and the estimate refuse particles whose peak memory, even at half the cost
+    model's figure, is above the machine's (here made 50 MB), before writing anything."""
+    import engine.estimate
+    import engine.geometry
+
+    scene = build_preset("dam_break", dx=0.146 / 20)
+    monkeypatch.setattr(engine.estimate, "physical_memory_bytes", lambda: 50e6)
+    with pytest.raises(
+        SceneError, match=r"numerics\.dx: \d+ particles need about .* more than this machine's 0\.05 GB"
+    ):
+        engine.estimate.estimate(scene)
+    with pytest.raises(SceneError, match=r"numerics\.dx: \d+ particles need about"):
+        run(scene, out=tmp_path / "out")
+    assert not (tmp_path / "out" / "results.zarr").exists()
+    monkeypatch.setattr(engine.geometry, "physical_memory_bytes", lambda: 10e6)
+    with pytest.raises(SceneError, match=r"numerics\.dx: 0\.00073 m puts 6\.47e\+05 lattice points"):
+        engine.geometry.build_particles(build_preset("dam_break", dx=0.146 / 200))
