@@ -190,8 +190,8 @@ FIELDS = [
     "id", "case", "dim", "sweeps", "dx", "dx_label", "ppe_rtol", "alpha", "kernel", "t_end",
     "status", "error", "t_reached", "n_particles", "n_final", "n_fluid", "steps", "est_steps", "est_dt",
     "wall_seconds", "stepping_seconds", "setup_seconds", "maxrss_bytes", "baseline_bytes", "net_bytes",
-    "est_wall_engine", "est_memory_engine", "est_unknowns", "est_added", "est_at_rest", "ppe_iterations_mean",
-    "retries",
+    "est_wall_engine", "est_memory_engine", "est_unknowns", "est_n_mean", "est_n_end", "est_at_rest",
+    "ppe_iterations_mean", "retries",
     "front_rms", "pressure_error", "pressure_error_top_row", "density_drift", "density_error_end",
     "max_speed_ratio", "velocity_error", "energy_error",
     "impact_time", "peak_fx", "peak_fx_smoothed", "mean_fx", "peak_force_error",
@@ -435,7 +435,8 @@ def spec_row(spec: dict, estimate) -> dict:
         "est_wall_engine": estimate.wall_seconds,
         "est_memory_engine": estimate.memory_bytes,
         "est_unknowns": estimate.n_fluid + estimate.n_body,
-        "est_added": estimate.n_added,
+        "est_n_mean": estimate.n_particles_mean,
+        "est_n_end": estimate.n_particles_end,
         "est_at_rest": int(estimate.at_rest),
         "params": json.dumps(params),
     }
@@ -454,7 +455,7 @@ def reestimate(rows: list[dict]) -> None:
         row.update(est_steps=est.steps, est_dt=est.dt)
         row.update(est_wall_engine=est.wall_seconds, est_memory_engine=est.memory_bytes)
         row.update(est_unknowns=est.n_fluid + est.n_body, est_at_rest=int(est.at_rest))
-        row.update(est_added=est.n_added)
+        row.update(est_n_mean=est.n_particles_mean, est_n_end=est.n_particles_end)
 
 
 def write_csv(rows: list[dict], path: Path) -> None:
@@ -686,23 +687,24 @@ def fit_affine_log(n: np.ndarray, y: np.ndarray, method: str = "minimax") -> tup
     return float(a), float(b)
 
 
-def added_particles(row: dict) -> float:
-    """Particles the run's inflow adds by t_end as the estimate counts them (engine.estimate:
-    the time takes the mean count, the memory the count at t_end); 0 in rows without it."""
-    value = row.get("est_added", 0.0)
-    return float(value) if _finite(value) else 0.0
+def _count(row: dict, key: str) -> float:
+    value = row.get(key, math.nan)
+    return float(value) if _finite(value) else float(row["n_particles"])  # rows without the column
 
 
 def mean_particles(row: dict) -> float:
-    return row["n_particles"] + 0.5 * added_particles(row)
+    """The run's mean particle count as the estimate counts it (engine.estimate.particle_counts:
+    an inflow's particles added at a steady rate): the time's N."""
+    return _count(row, "est_n_mean")
 
 
 def mean_unknowns(row: dict) -> float:
-    return row["est_unknowns"] + 0.5 * added_particles(row)
+    return row["est_unknowns"] + mean_particles(row) - row["n_particles"]
 
 
 def end_particles(row: dict) -> float:
-    return row["n_particles"] + added_particles(row)
+    """The count at t_end as the estimate counts it: the memory's N."""
+    return _count(row, "est_n_end")
 
 
 def calibration_rows(rows: list[dict]) -> list[dict]:
@@ -759,8 +761,8 @@ def fit_cost_model(rows: list[dict], method: str = "minimax") -> dict:
     2D and 3D; the few 3D runs alone do not separate it from the per-particle cost), fitted
     together by fit_log; peak RSS = base_bytes + particle_bytes N per dimension by fit_affine_log.
     N is the scene's mean particle count over the run and N_u its mean fluid and body particles
-    (an inflow adds est_added particles at a steady rate: N = n_particles + est_added / 2), the
-    memory's N the count at t_end (n_particles + est_added), est_steps the steps of the engine's
+    (est_n_mean: an inflow adds particles at a steady rate), the memory's N the count at t_end
+    (est_n_end), est_steps the steps of the engine's
     time-step rule, all as engine.estimate counts them, so that the fitted
     constants make the estimate itself match the measurements (they absorb the rule's systematic
     difference from the steps taken, which the report gives); wall is the whole run() call, set-up
@@ -1370,9 +1372,9 @@ def cost_section(rows, dims, stored, calibrated: bool, stem: str, method: str) -
         "Model (`engine/estimate.py`): wall = steps (step_seconds + particle_step_seconds N + "
         "iteration_seconds N_u I), memory = base_bytes + particle_bytes N_end, with N the mean count "
         "of particles over the run, N_u that of the pressure solve's unknowns (fluid and body "
-        "particles; an inflow adds particles at a steady rate, so the means are the start's counts "
-        "plus half of what it adds by t_end) and N_end the count at t_end (what an outflow removes "
-        "not counted), steps from the engine's "
+        "particles; an inflow adds particles at a steady rate, up to what the domain's lattice "
+        "holds: `particle_counts`) and N_end the count at t_end (what an outflow removes not "
+        "counted), steps from the engine's "
         "time-step rule and I the expected CG iterations per step: I = k log10(1/rtol) (1 + q alpha) "
         "for a scene in motion, I_rest for one at rest (a level free surface, no inflow, no initial "
         "velocity, no body, no body force; warm-started, its solve has next to nothing to do). "

@@ -13,14 +13,14 @@ unknowns (fluid and body particles), I the expected CG iterations per step,
     I = I_rest                           for water at rest (warm-started, nothing to solve),
 
 rtol the PPE tolerance and alpha the stabilization; memory is m0 + m1 N. An inflow adds
-particles at a steady rate (a column each time its water travels dx), so N and N_u grow
-linearly: the time takes their means over the run, N + A/2 and N_u + A/2 with A the
-particles added by t_end, and the memory the count at t_end, N + A (an upper bound: what an
-outflow removes is not counted; the washout's 2005 particles at dx 0.5 end at 2641 by
-t = 3 s against 2725 counted). The constants are calibrated on this engine by the
-accuracy-cost study (`benchmarks/accuracy_cost.py --calibrate` writes them to
-`engine/data/cost_model.json`, read by `cost_figures`): c0, c1, m0, m1 per dimension, k, q,
-I_rest and c2 over both.
+particles at a steady rate (a column each time its water travels dx), A by t_end, up to the
+domain's lattice points C (the water cannot hold more, with or without an outflow): N(t) =
+min(N0 + A t/t_end, C) (`particle_counts`). The time takes the means of N and N_u over the
+run, the memory N at t_end (an upper bound: what an outflow removes is not counted; the
+washout's 2005 particles at dx 0.5 end at 2641 by t = 3 s against 2725 counted). The
+constants are calibrated on this engine by the accuracy-cost study (`benchmarks/accuracy_cost.py
+--calibrate` writes them to `engine/data/cost_model.json`, read by `cost_figures`): c0, c1,
+m0, m1 per dimension, k, q, I_rest and c2 over both.
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from importlib import resources
 import numpy as np
 
 from .effects import build_effects
-from .geometry import BODY, FLUID, WALL, build_particles
+from .geometry import BODY, FLUID, WALL, build_particles, lattice_points
 from .memory import gigabytes, physical_memory_bytes
 from .scene import Scene, SceneError, load_scene, speed_scale
 from .state import initial_state
@@ -108,15 +108,22 @@ class Estimate:
     velocity_scale: float
     at_rest: bool  # nothing drives a flow: the pressure solve has next to nothing to do
     ppe_iterations: float  # expected CG iterations per step
-    n_added: int = 0  # particles an inflow adds by t_end (module doc)
+    n_particles_end: int = 0  # at t_end, with what an inflow adds (module doc; 0: as at the start)
+    n_particles_mean: float = 0.0  # over the run (module doc; 0: as at the start)
+
+    def __post_init__(self) -> None:
+        if self.n_particles_end == 0:
+            object.__setattr__(self, "n_particles_end", self.n_particles)
+        if self.n_particles_mean == 0.0:
+            object.__setattr__(self, "n_particles_mean", float(self.n_particles))
 
     @property
-    def n_particles_end(self) -> int:
-        """Particles at t_end, outflow not counted (an upper bound)."""
-        return self.n_particles + self.n_added
+    def n_added(self) -> int:
+        """Particles an inflow adds by t_end (up to what the domain holds)."""
+        return self.n_particles_end - self.n_particles
 
     def as_dict(self) -> dict:
-        return asdict(self) | {"n_particles_end": self.n_particles_end}
+        return asdict(self) | {"n_added": self.n_added}
 
     def describe(self) -> str:
         return (
@@ -134,7 +141,9 @@ def _duration(seconds: float) -> str:
         return f"{seconds:.0f} s"
     if seconds < 7200:
         return f"{seconds / 60:.0f} min"
-    return f"{seconds / 3600:.1f} h"
+    if seconds < 172800:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 86400:.3g} days"
 
 
 def velocity_scale(scene: Scene, z_surface: np.ndarray) -> float:
@@ -148,6 +157,17 @@ def at_rest(scene: Scene, scale: float) -> bool:
     """Nothing drives a flow: no speed in the scene (velocity_scale zero: a level free surface,
     no inflow, no initial velocity), no bodies and no body force."""
     return scale == 0.0 and not scene.bodies and not any(e.kind == "body_force" for e in scene.effects)
+
+
+def particle_counts(n_start: int, added: float, capacity: float) -> tuple[float, float]:
+    """(mean over the run, count at t_end) of N(t) = min(n_start + added t/t_end, capacity):
+    an inflow's steady injection, up to what the domain can hold (module doc)."""
+    cap = max(float(capacity), float(n_start))
+    end = min(n_start + added, cap)
+    if n_start + added <= cap:
+        return n_start + 0.5 * added, end
+    filled = (cap - n_start) / added  # the fraction of the run before the domain is full
+    return filled * 0.5 * (n_start + cap) + (1.0 - filled) * cap, end
 
 
 def check_memory_fits(dim: int, n_particles: int) -> None:
@@ -173,7 +193,9 @@ def estimate(scene: Scene | dict) -> Estimate:
     state = initial_state(particles, scene.numerics.dx, scene.fluid.rho0, body_density)
     stepper = Stepper(scene, build_effects(scene))
     added = sum(e.particles_added(scene.t_end) for e in stepper.effects if hasattr(e, "particles_added"))
-    check_memory_fits(scene.dim, state.n + added)  # before the pairs of the free-surface stage
+    capacity = lattice_points(np.asarray(scene.domain.lo), np.asarray(scene.domain.hi), scene.numerics.dx)
+    n_mean, n_end = particle_counts(state.n, added, capacity)
+    check_memory_fits(scene.dim, int(n_end))  # before the pairs of the free-surface stage
     z_surface = state.x[stepper.free_surface(state) & (state.kind == FLUID), -1]
     with np.errstate(over="ignore", invalid="ignore"):  # absurd speeds and forces are refused below
         scale = velocity_scale(scene, z_surface)
@@ -191,8 +213,8 @@ def estimate(scene: Scene | dict) -> Estimate:
     iterations = figures.ppe_iterations(scene.numerics.ppe_rtol, scene.numerics.alpha, still)
     step_seconds = (
         figures.step_seconds
-        + figures.particle_step_seconds * (n + 0.5 * added)
-        + figures.iteration_seconds * (n_fluid + n_body + 0.5 * added) * iterations
+        + figures.particle_step_seconds * n_mean
+        + figures.iteration_seconds * (n_fluid + n_body + n_mean - n) * iterations
     )
     return Estimate(
         n_particles=n,
@@ -203,9 +225,10 @@ def estimate(scene: Scene | dict) -> Estimate:
         steps=int(steps),
         t_end=float(scene.t_end),
         wall_seconds=float(steps * step_seconds),
-        memory_bytes=float(figures.base_bytes + figures.particle_bytes * (n + added)),
+        memory_bytes=float(figures.base_bytes + figures.particle_bytes * n_end),
         velocity_scale=float(scale),
         at_rest=still,
         ppe_iterations=float(iterations),
-        n_added=int(added),
+        n_particles_end=int(n_end),
+        n_particles_mean=float(n_mean),
     )

@@ -193,7 +193,8 @@ def check_lattice_fits(lo: np.ndarray, hi: np.ndarray, dx: float) -> None:
     memory = physical_memory_bytes()
     if memory is not None and count * LATTICE_POINT_BYTES > memory:
         raise SceneError(
-            f"numerics.dx: {dx:g} m puts {count:.3g} lattice points in the domain, which take at least "
+            f"numerics.dx: {dx:g} m puts {count:.3g} lattice points in the domain of "
+            f"{' x '.join(f'{b - a:.3g}' for a, b in zip(lo, hi))} m, which take at least "
             f"{gigabytes(count * LATTICE_POINT_BYTES)} to lay out, more than this machine's "
             f"{gigabytes(memory)}; use a larger dx or a smaller domain"
         )

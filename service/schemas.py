@@ -58,6 +58,7 @@ class EstimateInfo(BaseModel):
     )
     ppe_iterations: float | None = Field(None, description="expected pressure-solve iterations per step")
     n_added: int | None = Field(None, description="particles an inflow adds by t_end")
+    n_particles_mean: float | None = Field(None, description="mean particle count over the run")
 
 
 class JobInfo(BaseModel):

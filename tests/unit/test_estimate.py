@@ -12,6 +12,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from engine import build_preset
@@ -101,3 +102,19 @@ def test_estimate_is_finite_at_any_tolerance():
     assert tiny == pytest.approx(308.66, abs=0.01)
     figures = estimate(build_preset("taylor_green", ppe_rtol=1e-14))
     assert math.isfinite(figures.wall_seconds) and figures.wall_seconds > 0
+
+
+def test_the_inflow_fills_the_domain_no_further_than_its_lattice():
+    """N(t) = min(N0 + A t/t_end, C): the mean and the end count of a steady injection, and a
+    washout run for 1e9 s ends with the domain's lattice points, not 1e12 particles."""
+    from engine.estimate import particle_counts
+    from engine.geometry import lattice_points
+
+    assert particle_counts(100, 50, 1000) == (125.0, 150)
+    mean, end = particle_counts(100, 1900, 1000)  # full after 900/1900 of the run
+    assert end == 1000 and mean == pytest.approx(900 / 1900 * 550 + 1000 / 1900 * 1000)
+    scene = build_preset("bridge_washout", dx=0.5, t_end=1e9)
+    cost = estimate(scene)
+    lattice = lattice_points(np.asarray(scene.domain.lo), np.asarray(scene.domain.hi), 0.5)
+    assert cost.n_particles_end == int(lattice) and cost.n_added == int(lattice) - cost.n_particles
+    assert cost.n_particles < cost.n_particles_mean < cost.n_particles_end
