@@ -767,7 +767,7 @@ def fit_cost_model(rows: list[dict], method: str = "minimax") -> dict:
     constants make the estimate itself match the measurements (they absorb the rule's systematic
     difference from the steps taken, which the report gives); wall is the whole run() call, set-up
     included. The per-stage figures are each stage's seconds over the particle-steps taken, summed
-    over the runs (measured, not fitted)."""
+    over the runs that have the stage (measured, not fitted)."""
     sel = calibration_rows(rows)
     present = [d for d in (2, 3) if sum(1 for r in sel if r["dim"] == d) >= 2]
     sel = [r for r in sel if r["dim"] in present]
@@ -800,12 +800,18 @@ def fit_cost_model(rows: list[dict], method: str = "minimax") -> dict:
             np.array([r["maxrss_bytes"] for r in mine], dtype=float),
             method,
         )
+        # Over the runs that have the stage: bodies, inflow and the like would otherwise be
+        # diluted by every scene without them (the washout's bodies 1% of a step, not 6%).
         totals: dict[str, float] = {}
+        particle_steps: dict[str, float] = {}
         for r in mine:
             for stage, secs in json.loads(r["stage_seconds"] or "{}").items():
                 totals[stage] = totals.get(stage, 0.0) + secs
-        particle_steps = sum(r["steps"] * mean_particles(r) for r in mine)
+                particle_steps[stage] = particle_steps.get(stage, 0.0) + r["steps"] * mean_particles(r)
         order = sorted(totals, key=lambda s: STAGES_ORDER.index(s) if s in STAGES_ORDER else 99)
+        # The CG work inside those pressure-stage seconds: unknown-iterations per particle-step,
+        # so that a scene's pressure share can follow its own expected iterations.
+        cg_work = sum(r["steps"] * mean_unknowns(r) * expected_iterations(law, r) for r in mine)
         dims[str(dim)] = {
             "step_seconds": float(f"{a:.4g}"),
             "particle_step_seconds": float(f"{b:.4g}"),
@@ -813,7 +819,8 @@ def fit_cost_model(rows: list[dict], method: str = "minimax") -> dict:
             **law,
             "base_bytes": float(f"{m0:.4g}"),
             "particle_bytes": float(f"{m1:.4g}"),
-            "stage_particle_step_seconds": {s: float(f"{totals[s] / particle_steps:.3g}") for s in order},
+            "stage_particle_step_seconds": {s: float(f"{totals[s] / particle_steps[s]:.3g}") for s in order},
+            "stage_iterations_per_particle_step": float(f"{cg_work / particle_steps['pressure']:.4g}"),
         }
     return dims
 
@@ -1393,7 +1400,8 @@ def cost_section(rows, dims, stored, calibrated: bool, stem: str, method: str) -
         + "Wall is the whole `run()` call, set-up included; dividing by the estimate's steps rather than "
         "the steps taken makes the estimate as computed match, absorbing the time-step rule's systematic "
         "over-count (steps column below). The stage figures are each stage's seconds over the "
-        "particle-steps taken, summed over the runs (measured, not fitted).",
+        "particle-steps taken, summed over the runs that have the stage (measured, not fitted); "
+        "`isph estimate` gives a scene's stages these shares of its time.",
         "",
         "Constants fitted from this CSV"
         + (" (written to `engine/data/cost_model.json` by `--calibrate`):" if calibrated else ":"),

@@ -105,6 +105,8 @@ def cmd_estimate(args) -> int:
         print(json.dumps(cost.as_dict(), indent=2))
     else:
         print(f"estimate: {cost.describe()}")
+        if cost.stage_shares:
+            print(f"by stage (the study's mean shares, a rough guide): {cost.describe_stages()}")
     return 0
 
 

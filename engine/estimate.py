@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from functools import cache
 from importlib import resources
 
@@ -55,6 +55,25 @@ class CostFigures:
     ppe_iterations_per_decade: float = 0.0  # k: iterations per factor 10 of the tolerance
     ppe_alpha_factor: float = 0.0  # q: the density term's extra iterations per unit alpha
     ppe_iterations_at_rest: float = 0.0
+    # Each stage's seconds per particle-step over the study's runs that have it (measured), and
+    # the CG iterations per particle-step (unknowns x expected iterations) within its pressure.
+    stage_particle_step_seconds: dict[str, float] = field(default_factory=dict)
+    stage_iterations_per_particle_step: float = 0.0
+
+    def stage_shares(self, stages: list[str], iterations_per_particle_step: float) -> dict[str, float]:
+        """The fractions of a step's time that `stages` take, by the study's measured seconds
+        per particle-step of each, the pressure stage's CG part (iteration_seconds per unknown
+        and iteration) moved from the study's mean iterations to this scene's: a rough guide
+        to what each effect costs, not this scene's own figures. Stages the study never ran
+        are left out."""
+        known = {
+            s: self.stage_particle_step_seconds[s] for s in stages if s in self.stage_particle_step_seconds
+        }
+        if "pressure" in known:
+            cg_change = iterations_per_particle_step - self.stage_iterations_per_particle_step
+            known["pressure"] = max(known["pressure"] + self.iteration_seconds * cg_change, 0.0)
+        total = sum(known.values())
+        return {s: v / total for s, v in known.items()} if total > 0 else {}
 
     def ppe_iterations(self, rtol: float, alpha: float, at_rest: bool) -> float:
         return expected_ppe_iterations(
@@ -89,7 +108,12 @@ def cost_figures() -> dict[int, CostFigures]:
     dims = json.loads(text)["dims"]
     fields = CostFigures.__dataclass_fields__
     return {
-        int(dim): CostFigures(**{k: float(v) for k, v in values.items() if k in fields})
+        int(dim): CostFigures(
+            **{k: float(v) for k, v in values.items() if k in fields and not isinstance(v, dict)},
+            stage_particle_step_seconds={
+                s: float(v) for s, v in values.get("stage_particle_step_seconds", {}).items()
+            },
+        )
         for dim, values in dims.items()
     }
 
@@ -110,6 +134,7 @@ class Estimate:
     ppe_iterations: float  # expected CG iterations per step
     n_particles_end: int = 0  # at t_end, with what an inflow adds (module doc; 0: as at the start)
     n_particles_mean: float = 0.0  # over the run (module doc; 0: as at the start)
+    stage_shares: dict[str, float] = field(default_factory=dict)  # CostFigures.stage_shares
 
     def __post_init__(self) -> None:
         if self.n_particles_end == 0:
@@ -124,6 +149,15 @@ class Estimate:
 
     def as_dict(self) -> dict:
         return asdict(self) | {"n_added": self.n_added}
+
+    def describe_stages(self, largest: int = 8) -> str:
+        """The stages' shares of the time, largest first (CostFigures.stage_shares)."""
+        ranked = sorted(self.stage_shares.items(), key=lambda item: -item[1])
+        shown = [f"{name} {share:.0%}" for name, share in ranked[:largest] if share >= 0.005]
+        rest = sum(share for _, share in ranked[len(shown) :])
+        if rest >= 0.005:
+            shown.append(f"the other {len(ranked) - len(shown)} {rest:.0%}")
+        return ", ".join(shown)
 
     def describe(self) -> str:
         return (
@@ -231,4 +265,7 @@ def estimate(scene: Scene | dict) -> Estimate:
         ppe_iterations=float(iterations),
         n_particles_end=int(n_end),
         n_particles_mean=float(n_mean),
+        stage_shares=figures.stage_shares(
+            [name for name, _ in stepper.stages], (n_fluid + n_body + n_mean - n) * iterations / n_mean
+        ),
     )

@@ -59,6 +59,11 @@ class EstimateInfo(BaseModel):
     ppe_iterations: float | None = Field(None, description="expected pressure-solve iterations per step")
     n_added: int | None = Field(None, description="particles an inflow adds by t_end")
     n_particles_mean: float | None = Field(None, description="mean particle count over the run")
+    stage_shares: dict[str, float] | None = Field(
+        None,
+        description="each stage's expected fraction of a step's time, by the accuracy-cost study's "
+        "mean seconds per particle-step of that stage (a rough guide to what each effect costs)",
+    )
 
 
 class JobInfo(BaseModel):

@@ -27,7 +27,8 @@ start = time.perf_counter()
 summary = run(build_preset(preset, **params))
 wall = time.perf_counter() - start
 print(json.dumps({"status": summary.status, "steps": summary.steps, "wall": wall,
-                  "peak": peak_resident_bytes(), "n_end": summary.n_particles}))
+                  "peak": peak_resident_bytes(), "n_end": summary.n_particles,
+                  "stage_seconds": summary.stage_seconds}))
 """
 
 RUNS = [
@@ -35,6 +36,18 @@ RUNS = [
     ("bridge_washout", {"girder": "fixed", "t_end": 1.5}),
     ("hydrostatic_tank", {"t_end": 0.5}),
 ]
+
+
+PROJECTION_STAGES = {
+    "neighbours",
+    "density",
+    "predict",
+    "pressure",
+    "correct",
+    "move",
+    "wall_guard",
+    "checks",
+}
 
 
 def _within_factor(estimated: float, measured: float, factor: float = 2.0) -> bool:
@@ -64,6 +77,15 @@ def test_estimate_within_a_factor_two(preset, params):
     # so an upper bound that is close while the bore has not reached the outflow.
     assert measured["n_end"] <= guess.n_particles_end <= 1.1 * measured["n_end"], report
     assert (guess.n_added > 0) == (preset == "bridge_washout"), report
+    # What each effect costs, from the study's mean shares: within 5 points of this run's own
+    # (measured: 3.3 at most, the washout's viscosity 5.5% against 8.8%). The projection's own
+    # stages move with the scene's size and walls (the L/10 dam break's neighbour search 29%
+    # estimated, 12% measured) and are not held to it.
+    total = sum(measured["stage_seconds"].values())
+    assert set(guess.stage_shares) <= set(measured["stage_seconds"]), report
+    for stage, share in guess.stage_shares.items():
+        if stage not in PROJECTION_STAGES:
+            assert abs(share - measured["stage_seconds"][stage] / total) <= 0.05, (stage, report)
 
 
 def test_estimate_of_a_scene_with_a_light_body_before_any_body_state_exists():
@@ -118,3 +140,16 @@ def test_the_inflow_fills_the_domain_no_further_than_its_lattice():
     lattice = lattice_points(np.asarray(scene.domain.lo), np.asarray(scene.domain.hi), 0.5)
     assert cost.n_particles_end == int(lattice) and cost.n_added == int(lattice) - cost.n_particles
     assert cost.n_particles < cost.n_particles_mean < cost.n_particles_end
+
+
+def test_stage_shares_cover_the_scenes_own_stages_and_follow_its_tolerance():
+    """An absent effect has no share (and costs nothing); the pressure stage's share grows
+    with the PPE iterations a tighter tolerance needs."""
+    plain = estimate(build_preset("dam_break"))
+    assert sum(plain.stage_shares.values()) == pytest.approx(1.0)
+    assert "bodies" not in plain.stage_shares and "inflow" not in plain.stage_shares
+    washout = estimate(build_preset("bridge_washout"))
+    assert {"bodies", "inflow", "outflow"} <= set(washout.stage_shares)
+    loose = estimate(build_preset("dam_break", ppe_rtol=1e-2)).stage_shares["pressure"]
+    tight = estimate(build_preset("dam_break", ppe_rtol=1e-10)).stage_shares["pressure"]
+    assert loose < plain.stage_shares["pressure"] < tight
