@@ -802,16 +802,20 @@ def fit_cost_model(rows: list[dict], method: str = "minimax") -> dict:
         )
         # Over the runs that have the stage: bodies, inflow and the like would otherwise be
         # diluted by every scene without them (the washout's bodies 1% of a step, not 6%).
+        # The CG work inside the pressure stage's seconds (unknown-iterations), over the same
+        # runs, so that a scene's pressure share can follow its own expected iterations.
         totals: dict[str, float] = {}
         particle_steps: dict[str, float] = {}
+        cg_work = 0.0
         for r in mine:
-            for stage, secs in json.loads(r["stage_seconds"] or "{}").items():
+            stages = json.loads(r["stage_seconds"] or "{}")
+            for stage, secs in stages.items():
                 totals[stage] = totals.get(stage, 0.0) + secs
                 particle_steps[stage] = particle_steps.get(stage, 0.0) + r["steps"] * mean_particles(r)
+            if "pressure" in stages:
+                cg_work += r["steps"] * mean_unknowns(r) * expected_iterations(law, r)
         order = sorted(totals, key=lambda s: STAGES_ORDER.index(s) if s in STAGES_ORDER else 99)
-        # The CG work inside those pressure-stage seconds: unknown-iterations per particle-step,
-        # so that a scene's pressure share can follow its own expected iterations.
-        cg_work = sum(r["steps"] * mean_unknowns(r) * expected_iterations(law, r) for r in mine)
+        cg_per_particle_step = cg_work / particle_steps["pressure"] if "pressure" in particle_steps else 0.0
         dims[str(dim)] = {
             "step_seconds": float(f"{a:.4g}"),
             "particle_step_seconds": float(f"{b:.4g}"),
@@ -820,7 +824,7 @@ def fit_cost_model(rows: list[dict], method: str = "minimax") -> dict:
             "base_bytes": float(f"{m0:.4g}"),
             "particle_bytes": float(f"{m1:.4g}"),
             "stage_particle_step_seconds": {s: float(f"{totals[s] / particle_steps[s]:.3g}") for s in order},
-            "stage_iterations_per_particle_step": float(f"{cg_work / particle_steps['pressure']:.4g}"),
+            "stage_iterations_per_particle_step": float(f"{cg_per_particle_step:.4g}"),
         }
     return dims
 

@@ -13,11 +13,12 @@ unknowns (fluid and body particles), I the expected CG iterations per step,
     I = I_rest                           for water at rest (warm-started, nothing to solve),
 
 rtol the PPE tolerance and alpha the stabilization; memory is m0 + m1 N. An inflow adds
-particles at a steady rate (a column each time its water travels dx), A by t_end, up to the
-domain's lattice points C (the water cannot hold more, with or without an outflow): N(t) =
+particles at a steady rate (a column each time its water travels dx), A by t_end, or by the
+time its water could reach an outflow downstream, after which the outflow takes about what
+it adds (`inflow_particles`), and up to the domain's lattice points C: N(t) =
 min(N0 + A t/t_end, C) (`particle_counts`). The time takes the means of N and N_u over the
-run, the memory N at t_end (an upper bound: what an outflow removes is not counted; the
-washout's 2005 particles at dx 0.5 end at 2641 by t = 3 s against 2725 counted). The
+run, the memory N at t_end (the washout's 2005 particles at dx 0.5 end at 2641 by t = 3 s
+against 2725 counted). The
 constants are calibrated on this engine by the accuracy-cost study (`benchmarks/accuracy_cost.py
 --calibrate` writes them to `engine/data/cost_model.json`, read by `cost_figures`): c0, c1,
 m0, m1 per dimension, k, q, I_rest and c2 over both.
@@ -193,29 +194,57 @@ def at_rest(scene: Scene, scale: float) -> bool:
     return scale == 0.0 and not scene.bodies and not any(e.kind == "body_force" for e in scene.effects)
 
 
-def particle_counts(n_start: int, added: float, capacity: float) -> tuple[float, float]:
-    """(mean over the run, count at t_end) of N(t) = min(n_start + added t/t_end, capacity):
-    an inflow's steady injection, up to what the domain can hold (module doc)."""
+def particle_counts(n_start: int, inflows: list[tuple[float, float]], capacity: float) -> tuple[float, float]:
+    """(mean over the run, count at t_end) of N(t) = min(n_start + sum_i A_i min(t/(f_i t_end), 1),
+    capacity): inflows that each add A_i particles at a steady rate over the first fraction
+    f_i of the run (`inflow_particles`), up to what the domain can hold (module doc). The mean
+    is taken over 1001 evenly spaced times by trapezoids (exact for the linear pieces)."""
     cap = max(float(capacity), float(n_start))
-    end = min(n_start + added, cap)
-    if n_start + added <= cap:
-        return n_start + 0.5 * added, end
-    filled = (cap - n_start) / added  # the fraction of the run before the domain is full
-    return filled * 0.5 * (n_start + cap) + (1.0 - filled) * cap, end
+    t = np.linspace(0.0, 1.0, 1001)
+    count = np.full(t.shape, float(n_start))
+    for added, fraction in inflows:
+        count += added * np.minimum(t / max(fraction, 1e-12), 1.0)
+    count = np.minimum(count, cap)
+    mean = float(np.sum(0.5 * (count[1:] + count[:-1])) / (t.size - 1))
+    return mean, float(count[-1])
 
 
-def check_memory_fits(dim: int, n_particles: int) -> None:
-    """Refuse (SceneError naming numerics.dx) a run of `n_particles` whose peak memory, even at
-    half the estimate's (within a factor 2 over the accuracy-cost study), is above this
-    machine's: it would be killed for memory or swap for hours, not fail with a message."""
+def inflow_particles(effects: list, t_end: float) -> list[tuple[int, float]]:
+    """(particles added, fraction of the run over which they are added) for each of the scene's
+    inflows (module doc): each adds at its steady rate until its water could reach an outflow
+    downstream (the gap from the inflow zone's downstream end to the outflow zone, at the
+    inflow's speed); from then on the outflow takes about what the inflow adds."""
+    outflow_starts = [float(e.zone.lo[0]) for e in effects if e.name == "outflow"]
+    inflows = []
+    for effect in effects:
+        if not hasattr(effect, "particles_added"):
+            continue
+        duration = t_end
+        end, speed = float(effect.zone.hi[0]), float(effect.velocity[0])
+        gaps = [start - end for start in outflow_starts if start > end]
+        if gaps and speed > 0:
+            duration = min(duration, min(gaps) / speed)
+        inflows.append((effect.particles_added(duration), duration / t_end))
+    return inflows
+
+
+def check_memory_fits(dim: int, n_particles: int, n_added: int = 0) -> None:
+    """Refuse (SceneError naming numerics.dx) a run of `n_particles` (`n_added` of them from an
+    inflow) whose peak memory, even at half the estimate's (within a factor 2 over the
+    accuracy-cost study), is above this machine's: it would be killed for memory or swap for
+    hours, not fail with a message."""
     figures = cost_figures()[dim]
     need = figures.base_bytes + figures.particle_bytes * n_particles
     memory = physical_memory_bytes()
     if memory is not None and 0.5 * need > memory:
+        counted = f"{n_particles} particles"
+        advice = "use a larger dx"
+        if n_added:
+            counted += f" ({n_added} of them from the inflow by t_end)"
+            advice = "use a larger dx or a shorter t_end"
         raise SceneError(
-            f"numerics.dx: {n_particles} particles need about {gigabytes(need)} at the peak by the cost "
-            f"model (at least {gigabytes(0.5 * need)}), more than this machine's {gigabytes(memory)}; "
-            "use a larger dx"
+            f"numerics.dx: {counted} need about {gigabytes(need)} at the peak by the cost model (at "
+            f"least {gigabytes(0.5 * need)}), more than this machine's {gigabytes(memory)}; {advice}"
         )
 
 
@@ -226,10 +255,11 @@ def estimate(scene: Scene | dict) -> Estimate:
     body_density = np.array([b.density for b in scene.bodies], dtype=float)
     state = initial_state(particles, scene.numerics.dx, scene.fluid.rho0, body_density)
     stepper = Stepper(scene, build_effects(scene))
-    added = sum(e.particles_added(scene.t_end) for e in stepper.effects if hasattr(e, "particles_added"))
+    inflows = inflow_particles(stepper.effects, scene.t_end)
     capacity = lattice_points(np.asarray(scene.domain.lo), np.asarray(scene.domain.hi), scene.numerics.dx)
-    n_mean, n_end = particle_counts(state.n, added, capacity)
-    check_memory_fits(scene.dim, int(n_end))  # before the pairs of the free-surface stage
+    n_mean, n_end = particle_counts(state.n, inflows, capacity)
+    # before the pairs of the free-surface stage
+    check_memory_fits(scene.dim, int(n_end), int(n_end) - state.n)
     z_surface = state.x[stepper.free_surface(state) & (state.kind == FLUID), -1]
     with np.errstate(over="ignore", invalid="ignore"):  # absurd speeds and forces are refused below
         scale = velocity_scale(scene, z_surface)
@@ -245,10 +275,11 @@ def estimate(scene: Scene | dict) -> Estimate:
     n_fluid, n_body = int((state.kind == FLUID).sum()), int((state.kind == BODY).sum())
     still = at_rest(scene, scale)
     iterations = figures.ppe_iterations(scene.numerics.ppe_rtol, scene.numerics.alpha, still)
+    unknowns_mean = n_fluid + n_body + n_mean - n  # what the inflow adds is water
     step_seconds = (
         figures.step_seconds
         + figures.particle_step_seconds * n_mean
-        + figures.iteration_seconds * (n_fluid + n_body + n_mean - n) * iterations
+        + figures.iteration_seconds * unknowns_mean * iterations
     )
     return Estimate(
         n_particles=n,
@@ -266,6 +297,6 @@ def estimate(scene: Scene | dict) -> Estimate:
         n_particles_end=int(n_end),
         n_particles_mean=float(n_mean),
         stage_shares=figures.stage_shares(
-            [name for name, _ in stepper.stages], (n_fluid + n_body + n_mean - n) * iterations / n_mean
+            [name for name, _ in stepper.stages], unknowns_mean * iterations / n_mean
         ),
     )

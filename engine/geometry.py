@@ -180,10 +180,15 @@ def _towards_nearest(open_points: np.ndarray, points: np.ndarray) -> np.ndarray:
 LATTICE_POINT_BYTES = 75
 
 
+def _axis_counts(lo: np.ndarray, hi: np.ndarray, dx: float) -> list[float]:
+    """Lattice points along each axis of [lo, hi] at spacing dx (floats: see lattice_points)."""
+    return [float(np.floor((b - a) / dx + 1e-9)) for a, b in zip(lo, hi)]
+
+
 def lattice_points(lo: np.ndarray, hi: np.ndarray, dx: float) -> float:
     """How many points `lattice(lo, hi, dx)` lays out, counted without laying them (a float:
     a dx typed a thousand times too small must not overflow)."""
-    return math.prod(float(np.floor((b - a) / dx + 1e-9)) for a, b in zip(lo, hi))
+    return math.prod(_axis_counts(lo, hi, dx))
 
 
 def check_lattice_fits(lo: np.ndarray, hi: np.ndarray, dx: float) -> None:
@@ -202,10 +207,7 @@ def check_lattice_fits(lo: np.ndarray, hi: np.ndarray, dx: float) -> None:
 
 def lattice(lo: np.ndarray, hi: np.ndarray, dx: float) -> np.ndarray:
     """Cell-centred lattice points lo + (k + 1/2) dx inside [lo, hi] (m)."""
-    axes = []
-    for a, b in zip(lo, hi):
-        count = int(np.floor((b - a) / dx + 1e-9))
-        axes.append(a + (np.arange(count) + 0.5) * dx)
+    axes = [a + (np.arange(int(count)) + 0.5) * dx for a, count in zip(lo, _axis_counts(lo, hi, dx))]
     grids = np.meshgrid(*axes, indexing="ij")
     return np.stack([g.ravel() for g in grids], axis=1)
 

@@ -26,18 +26,19 @@ def peak_resident_bytes() -> int:
 
 def physical_memory_bytes() -> int | None:
     """The memory this process may use at most: the machine's physical memory, or its
-    control group's limit (cgroup v2 memory.max) where that is lower; None if unknown."""
+    control group's limit (cgroup v2 memory.max, or v1 memory.limit_in_bytes) where that is
+    lower; None if unknown."""
     try:
         memory = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
     except (ValueError, OSError, AttributeError):
         memory = None
-    limit_file = Path("/sys/fs/cgroup/memory.max")
-    try:
-        text = limit_file.read_text().strip()
-    except OSError:
-        text = "max"
-    if text.isdigit():
-        memory = int(text) if memory is None else min(memory, int(text))
+    for limit_file in ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory/memory.limit_in_bytes"):
+        try:
+            text = Path(limit_file).read_text().strip()
+        except OSError:
+            continue
+        if text.isdigit():  # "max" (v2) or a huge number (v1) when there is no limit
+            memory = int(text) if memory is None else min(memory, int(text))
     return memory
 
 

@@ -201,6 +201,10 @@ def mark_store_failed(job_dir: Path, error: str) -> None:
         log.exception("could not mark %s failed", path)
 
 
+class SpawnError(Exception):
+    """A job's worker process could not start (the cause is chained)."""
+
+
 class LocalExecutor:
     """Runs accepted jobs in child processes, at most `settings.workers` at once."""
 
@@ -331,18 +335,22 @@ class LocalExecutor:
         for index, job in enumerate(claimed):
             try:
                 self._spawn(job, self.settings.threads_per_job(at_once))
-            except Exception as exc:  # noqa: BLE001 - the process limit, memory, a bad job folder
-                self._spawn_failed(job, claimed[index + 1 :], exc)
+            except SpawnError as exc:
+                self._spawn_failed(job, claimed[index + 1 :], exc.__cause__)
                 return
 
-    def _spawn_failed(self, job: Job, untried: list[Job], exc: Exception) -> None:
+    def _spawn_failed(self, job: Job, untried: list[Job], exc: BaseException) -> None:
         """The job whose process could not start fails, saying why; the jobs claimed with
-        it and not yet tried go back to the queue in their places, for the next turn."""
-        log.exception("job %s: its worker process could not start", job.id)
+        it and not yet tried go back to the queue in their places, for the next turn (a
+        lasting failure, the process limit say, fails one job a turn, each with the reason)."""
+        log.error("job %s: its worker process could not start: %r", job.id, exc)
         reason = f"{type(exc).__name__}: {exc}"
         self.store.finish(job.id, "failed", f"its worker process could not start ({reason})")
         for other in untried:
-            self.store.unclaim(other.id, "queued")
+            waiting = "queued"
+            if other.resumed_from is not None:
+                waiting = f"re-queued; it goes on from t = {other.resumed_from:.4g} s"
+            self.store.unclaim(other.id, waiting)
 
     def _spawn(self, job: Job, threads: int) -> None:
         job_dir = self.settings.job_dir(job.id)
@@ -360,7 +368,10 @@ class LocalExecutor:
             name=f"isph-job-{job.id[:8]}",
             daemon=True,
         )
-        proc.start()
+        try:
+            proc.start()
+        except Exception as exc:  # noqa: BLE001 - the process limit, memory, a bad job folder
+            raise SpawnError(job.id) from exc
         self.procs[job.id] = proc
         self.store.set_pid(job.id, proc.pid)
         log.info("job %s started in process %d on %d thread(s)", job.id, proc.pid, threads)
@@ -380,19 +391,26 @@ def requeue_for_stop(store: JobStore, job: Job) -> None:
 
 
 def recover(store: JobStore, settings, job: Job, how: str) -> None:
-    """A running job lost its worker: back to the queue to resume from its checkpoint,
-    or failed (no checkpoint, or it has been resumed too often) keeping its rows."""
+    """A running job lost its worker: back to the queue to resume from its checkpoint, or
+    to start again from t = 0 if it has none yet (a job estimated shorter than
+    checkpoint_seconds writes none until it is stopped), up to max_resumes times; then
+    failed, keeping its rows."""
     from engine.checkpoint import saved_time
 
     job_dir = settings.job_dir(job.id)
     at = saved_time(job_dir)
     where = f"at t = {job.sim_time:.4g} s"
-    if at is not None and job.resumes < settings.max_resumes:
-        message = f"re-queued after {how} {where}; it resumes from its checkpoint at t = {at:.4g} s"
-        if store.requeue(job.id, message, at):
+    if job.resumes < settings.max_resumes:
+        if at is not None:
+            message = f"re-queued after {how} {where}; it resumes from its checkpoint at t = {at:.4g} s"
+        else:
+            message = (
+                f"re-queued after {how} {where}; it had no checkpoint yet, so it starts again from t = 0"
+            )
+        if store.requeue(job.id, message, at if at is not None else 0.0):
             log.warning("job %s: %s", job.id, message)
             return
-    why = "it has no checkpoint to resume from" if at is None else f"it was resumed {job.resumes} times"
+    why = f"it was resumed {job.resumes} times" + ("" if at is not None else " and has no checkpoint")
     message = f"{how} {where}; {why}; the histories written until then are kept"
     if store.finish(job.id, "failed", message):
         mark_store_failed(job_dir, message)

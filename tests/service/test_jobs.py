@@ -213,7 +213,7 @@ def test_killed_worker_without_resumes_left_fails_keeping_its_rows(make_settings
         assert wait_for(client, next_id, finished)["status"] == "successful"
 
 
-def test_restart_fails_orphaned_running_jobs_and_runs_queued_ones(make_settings):
+def test_restart_reruns_orphaned_running_jobs_without_a_checkpoint_and_runs_queued_ones(make_settings):
     settings = make_settings(workers=0)  # queue only: nothing runs in the first life
     with client_for(settings) as client:
         queued = client.post("/jobs", json=SHORT_JOB).json()["id"]
@@ -227,10 +227,24 @@ def test_restart_fails_orphaned_running_jobs_and_runs_queued_ones(make_settings)
             (time.time() - 60, time.time() - 60, 2**22 + 17, orphan),
         )
     with client_for(make_settings(workers=1)) as client:
-        failed = wait_for(client, orphan, finished, timeout=10)
-        assert failed["status"] == "failed" and "no live worker" in failed["message"]
-        assert "t = 0.12 s" in failed["message"]
+        # No checkpoint (a short job writes none until stopped): it starts again from t = 0.
+        rerun = wait_for(client, orphan, lambda j: j["resumes"] == 1, timeout=10, what="re-queued")
+        assert rerun["resumed_from"] == 0.0
         assert wait_for(client, queued, finished)["status"] == "successful"
+        done = wait_for(client, orphan, finished)
+        assert done["status"] == "successful" and done["resumes"] == 1, done["message"]
+    # With no resumes left it fails, saying how it was lost and that it had no checkpoint.
+    (settings.job_dir(queued) / "checkpoint.h5").unlink(missing_ok=True)
+    with store._connect() as db:
+        db.execute(
+            "UPDATE jobs SET status = 'running', heartbeat = ?, pid = ?, sim_time = 0.12 WHERE id = ?",
+            (time.time() - 60, 2**22 + 17, queued),
+        )
+    with client_for(make_settings(workers=1, max_resumes=0)) as client:
+        failed = wait_for(client, queued, finished, timeout=10)
+        assert failed["status"] == "failed" and "no live worker" in failed["message"]
+        assert "t = 0.12 s" in failed["message"], failed["message"]
+        assert "it was resumed 0 times and has no checkpoint" in failed["message"]
 
 
 def test_idempotent_resubmission(make_settings):
@@ -336,10 +350,14 @@ def test_a_worker_that_cannot_start_fails_its_job_and_requeues_the_jobs_claimed_
     ids = [store.create("anonymous", scene, 0.3, f"digest-{k}")[0].id for k in range(2)]
     executor = LocalExecutor(settings, store)
 
-    def refuse(job, threads):
-        raise OSError(11, "Resource temporarily unavailable")
+    class Refusing:  # a process whose start fails as fork does at the process limit
+        def __init__(self, **kwargs):
+            pass
 
-    monkeypatch.setattr(executor, "_spawn", refuse)
+        def start(self):
+            raise OSError(11, "Resource temporarily unavailable")
+
+    monkeypatch.setattr(executor.context, "Process", Refusing)
     executor._start_accepted()
     first, second = store.get(ids[0]), store.get(ids[1])
     assert first.status == "failed" and "could not start (BlockingIOError" in first.message, first.message

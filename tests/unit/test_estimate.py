@@ -126,19 +126,27 @@ def test_estimate_is_finite_at_any_tolerance():
     assert math.isfinite(figures.wall_seconds) and figures.wall_seconds > 0
 
 
-def test_the_inflow_fills_the_domain_no_further_than_its_lattice():
-    """N(t) = min(N0 + A t/t_end, C): the mean and the end count of a steady injection, and a
-    washout run for 1e9 s ends with the domain's lattice points, not 1e12 particles."""
+def test_the_inflow_adds_until_its_water_reaches_the_outflow_and_fills_no_more_than_the_lattice():
+    """N(t) = min(N0 + sum_i A_i min(t/(f_i t_end), 1), C): a steady injection, until the water
+    could reach the outflow (the washout's: 37 m past its reservoir at 10 m/s, 3.7 s), and no
+    more than the domain's lattice points C without one; a washout run for 1e9 s is not
+    counted as 1e12 particles."""
     from engine.estimate import particle_counts
     from engine.geometry import lattice_points
 
-    assert particle_counts(100, 50, 1000) == (125.0, 150)
-    mean, end = particle_counts(100, 1900, 1000)  # full after 900/1900 of the run
+    assert particle_counts(100, [(50, 1.0)], 1000) == pytest.approx((125.0, 150))
+    mean, end = particle_counts(100, [(1900, 1.0)], 1000)  # full after 900/1900 of the run
     assert end == 1000 and mean == pytest.approx(900 / 1900 * 550 + 1000 / 1900 * 1000)
+    mean, end = particle_counts(100, [(50, 0.5)], 1000)  # an outflow takes them from half-way
+    assert end == 150 and mean == pytest.approx(0.5 * 125 + 0.5 * 150)
     scene = build_preset("bridge_washout", dx=0.5, t_end=1e9)
-    cost = estimate(scene)
+    start = estimate(build_preset("bridge_washout", dx=0.5, t_end=1e-3)).n_particles
+    three_seconds = estimate(build_preset("bridge_washout", dx=0.5, t_end=3.0)).n_added
+    assert estimate(scene).n_added == three_seconds * 74 // 60  # columns of dx: 74 in 3.7 s, 60 in 3 s
+    closed = scene.model_copy(update={"effects": [e for e in scene.effects if e.kind != "outflow"]})
+    cost = estimate(closed)
     lattice = lattice_points(np.asarray(scene.domain.lo), np.asarray(scene.domain.hi), 0.5)
-    assert cost.n_particles_end == int(lattice) and cost.n_added == int(lattice) - cost.n_particles
+    assert cost.n_particles == start and cost.n_particles_end == int(lattice)
     assert cost.n_particles < cost.n_particles_mean < cost.n_particles_end
 
 
