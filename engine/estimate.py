@@ -228,6 +228,13 @@ def inflow_particles(effects: list, t_end: float) -> list[tuple[int, float]]:
     return inflows
 
 
+def counts_over_the_run(scene: Scene, n_start: int, effects: list) -> tuple[float, float]:
+    """(mean, count at t_end) of the scene's particles over its run, from `n_start` with what
+    its inflows add (particle_counts, inflow_particles; the domain's lattice the limit)."""
+    capacity = lattice_points(np.asarray(scene.domain.lo), np.asarray(scene.domain.hi), scene.numerics.dx)
+    return particle_counts(n_start, inflow_particles(effects, scene.t_end), capacity)
+
+
 def check_memory_fits(dim: int, n_particles: int, n_added: int = 0) -> None:
     """Refuse (SceneError naming numerics.dx) a run of `n_particles` (`n_added` of them from an
     inflow) whose peak memory, even at half the estimate's (within a factor 2 over the
@@ -255,9 +262,7 @@ def estimate(scene: Scene | dict) -> Estimate:
     body_density = np.array([b.density for b in scene.bodies], dtype=float)
     state = initial_state(particles, scene.numerics.dx, scene.fluid.rho0, body_density)
     stepper = Stepper(scene, build_effects(scene))
-    inflows = inflow_particles(stepper.effects, scene.t_end)
-    capacity = lattice_points(np.asarray(scene.domain.lo), np.asarray(scene.domain.hi), scene.numerics.dx)
-    n_mean, n_end = particle_counts(state.n, inflows, capacity)
+    n_mean, n_end = counts_over_the_run(scene, state.n, stepper.effects)
     # before the pairs of the free-surface stage
     check_memory_fits(scene.dim, int(n_end), int(n_end) - state.n)
     z_surface = state.x[stepper.free_surface(state) & (state.kind == FLUID), -1]

@@ -16,7 +16,7 @@ from .diagnostics import DIAGNOSTIC_UNITS, Recorder
 from .effects import build_effects
 from .effects.bodies import init_bodies
 from .errors import ResumeError, RunStopped, SimulationError
-from .estimate import check_memory_fits
+from .estimate import check_memory_fits, counts_over_the_run
 from .geometry import FLUID, WALL, build_particles, lattice
 from .kernels import Kernel
 from .results import ResultsWriter, Series
@@ -190,7 +190,6 @@ def _advance(at: float, interval: float, t: float) -> float:
 
 def _start(scene: Scene):
     particles = build_particles(scene)
-    check_memory_fits(scene.dim, particles.x.shape[0])
     body_density = np.array([b.density for b in scene.bodies], dtype=float)
     state = initial_state(particles, scene.numerics.dx, scene.fluid.rho0, body_density)
     state.sigma_ref = lattice_kernel_sum(scene)
@@ -295,6 +294,9 @@ def _run(
         state = _start(scene)
     resumed_from = state.t if saved is not None else None
     stepper = Stepper(scene, build_effects(scene), threads)
+    if saved is None:  # before the store is made: the particles at t_end, the inflow's counted
+        _, n_end = counts_over_the_run(scene, state.n, stepper.effects)
+        check_memory_fits(scene.dim, int(n_end), int(n_end) - state.n)
     recorder = Recorder(scene, state)
     if saved is not None:
         stepper.restore(saved.stepper)

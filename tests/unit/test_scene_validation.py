@@ -324,3 +324,20 @@ def test_particles_beyond_the_machines_memory_are_refused_before_the_run(tmp_pat
     monkeypatch.setattr(engine.geometry, "physical_memory_bytes", lambda: 10e6)
     with pytest.raises(SceneError, match=r"numerics\.dx: 0\.00073 m puts 6\.47e\+05 lattice points"):
         engine.geometry.build_particles(build_preset("dam_break", dx=0.146 / 200))
+
+
+def test_a_run_counts_the_particles_its_inflow_adds_against_the_machines_memory(tmp_path, monkeypatch):
+    """Memory between what the washout's start needs and what its count at t_end needs (at
+    half the cost model's figure, as the check takes it): refused, naming t_end too."""
+    import engine.estimate
+
+    scene = build_preset("bridge_washout", dx=0.5, t_end=3.0)
+    cost = engine.estimate.estimate(scene)
+    figures = engine.estimate.cost_figures()[2]
+    start, end = (
+        figures.base_bytes + figures.particle_bytes * n for n in (cost.n_particles, cost.n_particles_end)
+    )
+    monkeypatch.setattr(engine.estimate, "physical_memory_bytes", lambda: 0.25 * (start + end))
+    with pytest.raises(SceneError, match=r"\(720 of them from the inflow by t_end\).*or a shorter t_end"):
+        run(scene, out=tmp_path / "out")
+    assert not (tmp_path / "out" / "results.zarr").exists()
