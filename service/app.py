@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ipaddress
 import logging
+import os
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
@@ -14,7 +15,7 @@ from . import errors
 from .auth import load_tokens
 from .errors import Problem, problem_response
 from .routes import Services, router
-from .settings import Settings
+from .settings import Settings, ignored_variables
 from .store import JobStore
 from .worker import LocalExecutor
 
@@ -85,6 +86,10 @@ def create_app(settings: Settings | None = None, start_executor: bool = True) ->
     """The service. With `start_executor` (and settings.workers > 0) a dispatcher runs
     accepted jobs in worker processes while the app lives."""
     settings = settings or Settings()
+    for name in ignored_variables(os.environ):
+        log.warning(
+            "%s is not a setting of this service and is ignored (service/settings.py lists them)", name
+        )
     settings.data_dir.mkdir(parents=True, exist_ok=True)
     store = JobStore(settings.database)
     tokens = load_tokens(settings.tokens, settings.tokens_file)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Literal
 
@@ -12,6 +13,19 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 
 def _cores() -> int:
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1)
+
+
+# ISPH_ variables the project reads that are not service settings (benchmarks, tests).
+OTHER_VARIABLES = frozenset({"ISPH_FREE_SURFACE_CONDITION", "ISPH_FUZZ_EXAMPLES", "ISPH_FUZZ_EXAMPLES_SLOW"})
+
+
+def ignored_variables(environ: Mapping[str, str]) -> list[str]:
+    """The ISPH_ environment variables the service ignores: neither a setting nor one of the
+    project's other variables (a typo, or a setting that has been renamed, such as
+    ISPH_CHECKPOINT_FRACTION, now ISPH_CHECKPOINT_SECONDS). pydantic-settings skips unknown
+    variables silently, so the service names them at start."""
+    known = {f"ISPH_{name.upper()}" for name in Settings.model_fields} | OTHER_VARIABLES
+    return sorted(name for name in environ if name.upper().startswith("ISPH_") and name.upper() not in known)
 
 
 class Settings(BaseSettings):

@@ -289,3 +289,23 @@ def test_a_job_checkpoints_every_checkpoint_seconds_of_its_estimated_work(tmp_pa
     assert with_checkpoints(scene, hour, settings).output.checkpoint_interval == pytest.approx(3.0 / 60)
     own = build_preset("bridge_washout", dx=0.5, girder="bearing", t_end=3.0, checkpoint_interval=0.5)
     assert with_checkpoints(own, hour, settings).output.checkpoint_interval == 0.5
+
+
+def test_an_isph_variable_that_is_no_setting_is_named_at_start(make_settings, monkeypatch, caplog):
+    """pydantic-settings skips unknown variables: a typo or a renamed setting (the old
+    ISPH_CHECKPOINT_FRACTION) is named in the log instead of being ignored silently."""
+    import logging
+
+    from service.settings import ignored_variables
+
+    environ = {
+        "ISPH_CHECKPOINT_FRACTION": "0.05",
+        "ISPH_WORKERS": "2",
+        "ISPH_FUZZ_EXAMPLES": "9",
+        "HOME": "/",
+    }
+    assert ignored_variables(environ) == ["ISPH_CHECKPOINT_FRACTION"]
+    monkeypatch.setenv("ISPH_CHEKPOINT_SECONDS", "30")
+    with caplog.at_level(logging.WARNING, logger="isph.service"), client_for(make_settings(workers=0)):
+        pass
+    assert any("ISPH_CHEKPOINT_SECONDS is not a setting" in r.getMessage() for r in caplog.records)
