@@ -239,7 +239,7 @@ def run(
     max_steps: int | None = None,
     flush_seconds: float = 5.0,
     resume: bool = False,
-    threads: int | None = None,
+    threads: int | Callable[[], int] | None = None,
 ) -> RunSummary:
     """Run a scene to its t_end (or `max_steps`).
 
@@ -261,15 +261,18 @@ def run(
     `threads` (default: two where the process may use two cores, else one) is how many
     threads the pair search and the sums over the pairs use; they split only large
     scenes (about 50k particles and up, engine/workers.py). Where several runs share the
-    cores, give each its share (the service and `isph sweep` do). The histories do not
-    depend on it beyond rounding.
+    cores, give each its share (the service and `isph sweep` do). A function of no
+    arguments instead is asked for the count before every step (a service job's share as
+    other jobs start and end; it must be cheap); RunSummary.threads is then the last count.
+    The histories do not depend on it beyond rounding.
     """
-    threads = checked_threads(threads)
+    thread_source = threads if callable(threads) else None
+    threads = checked_threads(thread_source() if thread_source is not None else threads)
     # The step's BLAS calls (norms and dot products of the pressure solve) are on vectors
     # too short to gain from threads, and on a busy machine OpenBLAS's waiting threads
     # made each of them several hundred times slower (docs/performance.md).
     with threadpool_limits(limits=1, user_api="blas"):
-        return _run(scene, out, progress, max_steps, flush_seconds, resume, threads)
+        return _run(scene, out, progress, max_steps, flush_seconds, resume, threads, thread_source)
 
 
 def _run(
@@ -280,6 +283,7 @@ def _run(
     flush_seconds: float,
     resume: bool,
     threads: int,
+    thread_source: Callable[[], int] | None,
 ) -> RunSummary:
     scene = scene if isinstance(scene, Scene) else load_scene(scene)
     out_dir = Path(out) if out is not None else None
@@ -338,6 +342,8 @@ def _run(
         while state.t < scene.t_end * (1.0 - 1e-12):
             if max_steps is not None and state.step >= max_steps:
                 break
+            if thread_source is not None:
+                stepper.workers.resize(thread_source())
             dt = stepper.choose_dt(state, scene.t_end)
             ctx = stepper.advance(state, dt)
             last_dt, last_report = ctx.dt, ctx.report
@@ -375,6 +381,7 @@ def _run(
         writer.close("failed", f"interrupted by the user at t = {state.t:.6g} s")
         raise
     wall = time.perf_counter() - start
+    threads = stepper.workers.threads  # the last count, where a thread source changed it
     stepper.workers.close()
     stage_seconds = dict(stepper.stage_seconds)
     writer.close(

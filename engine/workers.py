@@ -104,6 +104,17 @@ class Workers:
     def parallel(self) -> bool:
         return self.threads >= 2
 
+    def resize(self, threads: int) -> None:
+        """Use `threads` from the next task on (a run whose share of the cores changes as
+        other runs start and end); a no-op when it is already the count."""
+        threads = checked_threads(threads)
+        if threads == self.threads:
+            return
+        self.close()
+        self.threads = threads
+        if threads >= 2:
+            share_one_malloc_arena()
+
     def map(self, task: Callable[[T], R], items: Iterable[T]) -> list[R]:
         if not self.parallel:
             return [task(item) for item in items]

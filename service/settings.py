@@ -101,7 +101,8 @@ class Settings(BaseSettings):
     def threads_per_job(self, jobs_at_once: int | None = None) -> int:
         """The engine threads of a local job: job_threads, or its share of the cores
         among `jobs_at_once` jobs running together, itself included (default: all of
-        the `workers`). A job keeps the threads it starts with."""
+        the `workers`). Without job_threads a job starts with this and then follows its
+        share as other jobs start and end (worker.run_job's share_among)."""
         from engine.workers import share_of_cores
 
         if self.job_threads is not None:

@@ -271,6 +271,10 @@ class JobStore:
             rows = db.execute(f"SELECT * FROM jobs WHERE sweep_id IN ({marks})", list(sweep_ids)).fetchall()
         return {row["id"]: Job.from_row(row) for row in rows}
 
+    def count_running(self) -> int:
+        with self._connect() as db:
+            return int(db.execute("SELECT COUNT(*) FROM jobs WHERE status = 'running'").fetchone()[0])
+
     def running(self) -> list[Job]:
         with self._connect() as db:
             rows = db.execute("SELECT * FROM jobs WHERE status = 'running'").fetchall()

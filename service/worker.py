@@ -62,12 +62,17 @@ def run_job(
     parent_pid: int | None,
     nice: int = 0,
     threads: int | None = None,
+    share_among: int | None = None,
 ) -> None:
     """Run one job: the entry point of a job's child process (local executor), or a task
     in a Dask worker (then not in the main thread: no signals, no niceness, and no
     parent to watch; the job stops when the store says it is no longer running).
     `threads` are the engine's for this job; None: the job's share of the cores among
-    the tasks its Dask worker runs at once (_dask_tasks_at_once)."""
+    the tasks its Dask worker runs at once (_dask_tasks_at_once). With `share_among` (the
+    service's workers) the job starts on `threads` and then follows its share of the
+    cores among the jobs running in the store, looked at with each report (about every
+    heartbeat_seconds): a job left alone takes both cores (0.86 of one thread's time a
+    step at 100k particles, docs/performance.md), one joined by another gives one up."""
     flag = _StopFlag()
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service stops its jobs itself
@@ -97,6 +102,16 @@ def run_job(
         logging.info("glibc's malloc thresholds set to 32 MiB (mmap) and 64 MiB (trim)")
 
     last_report = 0.0
+    share = {"threads": threads}
+
+    def follow_share(step: int) -> None:
+        running = store.count_running()
+        now_share = share_of_cores(min(max(running, 1), share_among))
+        if now_share != share["threads"]:
+            logging.info(
+                "threads %d -> %d at step %d (%d jobs running)", share["threads"], now_share, step, running
+            )
+            share["threads"] = now_share
 
     def progress(info: dict) -> None:
         nonlocal last_report
@@ -105,6 +120,8 @@ def run_job(
         now = time.monotonic()
         if now - last_report >= heartbeat_seconds:
             last_report = now
+            if share_among is not None:
+                follow_share(info["step"])
             percent = 100.0 * min(1.0, info["t"] / info["t_end"]) if info["t_end"] > 0 else 0.0
             message = f"step {info['step']}, t = {info['t']:.4g} of {info['t_end']:.4g} s"
             if not store.report(job_id, min(percent, 99.9), info["t"], info["step"], message):
@@ -124,7 +141,7 @@ def run_job(
             progress=progress,
             flush_seconds=1.0,
             resume=resume_at is not None,
-            threads=threads,
+            threads=(lambda: share["threads"]) if share_among is not None else threads,
         )
         _report_end(store, job_id, summary, saved_time(out))
     except BaseException as exc:  # noqa: BLE001 - a job process must always leave a final state
@@ -364,6 +381,7 @@ class LocalExecutor:
                 os.getpid(),
                 self.settings.job_nice,
                 threads,
+                self.settings.workers if self.settings.job_threads is None else None,
             ),
             name=f"isph-job-{job.id[:8]}",
             daemon=True,

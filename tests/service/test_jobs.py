@@ -369,3 +369,20 @@ def test_a_worker_that_cannot_start_fails_its_job_and_requeues_the_jobs_claimed_
     executor._start_accepted()  # the next turn starts it, alone on the cores
     assert started == [(ids[1], settings.threads_per_job(1))]
     assert store.get(ids[1]).status == "running"
+
+
+@pytest.mark.skipif(share_of_cores(1) < 2, reason="with one core every share is one thread")
+def test_a_job_follows_its_share_of_the_cores_as_the_other_job_ends(make_settings):
+    """Two jobs on two workers share the cores, one thread each; once the short one ends the
+    long one, looking at the store with each report, takes both (job.log says when)."""
+    settings = make_settings(workers=2)
+    with client_for(settings) as client:
+        long_id = client.post("/jobs", json=LONG_JOB).json()["id"]
+        short_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
+        assert wait_for(client, short_id, finished)["status"] == "successful"
+        done = wait_for(client, long_id, finished)
+        assert done["status"] == "successful", done["message"]
+    log = (settings.job_dir(long_id) / "job.log").read_text()
+    assert "threads 1 -> 2 at step" in log and "(1 jobs running)" in log, log
+    root = zarr.open_group(str(settings.job_dir(long_id) / "results.zarr"), mode="r")
+    assert root.attrs["threads"] == 2

@@ -69,6 +69,43 @@ def test_a_run_records_its_threads_and_leaves_no_thread_behind():
     assert ours() - before == set()
 
 
+def test_a_thread_source_is_asked_before_every_step_and_its_count_used_from_the_next():
+    """run(threads=function): the count may change as other runs start and end. The 58k
+    particles split their pair search only with two threads: none of ours during the first
+    two steps (one thread), two during the last two, none left after the run."""
+    import threading
+
+    def ours() -> set[str]:
+        return {t.name for t in threading.enumerate() if t.name.startswith("isph")}
+
+    before = ours()
+    asked: list[int] = []
+    during: list[int] = []
+
+    def share() -> int:
+        asked.append(len(asked))
+        return 1 if len(asked) <= 3 else 2  # the start's call and the first two steps'
+
+    scene = build_preset("dam_break", dx=0.146 / 170)
+    summary = run(
+        scene, max_steps=4, threads=share, progress=lambda info: during.append(len(ours() - before))
+    )
+    assert summary.status == "complete" and summary.steps == 4, summary.error
+    assert len(asked) == 1 + 4 and during == [0, 0, 2, 2], during
+    assert summary.threads == 2
+    assert ours() - before == set()
+    pool = Workers(2)
+    pool.resize(2)  # the same count: the pool is kept
+    assert pool.map(lambda k: k, [1, 2]) == [1, 2] and pool._pool is not None
+    kept = pool._pool
+    pool.resize(2)
+    assert pool._pool is kept
+    pool.resize(1)
+    assert pool._pool is None and not pool.parallel
+    with pytest.raises(ValueError, match="threads"):
+        pool.resize(0)
+
+
 @pytest.mark.parametrize(
     ("density_ratio", "condition", "gradient"), [(0.5, "ghost", "corrected"), (2.0, "dirichlet", "symmetric")]
 )
