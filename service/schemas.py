@@ -295,8 +295,8 @@ class Health(BaseModel):
     threads_per_job: int | None = Field(
         None,
         description="engine threads of a job that started now: job_threads, or its share of the cores "
-        "among the jobs then running (a job keeps the threads it starts with; None on dask without "
-        "job_threads: each worker's share)",
+        "among the jobs then running (without job_threads a local job then follows its share as jobs "
+        "start and end; None on dask without job_threads: each worker's share)",
     )
     busy_workers: int
     dispatcher_alive: bool

@@ -54,16 +54,18 @@ def test_submit_run_succeed_histories_match_the_engine(make_settings):
     )
 
 
-def _store_threads(settings, job_id: str) -> int:
-    return xr.open_zarr(settings.job_dir(job_id) / "results.zarr", consolidated=False).attrs["threads"]
+def test_a_job_takes_its_share_of_the_cores_among_the_jobs_running_when_it_starts(
+    make_settings, monkeypatch, caplog
+):
+    import logging
 
-
-def test_a_job_takes_its_share_of_the_cores_among_the_jobs_running_when_it_starts(make_settings, monkeypatch):
     import engine.workers
 
     # Two cores as the dispatcher sees them, whatever this machine has: the threads it
-    # hands a job are then 2 alone and 1 beside another.
+    # hands a job are then 2 alone and 1 beside another. (The jobs' own processes see the
+    # real cores and then follow their share: test_a_job_follows_its_share_of_the_cores...)
     monkeypatch.setattr(engine.workers, "available_cores", lambda: 2)
+    caplog.set_level(logging.INFO, logger="isph.service")
     settings = make_settings(workers=0)  # queue only: the first two jobs wait
     with client_for(settings) as client:
         together = [client.post("/jobs", json=SHORT_JOB).json()["id"] for _ in range(2)]
@@ -76,8 +78,13 @@ def test_a_job_takes_its_share_of_the_cores_among_the_jobs_running_when_it_start
         assert client.get("/health").json()["threads_per_job"] == 2  # idle: the next job is alone
         alone = client.post("/jobs", json=SHORT_JOB).json()["id"]
         assert wait_for(client, alone, finished)["status"] == "successful"
-    assert [_store_threads(settings, job_id) for job_id in together] == [1, 1]
-    assert _store_threads(settings, alone) == 2
+    handed = {}
+    for record in caplog.records:
+        words = record.getMessage().split()
+        if words[:1] == ["job"] and "started" in words:
+            handed[words[1]] = int(words[-2])  # "job ID started in process PID on N thread(s)"
+    assert [handed[job_id] for job_id in together] == [1, 1], handed
+    assert handed[alone] == 2, handed
 
 
 def test_a_job_whose_row_has_ended_does_not_hold_cores_while_its_process_exits(make_settings):
@@ -371,7 +378,9 @@ def test_a_worker_that_cannot_start_fails_its_job_and_requeues_the_jobs_claimed_
     assert store.get(ids[1]).status == "running"
 
 
-@pytest.mark.skipif(share_of_cores(1) < 2, reason="with one core every share is one thread")
+@pytest.mark.skipif(
+    share_of_cores(2) == share_of_cores(1), reason="two jobs get as many threads each as one alone here"
+)
 def test_a_job_follows_its_share_of_the_cores_as_the_other_job_ends(make_settings):
     """Two jobs on two workers share the cores, one thread each; once the short one ends the
     long one, looking at the store with each report, takes both (job.log says when)."""
