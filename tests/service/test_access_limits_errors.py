@@ -279,12 +279,15 @@ def test_a_job_checkpoints_every_checkpoint_seconds_of_its_estimated_work(tmp_pa
     from service.settings import Settings
     from service.submit import with_checkpoints
 
-    settings = Settings(data_dir=tmp_path, checkpoint_seconds=60.0)
     scene = build_preset("bridge_washout", dx=0.5, girder="bearing", t_end=3.0)
     cost = estimate(scene)
-    assert 1.0 < cost.wall_seconds < 60.0  # a short job: checkpoints only where it is stopped
-    short = with_checkpoints(scene, cost, settings).output.checkpoint_interval
-    assert short == pytest.approx(3.0 * 60.0 / cost.wall_seconds) and short > scene.t_end
+    # A job estimated at half the setting: an interval of twice its t_end, so it checkpoints
+    # only where it is stopped; one estimated at ten times the setting: every tenth of t_end.
+    short = Settings(data_dir=tmp_path, checkpoint_seconds=2.0 * cost.wall_seconds)
+    assert with_checkpoints(scene, cost, short).output.checkpoint_interval == pytest.approx(6.0)
+    settings = Settings(data_dir=tmp_path, checkpoint_seconds=60.0)
+    long = dataclasses.replace(cost, wall_seconds=600.0)
+    assert with_checkpoints(scene, long, settings).output.checkpoint_interval == pytest.approx(0.3)
     hour = dataclasses.replace(cost, wall_seconds=3600.0)
     assert with_checkpoints(scene, hour, settings).output.checkpoint_interval == pytest.approx(3.0 / 60)
     own = build_preset("bridge_washout", dx=0.5, girder="bearing", t_end=3.0, checkpoint_interval=0.5)
