@@ -17,6 +17,7 @@ import pytest
 
 from engine import build_preset
 from engine.estimate import estimate
+from engine.step import Stepper
 
 CHILD = """
 import json, sys, time
@@ -38,16 +39,8 @@ RUNS = [
 ]
 
 
-PROJECTION_STAGES = {
-    "neighbours",
-    "density",
-    "predict",
-    "pressure",
-    "correct",
-    "move",
-    "wall_guard",
-    "checks",
-}
+# The projection's own stages: those of a step with no effects (tests/unit/test_effects.py).
+PROJECTION_STAGES = {name for name, _ in Stepper(build_preset("dam_break"), []).stages}
 
 
 def _within_factor(estimated: float, measured: float, factor: float = 2.0) -> bool:
