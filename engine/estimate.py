@@ -133,15 +133,9 @@ class Estimate:
     velocity_scale: float
     at_rest: bool  # nothing drives a flow: the pressure solve has next to nothing to do
     ppe_iterations: float  # expected CG iterations per step
-    n_particles_end: int = 0  # at t_end, with what an inflow adds (module doc; 0: as at the start)
-    n_particles_mean: float = 0.0  # over the run (module doc; 0: as at the start)
+    n_particles_end: int  # at t_end, with what an inflow adds (module doc)
+    n_particles_mean: float  # over the run (module doc)
     stage_shares: dict[str, float] = field(default_factory=dict)  # CostFigures.stage_shares
-
-    def __post_init__(self) -> None:
-        if self.n_particles_end == 0:
-            object.__setattr__(self, "n_particles_end", self.n_particles)
-        if self.n_particles_mean == 0.0:
-            object.__setattr__(self, "n_particles_mean", float(self.n_particles))
 
     @property
     def n_added(self) -> int:
@@ -228,11 +222,14 @@ def inflow_particles(effects: list, t_end: float) -> list[tuple[int, float]]:
     return inflows
 
 
-def counts_over_the_run(scene: Scene, n_start: int, effects: list) -> tuple[float, float]:
+def counts_over_the_run(scene: Scene, n_start: int, effects: list) -> tuple[float, int]:
     """(mean, count at t_end) of the scene's particles over its run, from `n_start` with what
-    its inflows add (particle_counts, inflow_particles; the domain's lattice the limit)."""
+    its inflows add (particle_counts, inflow_particles; the domain's lattice the limit), once
+    the count at t_end is known to fit in this machine's memory (check_memory_fits)."""
     capacity = lattice_points(np.asarray(scene.domain.lo), np.asarray(scene.domain.hi), scene.numerics.dx)
-    return particle_counts(n_start, inflow_particles(effects, scene.t_end), capacity)
+    mean, end = particle_counts(n_start, inflow_particles(effects, scene.t_end), capacity)
+    check_memory_fits(scene.dim, int(end), int(end) - n_start)
+    return mean, int(end)
 
 
 def check_memory_fits(dim: int, n_particles: int, n_added: int = 0) -> None:
@@ -262,9 +259,7 @@ def estimate(scene: Scene | dict) -> Estimate:
     body_density = np.array([b.density for b in scene.bodies], dtype=float)
     state = initial_state(particles, scene.numerics.dx, scene.fluid.rho0, body_density)
     stepper = Stepper(scene, build_effects(scene))
-    n_mean, n_end = counts_over_the_run(scene, state.n, stepper.effects)
-    # before the pairs of the free-surface stage
-    check_memory_fits(scene.dim, int(n_end), int(n_end) - state.n)
+    n_mean, n_end = counts_over_the_run(scene, state.n, stepper.effects)  # before the pairs below
     z_surface = state.x[stepper.free_surface(state) & (state.kind == FLUID), -1]
     with np.errstate(over="ignore", invalid="ignore"):  # absurd speeds and forces are refused below
         scale = velocity_scale(scene, z_surface)
@@ -299,7 +294,7 @@ def estimate(scene: Scene | dict) -> Estimate:
         velocity_scale=float(scale),
         at_rest=still,
         ppe_iterations=float(iterations),
-        n_particles_end=int(n_end),
+        n_particles_end=n_end,
         n_particles_mean=float(n_mean),
         stage_shares=figures.stage_shares(
             [name for name, _ in stepper.stages], unknowns_mean * iterations / n_mean

@@ -16,7 +16,7 @@ from .diagnostics import DIAGNOSTIC_UNITS, Recorder
 from .effects import build_effects
 from .effects.bodies import init_bodies
 from .errors import ResumeError, RunStopped, SimulationError
-from .estimate import check_memory_fits, counts_over_the_run
+from .estimate import counts_over_the_run
 from .geometry import FLUID, WALL, build_particles, lattice
 from .kernels import Kernel
 from .results import ResultsWriter, Series
@@ -298,9 +298,8 @@ def _run(
         state = _start(scene)
     resumed_from = state.t if saved is not None else None
     stepper = Stepper(scene, build_effects(scene), threads)
-    if saved is None:  # before the store is made: the particles at t_end, the inflow's counted
-        _, n_end = counts_over_the_run(scene, state.n, stepper.effects)
-        check_memory_fits(scene.dim, int(n_end), int(n_end) - state.n)
+    if saved is None:  # refuses particles at t_end beyond the machine's memory, before the store
+        counts_over_the_run(scene, state.n, stepper.effects)
     recorder = Recorder(scene, state)
     if saved is not None:
         stepper.restore(saved.stepper)

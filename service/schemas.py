@@ -42,7 +42,8 @@ class EstimateInfo(BaseModel):
     n_particles: int = Field(description="particles at the start")
     n_particles_end: int | None = Field(
         None,
-        description="particles at t_end: the start's and those an inflow adds (an outflow's not counted)",
+        description="particles at t_end: the start's and those an inflow adds until an outflow takes "
+        "about as many (engine/estimate.py)",
     )
     n_fluid: int
     n_wall: int
