@@ -17,7 +17,7 @@ demo: install
 	$(BIN)/python -m service.demo --out results/demo_service
 
 demo-dam-break: install
-	$(BIN)/isph run dam_break --out results/demo_dam_break
+	$(BIN)/isph run dam_break --overwrite --out results/demo_dam_break
 	$(BIN)/python -m engine.compare_front results/demo_dam_break
 
 serve: install

@@ -56,10 +56,20 @@ def _print_presets() -> None:
     for name, builder in PRESETS.items():
         doc = (builder.__doc__ or "").strip().splitlines()[0]
         print(f"{name}: {doc}")
+        # A preset sets its own end time (t_end=None): show the one its defaults give.
+        default_t_end = build_preset(name).t_end
         for spec in preset_parameters(name):
             units = f" [{spec.units}]" if spec.units else ""
-            print(f"    {spec.name} = {spec.default!r}{units}  {spec.description}")
+            shown = _shown(spec.default)
+            if spec.name == "t_end" and spec.default is None:
+                shown = f"{_shown(default_t_end)} (the preset's own)"
+            print(f"    {spec.name} = {shown}{units}  {spec.description}")
         print()
+
+
+def _shown(value) -> str:
+    """A default as a user would type it: floats to 6 significant digits."""
+    return f"{value:.6g}" if isinstance(value, float) else repr(value)
 
 
 def cmd_scene(args) -> int:
@@ -107,6 +117,8 @@ def cmd_estimate(args) -> int:
         print(f"estimate: {cost.describe()}")
         if cost.stage_shares:
             print(f"by stage (the study's mean shares, a rough guide): {cost.describe_stages()}")
+        for warning in cost.warnings:
+            print(f"warning: {warning}")
     return 0
 
 
@@ -143,7 +155,40 @@ def _resume_scene(args):
 
     if args.preset is not None or args.scene is not None:
         return _scene_from_args(args)
+    if args.set:
+        raise SceneError(
+            "--set: with --resume, also name the preset (or --scene) so that the settings can be "
+            "checked against the checkpoint; a resumed run keeps the checkpoint's scene"
+        )
     return load_scene(json.loads(load(Path(args.out)).scene_json))
+
+
+def _check_out(out: Path, args) -> None:
+    """A fresh run replaces an earlier one in `out` only when asked to (--overwrite)."""
+    from .run_directory import run_entries
+
+    if args.resume and args.overwrite:
+        raise SceneError("--overwrite: not with --resume, which goes on with the run in --out")
+    found = run_entries(out)
+    if found and not (args.resume or args.overwrite):
+        raise SceneError(
+            f"--out: {out} already holds a run ({', '.join(found)}); give --resume to go on with it, "
+            "--overwrite to replace it, or another directory"
+        )
+
+
+def _body_figures(out: Path, scene) -> dict:
+    """Each body's force, release and displacement figures from the run's store (none
+    for a scene without bodies or a run that made no store)."""
+    from .body_figures import body_figures
+    from .results import open_store
+
+    if not scene.bodies:
+        return {}
+    try:
+        return body_figures(open_store(out))
+    except FileNotFoundError:
+        return {}
 
 
 def _check_threads(threads: int | None) -> None:
@@ -158,8 +203,12 @@ def cmd_run(args) -> int:
     _check_threads(args.threads)
     scene = _resume_scene(args) if args.resume else _scene_from_args(args)
     out = Path(args.out)
+    _check_out(out, args)
+    cost = estimate(scene)
     if not args.quiet:
-        print(f"estimate: {estimate(scene).describe()}", file=sys.stderr)
+        print(f"estimate: {cost.describe()}", file=sys.stderr)
+    for warning in cost.warnings:
+        print(f"warning: {warning}", file=sys.stderr)
     bar = None if args.quiet else _TqdmProgress(scene.t_end)
     with _StopOnSignal() as stop:
 
@@ -174,7 +223,15 @@ def cmd_run(args) -> int:
             if bar is not None:
                 bar.close()
     report = summary.as_dict()
+    figures = _body_figures(out, scene)
+    if figures:
+        report["bodies"] = figures
     print(json.dumps(report, indent=2))
+    if not args.quiet:
+        from .body_figures import describe
+
+        for name, row in figures.items():
+            print(describe(name, row, scene.dim), file=sys.stderr)
     if summary.status != "complete":
         print(f"error: {summary.error}", file=sys.stderr)
         if summary.status == "stopped" and scene.output.checkpoint_interval is not None:
@@ -311,6 +368,11 @@ def build_parser() -> argparse.ArgumentParser:
                 "--resume",
                 action="store_true",
                 help="continue from the checkpoint in --out (see checkpoint_interval)",
+            )
+            p.add_argument(
+                "--overwrite",
+                action="store_true",
+                help="replace an earlier run in --out (its results.zarr, checkpoint, snapshots and plots)",
             )
             p.add_argument(
                 "--threads",

@@ -16,8 +16,19 @@ def main(argv: list[str] | None = None) -> int:
     if len(args) != 1:
         print("usage: python -m engine.compare_front RUN_DIR", file=sys.stderr)
         return 2
-    root = open_store(args[0])
+    try:
+        root = open_store(args[0])
+    except FileNotFoundError as exc:
+        print(f"error: RUN_DIR: {exc}", file=sys.stderr)
+        return 2
     scene = stored_scene(root)
+    if scene.get("name") != "dam_break":
+        print(
+            f"error: RUN_DIR: {args[0]} holds a {scene.get('name')!r} run; the front is compared "
+            "with Koshizuka & Oka's dam break only (isph run dam_break)",
+            file=sys.stderr,
+        )
+        return 2
     column = scene["blocks"][0]["shape"]
     width = column["hi"][0] - column["lo"][0]
     T, simulated, reference, rms = front_error(

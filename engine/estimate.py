@@ -34,6 +34,7 @@ from importlib import resources
 
 import numpy as np
 
+from .advice import scene_warnings
 from .effects import build_effects
 from .geometry import BODY, FLUID, WALL, build_particles, lattice_points
 from .memory import gigabytes, physical_memory_bytes
@@ -136,6 +137,8 @@ class Estimate:
     n_particles_end: int  # at t_end, with what an inflow adds (module doc)
     n_particles_mean: float  # over the run (module doc)
     stage_shares: dict[str, float] = field(default_factory=dict)  # CostFigures.stage_shares
+    # What the settings weaken in the answer, each naming its field (engine/advice.py)
+    warnings: tuple[str, ...] = ()
 
     @property
     def n_added(self) -> int:
@@ -143,7 +146,7 @@ class Estimate:
         return self.n_particles_end - self.n_particles
 
     def as_dict(self) -> dict:
-        return asdict(self) | {"n_added": self.n_added}
+        return asdict(self) | {"n_added": self.n_added, "warnings": list(self.warnings)}
 
     def describe_stages(self, largest: int = 8) -> str:
         """The stages' shares of the time, largest first (CostFigures.stage_shares)."""
@@ -299,4 +302,5 @@ def estimate(scene: Scene | dict) -> Estimate:
         stage_shares=figures.stage_shares(
             [name for name, _ in stepper.stages], unknowns_mean * iterations / n_mean
         ),
+        warnings=scene_warnings(scene, state, scale, stepper.kernel.h, stepper.CFL_LIMIT),
     )

@@ -6,7 +6,8 @@ so the largest sampled value changes from run to run. What a structure answers t
 force over a time comparable with its own response, so the figures here give, beside the
 raw peak, the peak of the running mean over a window (DESIGN_WINDOW, 0.1 s by default:
 shorter than the natural periods of bridge superstructures on bearings, 0.2 s and up,
-and tens of time steps at the resolutions used) and the mean over the impact.
+and tens of time steps at the resolutions used) and the mean over the impact: to the
+body's release where its bearings give way (the load they carried), else to the end.
 
 How far each can be trusted, from the accuracy-cost study (docs/accuracy-cost.md, study of
 2026-12-13 21:55, 2D bridge washout with the girder fixed): at dx 0.5 m, over nine runs
@@ -75,34 +76,45 @@ class ForceFigures:
     smoothed_peak: float  # largest running mean over `window`
     window: float  # s
     impact_time: float  # s, first sample with |f| above the impact threshold (NaN: never)
-    impact_mean: float  # mean from the impact to the end of the history
+    impact_mean: float  # mean from the impact to impact_end
+    impact_end: float  # s, where the impact mean stops: `until` (a release) or the history's end
 
     def as_dict(self) -> dict:
         return asdict(self)
 
 
 def force_figures(
-    t: np.ndarray, f: np.ndarray, threshold: float | None = None, window: float = DESIGN_WINDOW
+    t: np.ndarray,
+    f: np.ndarray,
+    threshold: float | None = None,
+    window: float = DESIGN_WINDOW,
+    until: float | None = None,
 ) -> ForceFigures:
     """Peak, smoothed peak and impact mean of a force history f(t); the impact starts at the
     first sample with |f| > threshold (default: IMPACT_FRACTION of the largest |f|, which
-    holds for any scale and for N/m or N alike)."""
+    holds for any scale and for N/m or N alike).
+
+    The impact mean is (1/(t_e - t_i)) integral of f from t_i to t_e, t_i the impact, t_e
+    `until` (s; a body's release, after which the force is no longer what its bearings
+    carried) or the history's end. With t_e the end it depends on how long the run goes
+    on after the impact; bounded by the release it does not."""
     t, f = np.asarray(t, dtype=float), np.asarray(f, dtype=float)
     finite = np.isfinite(f)
     t, f = t[finite], f[finite]
     nan = float("nan")
     if f.size == 0:
-        return ForceFigures(nan, nan, nan, window, nan, nan)
+        return ForceFigures(nan, nan, nan, window, nan, nan, nan)
     top = int(np.argmax(f))
     if threshold is None:
         threshold = IMPACT_FRACTION * float(np.abs(f).max())
     hit = np.flatnonzero(np.abs(f) > threshold)
-    if hit.size and t[-1] > t[hit[0]]:
+    end = int(np.searchsorted(t, until, side="right")) if until is not None else t.size
+    if hit.size and end > hit[0] + 1:
         start = hit[0]
-        impact_time = float(t[start])
-        impact_mean = float(np.trapezoid(f[start:], t[start:]) / (t[-1] - t[start]))
+        impact_time, impact_end = float(t[start]), float(t[end - 1])
+        impact_mean = float(np.trapezoid(f[start:end], t[start:end]) / (impact_end - impact_time))
     else:
-        impact_time, impact_mean = nan, nan
+        impact_time, impact_mean, impact_end = nan, nan, nan
     return ForceFigures(
         peak=float(f[top]),
         peak_time=float(t[top]),
@@ -110,4 +122,5 @@ def force_figures(
         window=window,
         impact_time=impact_time,
         impact_mean=impact_mean,
+        impact_end=impact_end,
     )

@@ -52,6 +52,19 @@ def contains(shape: Box | Polygon | Circle, points: np.ndarray, dim: int) -> np.
     return inside & _in_span(points, shape, dim)
 
 
+def shape_measure(shape: Box | Polygon | Circle, dim: int) -> float:
+    """The shape's exact area (m^2, 2D) or volume (m^3, 3D: a polygon or circle over its y
+    span): the shoelace formula for a polygon, pi r^2 for a circle."""
+    if isinstance(shape, Box):
+        return float(np.prod(np.asarray(shape.hi[:dim]) - np.asarray(shape.lo[:dim])))
+    if isinstance(shape, Polygon):
+        x, z = np.asarray(shape.vertices, dtype=float).T
+        area = 0.5 * abs(float(np.dot(x, np.roll(z, -1)) - np.dot(z, np.roll(x, -1))))
+    else:
+        area = math.pi * shape.radius**2
+    return area if dim == 2 else area * (shape.span[1] - shape.span[0])
+
+
 def push_outside(
     shape: Box | Polygon | Circle,
     points: np.ndarray,

@@ -41,12 +41,12 @@ from matplotlib.figure import Figure
 
 from .forces import DESIGN_WINDOW, centred_running_mean
 from .results import COMPONENT_LABELS, open_store, read_series
+from .run_directory import PLOTS_DIR
 
 PLOT_NAMES = ("<body>_force", "<body>_motion", "diagnostics", "snapshot")
 """The kinds of plot, with `<body>` standing for each body's name; `available_plots`
 gives the names for a given run."""
 
-PLOTS_DIR = "plots"
 SNAPSHOT_FILE = Path("snapshots") / "snapshots.h5"
 DPI = 120
 _DRAW_LOCK = threading.Lock()  # serialises matplotlib work across threads (see above)

@@ -310,6 +310,23 @@ def girder_section(front: float, soffit: float, width: float, height: float, sla
     ]  # fmt: skip
 
 
+def _check_section(width: float, height: float, slab: float, web: float) -> None:
+    """A pi section needs a slab thinner than the girder and two webs that do not meet."""
+    for name, value in (("girder_width", width), ("girder_height", height), ("slab", slab), ("web", web)):
+        if not value > 0:
+            raise SceneError(f"parameters.{name}: {value:g} m; a length of the section must be above 0")
+    if not slab < height:
+        raise SceneError(
+            f"parameters.slab: {slab:g} m is not less than girder_height = {height:g} m; the deck slab "
+            "sits on the webs, so it must be thinner than the whole girder"
+        )
+    if not 2 * web < width:
+        raise SceneError(
+            f"parameters.web: two webs of {web:g} m do not fit apart in girder_width = {width:g} m; "
+            f"give web < {width / 2:g} m"
+        )
+
+
 def bridge_washout(
     dx: Annotated[float, Param("particle spacing", "m")] = 0.25,
     dim: Annotated[int, Param("2 (x-z section) or 3 (span extruded along y)")] = 2,
@@ -348,6 +365,12 @@ def bridge_washout(
     full-height pier would close the whole channel)."""
     if girder not in ("fixed", "free", "bearing"):
         raise SceneError(f"parameters.girder: {girder!r} is not one of fixed, free, bearing")
+    _check_section(girder_width, girder_height, slab, web)
+    if not inflow_velocity > 0:
+        raise SceneError(
+            f"parameters.inflow_velocity: {inflow_velocity:g} m/s; the bore runs along +x from the "
+            "reservoir towards the girder, so it must be above 0"
+        )
     t = wall_layers() * dx
     # Room for spray above the deck (less in 3D, where the side walls go up to the top).
     top = soffit + girder_height + (2.0 if dim == 2 else 1.0) * inflow_velocity**2 / (2 * 9.81) + 4.0

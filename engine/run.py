@@ -11,7 +11,8 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from . import checkpoint
-from .checkpoint import CHECKPOINT_NAME, Checkpoint, LoopPosition
+from .advice import body_measures
+from .checkpoint import Checkpoint, LoopPosition
 from .diagnostics import DIAGNOSTIC_UNITS, Recorder
 from .effects import build_effects
 from .effects.bodies import init_bodies
@@ -21,6 +22,7 @@ from .geometry import FLUID, WALL, build_particles, lattice
 from .kernels import Kernel
 from .results import ResultsWriter, Series
 from .rigid import moment_to_xyz, rotation_vector, to_xyz
+from .run_directory import RESULTS_NAME, SNAPSHOTS_DIR, clear_run
 from .scene import Scene, SceneError, load_scene
 from .snapshots import SnapshotWriter
 from .state import ParticleState, initial_state
@@ -188,6 +190,22 @@ def _advance(at: float, interval: float, t: float) -> float:
     return at
 
 
+def _body_attributes(scene: Scene, state: ParticleState) -> dict:
+    """Root attribute `bodies`: each body's mass as the run has it (its particles') beside
+    its shape's, and the area (2D) or volume (3D) of both (engine/advice.py)."""
+    mass_units, measure_units = ("kg/m", "m^2") if scene.dim == 2 else ("kg", "m^3")
+    return {
+        name: {
+            "mass": mass,
+            "shape_mass": mass * exact / covered if covered > 0 else None,
+            "particle_measure": covered,
+            "shape_measure": exact,
+            "units": {"mass": mass_units, "measure": measure_units},
+        }
+        for name, covered, exact, mass in body_measures(scene, state)
+    }
+
+
 def _start(scene: Scene):
     particles = build_particles(scene)
     body_density = np.array([b.density for b in scene.bodies], dtype=float)
@@ -203,7 +221,7 @@ def _open_outputs(scene: Scene, out_dir: Path | None, flush_seconds: float, save
     output = scene.output
     if saved is not None:
         loop = saved.loop
-        writer = ResultsWriter.reopen(out_dir / "results.zarr", series, loop.history_rows, flush_seconds)
+        writer = ResultsWriter.reopen(out_dir / RESULTS_NAME, series, loop.history_rows, flush_seconds)
     else:
         loop = LoopPosition(
             next_record=output.history_interval or 0.0,
@@ -214,9 +232,9 @@ def _open_outputs(scene: Scene, out_dir: Path | None, flush_seconds: float, save
             wall_seconds=0.0,
         )
         if out_dir is not None:
-            (out_dir / CHECKPOINT_NAME).unlink(missing_ok=True)  # a fresh run never resumes an old one
+            clear_run(out_dir)  # a fresh run keeps nothing of an earlier one (run_directory)
             writer = ResultsWriter(
-                out_dir / "results.zarr",
+                out_dir / RESULTS_NAME,
                 scene_json,
                 scene.dim,
                 series,
@@ -228,7 +246,7 @@ def _open_outputs(scene: Scene, out_dir: Path | None, flush_seconds: float, save
     snapshots = None
     if output.snapshot_interval is not None:
         keep = loop.snapshots if saved is not None else None
-        snapshots = SnapshotWriter(out_dir / "snapshots", keep=keep)
+        snapshots = SnapshotWriter(out_dir / SNAPSHOTS_DIR, keep=keep)
     return _Outputs(writer, snapshots, out_dir, scene_json, loop)
 
 
@@ -256,7 +274,9 @@ def run(
     XDMF); with `output.checkpoint_interval`, the full state goes to `out/checkpoint.h5`
     at that interval and at a clean stop. `resume=True` continues from that checkpoint,
     so that the histories have no missing and no duplicated rows (ResumeError if it
-    cannot: no checkpoint, another scene, another engine layout, a damaged file).
+    cannot: no checkpoint, another scene, another engine layout, a damaged file). A fresh
+    run first removes an earlier run's results.zarr, checkpoint, snapshots and plots from
+    `out` (engine/run_directory.py); `isph run` asks for --overwrite before it does.
 
     `threads` (default: two where the process may use two cores, else one) is how many
     threads the pair search and the sums over the pairs use; they split only large
@@ -306,6 +326,8 @@ def _run(
         recorder.restore(saved.recorder)
     outputs = _open_outputs(scene, out_dir, flush_seconds, saved)
     writer, loop = outputs.writer, outputs.loop
+    if saved is None and scene.bodies:
+        writer.set_attrs(bodies=_body_attributes(scene, state))
     stepper.stage_seconds = dict(loop.stage_seconds)
     output = scene.output
     start = time.perf_counter() - loop.wall_seconds

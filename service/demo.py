@@ -145,12 +145,14 @@ def main(argv: list[str] | None = None) -> int:
             times = np.array(released["time"], dtype=float)
             release_time = float(times[np.argmax(flags > 0.5)]) if (flags > 0.5).any() else None
             final_disp = disp["values"][-1]
-            streamwise = force_figures(np.array(force["time"], dtype=float), fx)
+            streamwise = force_figures(np.array(force["time"], dtype=float), fx, until=release_time)
+            until = "the release" if release_time is not None else "the end"
             print(
                 f"streamwise force on the girder: one-step peak {streamwise.peak / 1e3:.0f} kN/m at "
                 f"t = {streamwise.peak_time:.3f} s; peak of the {streamwise.window:g} s running mean "
                 f"{streamwise.smoothed_peak / 1e3:.0f} kN/m; mean from the impact "
-                f"(t = {streamwise.impact_time:.2f} s) {streamwise.impact_mean / 1e3:.0f} kN/m"
+                f"(t = {streamwise.impact_time:.2f} s) to {until} (t = {streamwise.impact_end:.2f} s) "
+                f"{streamwise.impact_mean / 1e3:.0f} kN/m"
             )
             if args.dx > 0.25:
                 print(

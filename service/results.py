@@ -20,7 +20,8 @@ from typing import Callable
 
 import numpy as np
 
-from engine.forces import force_figures
+from engine.body_figures import body_figures
+from engine.body_figures import body_names as _body_names
 from engine.results import COMPONENT_LABELS, open_store
 
 QUANTITIES = ("displacement", "rotation", "velocity", "force", "force_surface", "moment", "released")
@@ -51,12 +52,6 @@ def _clean(values: np.ndarray) -> list:
     return [
         _clean(v) if isinstance(v, np.ndarray) else (float(v) if math.isfinite(v) else None) for v in values
     ]
-
-
-def _body_names(root) -> list[str]:
-    if "bodies" not in root:
-        return []
-    return sorted(name for name, _ in root["bodies"].groups())
 
 
 def body_names(job_dir: Path) -> list[str]:
@@ -91,52 +86,10 @@ def body_history(
     return out
 
 
-def _finite_max(values: np.ndarray) -> float | None:
-    finite = values[np.isfinite(values)]
-    return float(finite.max()) if finite.size else None
-
-
-def _finite(value) -> float | None:
-    return float(value) if math.isfinite(value) else None
-
-
 def body_peaks(job_dir: Path) -> dict:
-    """What a sweep's summary reports of each body, from the rows written so far:
-    {name: {peak_force_x, smoothed_peak_force_x, impact_mean_force_x, peak_uplift,
-    release_time, final_displacement}} with the largest force x over time, the largest
-    of its running mean over engine.forces.DESIGN_WINDOW and its mean from the impact
-    (engine.forces.force_figures), the largest force z, the first time `released` is 1
-    (None if it never was) and the last displacement (x, z in 2D; x, y, z in 3D). None
-    for what the store does not hold yet."""
-    root = _open(job_dir)
-    n = root["time"].shape[0]
-    time = np.asarray(root["time"][:n])
-    labels = ("x", "z") if int(root.attrs.get("dimension", 2)) == 2 else ("x", "y", "z")
-    columns = [COMPONENT_LABELS.index(c) for c in labels]
-    peaks = {}
-    for name in _body_names(root):
-        base = f"bodies/{name}"
-        row = {
-            "peak_force_x": None,
-            "smoothed_peak_force_x": None,
-            "impact_mean_force_x": None,
-            "peak_uplift": None,
-            "release_time": None,
-            "final_displacement": dict.fromkeys(labels),
-        }
-        if all(f"{base}/{q}" in root for q in ("force", "released", "displacement")) and n > 0:
-            force = np.asarray(root[f"{base}/force"][:n])
-            released = np.flatnonzero(np.asarray(root[f"{base}/released"][:n]) == 1.0)
-            last = np.asarray(root[f"{base}/displacement"][n - 1])
-            streamwise = force_figures(time, force[:, 0])
-            row["peak_force_x"] = _finite(streamwise.peak)
-            row["smoothed_peak_force_x"] = _finite(streamwise.smoothed_peak)
-            row["impact_mean_force_x"] = _finite(streamwise.impact_mean)
-            row["peak_uplift"] = _finite_max(force[:, 2])
-            row["release_time"] = _finite(time[released[0]]) if released.size else None
-            row["final_displacement"] = {c: _finite(last[k]) for c, k in zip(labels, columns)}
-        peaks[name] = row
-    return peaks
+    """What a sweep's summary reports of each body, from the rows written so far
+    (engine.body_figures.body_figures)."""
+    return body_figures(_open(job_dir))
 
 
 def diagnostics(job_dir: Path, t_start: float | None = None, t_end: float | None = None) -> dict:

@@ -65,6 +65,12 @@ class EstimateInfo(BaseModel):
         description="each stage's expected fraction of a step's time, by the accuracy-cost study's "
         "mean seconds per particle-step of that stage (a rough guide to what each effect costs)",
     )
+    warnings: list[str] = Field(
+        default_factory=list,
+        description="what the scene's settings weaken in the answer, each naming the field to change: a body "
+        "its particles cover by more than 5% off its shape, a fixed dt the CFL check will stop, a history "
+        "of too few rows (engine/advice.py)",
+    )
 
 
 class JobInfo(BaseModel):
@@ -217,6 +223,9 @@ class BodyPeaks(BaseModel):
     """What a case did to one body, from its job's results store (null: no rows yet)."""
 
     body: str
+    motion: Literal["fixed", "free", "bearing"] | None = Field(
+        None, description="the body's motion in the scene"
+    )
     peak_force_x: float | None = Field(
         None, description="largest streamwise force (force x) over time, N/m in 2D, N in 3D"
     )
@@ -225,10 +234,18 @@ class BodyPeaks(BaseModel):
         description="largest mean of force x over any 0.1 s (engine.forces.DESIGN_WINDOW): the peak without "
         "the one-step impact spike, N/m in 2D, N in 3D",
     )
+    impact_time: float | None = Field(
+        None, description="the impact: the first time |force x| is above 5% of its largest value, s"
+    )
+    impact_end: float | None = Field(
+        None,
+        description="where the impact mean ends: the release time if the bearings gave way, else the "
+        "last row, s",
+    )
     impact_mean_force_x: float | None = Field(
         None,
-        description="mean of force x from the impact (|force x| first above 5% of its largest value) to the "
-        "last row, N/m in 2D, N in 3D",
+        description="mean of force x from impact_time to impact_end (the load the bearings carried until "
+        "they gave way, or to the last row), N/m in 2D, N in 3D",
     )
     peak_uplift: float | None = Field(None, description="largest force z over time, N/m in 2D, N in 3D")
     release_time: float | None = Field(

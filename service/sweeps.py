@@ -30,6 +30,8 @@ UNITS = {
     "impact_mean_force_x": "N/m in 2D, N in 3D",
     "peak_uplift": "N/m in 2D, N in 3D",
     "release_time": "s",
+    "impact_time": "s",
+    "impact_end": "s",
     "final_displacement": "m",
     "sim_time": "s",
 }
@@ -120,8 +122,10 @@ def summary_row(
     for body in scene.get("bodies", []):
         name = body["name"]
         found = (peaks or {}).get(name)
-        empty = dict.fromkeys(_FIGURES)
-        figures = found or (empty | {"final_displacement": dict.fromkeys(labels)})
+        empty = dict.fromkeys(_FIGURES + ("impact_time", "impact_end"))
+        figures = found or (
+            empty | {"motion": body.get("motion"), "final_displacement": dict.fromkeys(labels)}
+        )
         bodies.append({"body": name} | figures)
     return {
         "case": case.index,

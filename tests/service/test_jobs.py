@@ -33,6 +33,11 @@ def test_submit_run_succeed_histories_match_the_engine(make_settings):
         assert done["status"] == "successful", done["message"]
         assert done["progress"] == 100 and done["sim_time"] == pytest.approx(0.3)
         assert done["started"] is not None and done["finished"] >= done["started"]
+        # the summary gives the answer, not the server's folders
+        assert "out" not in done["summary"]
+        girder = done["summary"]["bodies"]["girder"]
+        assert girder["motion"] == "bearing" and girder["release_time"] is None  # before the bore arrives
+        assert [w for w in job["estimate"]["warnings"] if w.startswith("bodies[0] (girder)")]
 
         force = client.get(f"/jobs/{job['id']}/results/bodies/girder", params={"quantity": "force"}).json()
         assert force["units"] == "N/m in 2D, N in 3D" and force["components"] == ["x", "y", "z"]
@@ -46,6 +51,7 @@ def test_submit_run_succeed_histories_match_the_engine(make_settings):
     # ... from a run on the job's share of the cores (one worker: both of two cores)
     assert xr.open_zarr(store, consolidated=False).attrs["threads"] == share_of_cores(1)
     np.testing.assert_array_equal(np.array(force["values"]), stored.force.values)
+    assert girder["peak_force_x"] == stored.force.values[:, 0].max()
     # ... and the job's run is the engine's own run of the same scene.
     direct = run(build_preset("bridge_washout", **SHORT_JOB["parameters"]))
     np.testing.assert_allclose(np.array(force["time"]), direct.history["time"], rtol=1e-12)

@@ -16,7 +16,7 @@ import pytest
 import zarr
 from service_helpers import ALICE, BOB, client_for, wait_for
 
-from engine.forces import force_figures, running_mean_peak
+from engine.forces import running_mean_peak
 from engine.workers import share_of_cores
 from service.auth import digest
 from service.store import JobStore
@@ -98,12 +98,16 @@ def test_a_grid_runs_every_case_and_its_summary_matches_each_jobs_histories(make
                 running_mean_peak(time_, force[:, 0], 0.1)
             )
             assert 0 < girder["smoothed_peak_force_x"] <= girder["peak_force_x"]
+            gave_way = np.flatnonzero(released == 1.0)
+            release = time_[gave_way[0]] if gave_way.size else None
+            assert girder["release_time"] == release
+            # the mean from the impact stops where the bearings gave way, else at the last row
+            assert girder["impact_end"] == (release if gave_way.size else time_[-1])
+            within = (time_ >= girder["impact_time"]) & (time_ <= girder["impact_end"])
             assert girder["impact_mean_force_x"] == pytest.approx(
-                force_figures(time_, force[:, 0]).impact_mean
+                np.trapezoid(force[within, 0], time_[within]) / (girder["impact_end"] - girder["impact_time"])
             )
             assert girder["peak_uplift"] == force[:, 2].max()
-            gave_way = np.flatnonzero(released == 1.0)
-            assert girder["release_time"] == (time_[gave_way[0]] if gave_way.size else None)
             assert girder["final_displacement"] == {"x": displacement[-1, 0], "z": displacement[-1, 2]}
         rows = summary["rows"]
         # friction 0.3 lets the bearings give way, 3.0 holds them; a faster bore pushes harder
@@ -142,8 +146,11 @@ def test_an_explicit_list_of_cases_and_the_list_of_sweeps(make_settings):
         assert rows[0]["bodies"] == [
             {
                 "body": "girder",
+                "motion": "bearing",
                 "peak_force_x": None,
                 "smoothed_peak_force_x": None,
+                "impact_time": None,
+                "impact_end": None,
                 "impact_mean_force_x": None,
                 "peak_uplift": None,
                 "release_time": None,

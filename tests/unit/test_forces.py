@@ -45,6 +45,24 @@ def test_impact_mean_starts_at_the_threshold():
     assert figures.impact_mean == pytest.approx(300.0)
 
 
+def test_the_impact_mean_stops_at_a_release_and_so_does_not_follow_the_run_length():
+    """A bearing-held body: 300 N/m from the impact at 1 s, released at 1.5 s, after which
+    it is carried along and the force falls to 20. Bounded by the release the mean is the
+    load the bearings carried, whatever the run's length; unbounded it follows t_end."""
+    t = np.linspace(0.0, 4.0, 4001)
+    f = np.where(t >= 1.0, np.where(t > 1.5, 20.0, 300.0), 0.5)
+    for t_end in (2.0, 4.0):
+        kept = t <= t_end
+        bounded = force_figures(t[kept], f[kept], threshold=1.0, until=1.5)
+        assert bounded.impact_time == pytest.approx(1.0) and bounded.impact_end == pytest.approx(1.5)
+        assert bounded.impact_mean == pytest.approx(300.0, rel=2e-3)
+    open_ended = [force_figures(t[t <= e], f[t <= e], threshold=1.0).impact_mean for e in (2.0, 4.0)]
+    assert open_ended[0] == pytest.approx((300 * 0.5 + 20 * 0.5) / 1.0, rel=3e-3)
+    assert open_ended[1] == pytest.approx((300 * 0.5 + 20 * 2.5) / 3.0, rel=3e-3)
+    # a release before the impact leaves no impact to average
+    assert math.isnan(force_figures(t, f, threshold=1.0, until=0.5).impact_mean)
+
+
 def test_short_or_empty_histories():
     assert math.isnan(force_figures(np.array([]), np.array([])).peak)
     one = force_figures(np.array([0.0]), np.array([7.0]))

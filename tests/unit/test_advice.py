@@ -1,0 +1,99 @@
+"""Warnings given with the estimate (engine/advice.py), the exact measure of shapes they
+compare a body's particles with, and the figures `isph run` prints of each body."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+
+import pytest
+
+from engine import build_preset
+from engine.estimate import estimate
+from engine.geometry import shape_measure
+from engine.presets import girder_section
+from engine.scene import Box, Circle, Polygon, SceneError
+
+
+def test_shape_measures_are_exact():
+    assert shape_measure(Box(lo=[0, 0], hi=[2, 3]), 2) == pytest.approx(6.0)
+    assert shape_measure(Box(lo=[0, 0, 0], hi=[2, 3, 4]), 3) == pytest.approx(24.0)
+    assert shape_measure(Circle(centre=[1, 1], radius=0.5), 2) == pytest.approx(math.pi / 4)
+    assert shape_measure(Circle(centre=[1, 1], radius=0.5, span=(0, 2)), 3) == pytest.approx(math.pi / 2)
+    # the washout's pi section: a 10 x 0.4 m slab on two 0.8 x 2.1 m webs
+    section = Polygon(vertices=girder_section(62.0, 5.0, 10.0, 2.5, 0.4, 0.8))
+    assert shape_measure(section, 2) == pytest.approx(10 * 0.4 + 2 * 0.8 * 2.1)
+    # clockwise vertices give the same area
+    assert shape_measure(Polygon(vertices=section.vertices[::-1]), 2) == pytest.approx(7.36)
+
+
+def _body_warning(warnings) -> str | None:
+    return next((w for w in warnings if w.startswith("bodies[0]")), None)
+
+
+def test_a_body_its_particles_misrepresent_is_warned_with_its_weight():
+    coarse = estimate(build_preset("bridge_washout", dx=1.0, t_end=0.1))
+    warning = _body_warning(coarse.warnings)
+    assert warning is not None
+    # 14 particles of 1 m^2 against the section's 7.36 m^2: 1.90 times its weight at 2500 kg/m^3
+    for needle in ("girder", "dx = 1 m", "14 m^2", "7.36 m^2", "+90%", "343 kN/m", "1.90 times", "friction"):
+        assert needle in warning, warning
+    # a disc at a fine spacing covers its shape within 5%: nothing to say
+    assert _body_warning(estimate(build_preset("water_entry", t_end=0.01)).warnings) is None
+
+
+def test_a_fixed_dt_the_cfl_check_will_stop_is_warned_and_a_safe_one_is_not():
+    scene = build_preset("bridge_washout", dx=1.0, t_end=0.1, dt=0.5)
+    (warning,) = [w for w in estimate(scene).warnings if w.startswith("numerics.dt")]
+    assert "0.5 s" in warning and "leave dt unset" in warning
+    safe = build_preset("bridge_washout", dx=1.0, t_end=0.1, dt=1e-3)
+    assert not [w for w in estimate(safe).warnings if w.startswith("numerics.dt")]
+
+
+def test_a_history_of_too_few_rows_is_warned():
+    sparse = estimate(build_preset("dam_break", dx=0.02, t_end=0.3, history_interval=0.1))
+    (warning,) = [w for w in sparse.warnings if w.startswith("output.history_interval")]
+    assert "3 history row(s)" in warning and "0.015 s" in warning
+    dense = estimate(build_preset("dam_break", dx=0.02, t_end=0.3, history_interval=0.01))
+    assert dense.warnings == ()
+    assert dense.as_dict()["warnings"] == []
+
+
+@pytest.mark.parametrize(
+    "parameters, field",
+    [
+        ({"slab": 3.0}, "parameters.slab"),
+        ({"web": 6.0}, "parameters.web"),
+        ({"slab": -0.1}, "parameters.slab"),
+        ({"inflow_velocity": -10.0}, "parameters.inflow_velocity"),
+        ({"inflow_velocity": 0.0}, "parameters.inflow_velocity"),
+    ],
+)
+def test_a_washout_section_or_bore_that_cannot_be_is_refused(parameters, field):
+    with pytest.raises(SceneError, match=field):
+        build_preset("bridge_washout", **parameters)
+
+
+def test_isph_run_prints_each_bodys_figures_and_the_store_keeps_its_mass(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.run(
+        [sys.executable, "-m", "engine.cli", "run", "bridge_washout", "--set", "dx=1", "--set", "t_end=1.6",
+         "--out", str(out)],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout)
+    girder = report["bodies"]["girder"]
+    assert girder["motion"] == "bearing" and girder["peak_force_x"] > 0
+    assert girder["impact_time"] < girder["impact_end"] <= 1.6 + 1e-9
+    assert "warning: bodies[0] (girder)" in proc.stderr
+    assert "girder: streamwise force peak" in proc.stderr and "bearings" in proc.stderr
+
+    from engine.results import open_store
+
+    masses = open_store(out).attrs["bodies"]["girder"]
+    assert masses["mass"] == pytest.approx(14 * 2500.0)  # 14 particles of 1 m^2
+    assert masses["shape_mass"] == pytest.approx(7.36 * 2500.0)
+    assert masses["units"] == {"mass": "kg/m", "measure": "m^2"}
