@@ -177,18 +177,18 @@ def _check_out(out: Path, args) -> None:
         )
 
 
-def _body_figures(out: Path, scene) -> dict:
-    """Each body's force, release and displacement figures from the run's store (none
-    for a scene without bodies or a run that made no store)."""
+def _store_figures(out: Path, scene) -> tuple[dict, dict]:
+    """Each body's force, release and displacement figures (none for a scene without
+    bodies) and the run's quality figures, from the run's store (neither if it made none)."""
     from .body_figures import body_figures
     from .results import open_store
+    from .run_quality import run_quality
 
-    if not scene.bodies:
-        return {}
     try:
-        return body_figures(open_store(out))
+        root = open_store(out)
     except FileNotFoundError:
-        return {}
+        return {}, {}
+    return (body_figures(root) if scene.bodies else {}), run_quality(root)
 
 
 def _check_threads(threads: int | None) -> None:
@@ -223,15 +223,20 @@ def cmd_run(args) -> int:
             if bar is not None:
                 bar.close()
     report = summary.as_dict()
-    figures = _body_figures(out, scene)
+    figures, quality = _store_figures(out, scene)
     if figures:
         report["bodies"] = figures
+    if quality:
+        report["quality"] = quality
     print(json.dumps(report, indent=2))
     if not args.quiet:
         from .body_figures import describe
+        from .run_quality import describe as describe_quality
 
         for name, row in figures.items():
             print(describe(name, row, scene.dim), file=sys.stderr)
+        if quality:
+            print(describe_quality(quality), file=sys.stderr)
     if summary.status != "complete":
         print(f"error: {summary.error}", file=sys.stderr)
         if summary.status == "stopped" and scene.output.checkpoint_interval is not None:

@@ -549,6 +549,13 @@ def build_preset(name: str, **params: object) -> Scene:
     except Exception as exc:
         from .scene import format_validation_error
 
+        # A model the preset builds refused a value at a field named as the parameter it
+        # came from (a bearing's friction): name the parameter the user gave.
+        errors = exc.errors() if hasattr(exc, "errors") else []
+        last = str(errors[0]["loc"][-1]) if errors and errors[0].get("loc") else None
+        if last in own:
+            reason = str(errors[0].get("msg", "")).removeprefix("Value error, ")
+            raise SceneError(f"parameters.{last}: {reason}, not {own[last]!r} (preset {name})") from None
         raise SceneError(f"preset {name}: {format_validation_error(exc)}") from None
     data = scene.model_dump()
     for key in _NUMERICS_KEYS:

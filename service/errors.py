@@ -103,12 +103,27 @@ def install(app: FastAPI) -> None:
     async def _validation(request: Request, exc: RequestValidationError):
         errors = exc.errors()
         first = errors[0] if errors else {"loc": (), "msg": "invalid request"}
+        kind = first.get("type")
         loc = [str(p) for p in first.get("loc", ())]
+        whole_body = loc == ["body"]
         if loc and loc[0] == "body":
             loc = loc[1:]
         field = ".".join(loc) or None
-        status = 400 if first.get("type") == "json_invalid" else 422
+        status = 400 if kind == "json_invalid" else 422
         reason = str(first.get("msg", "invalid")).removeprefix("Value error, ")
+        if kind == "json_invalid":  # its loc is the character where the parser stopped, not a field
+            field = None
+            reason = (
+                f"the request body is not valid JSON: {first.get('ctx', {}).get('error', reason)} "
+                f"at character {loc[0] if loc else '?'}"
+            )
+        elif whole_body and kind == "missing":
+            reason = 'the request body is empty; send a JSON object, e.g. {"preset": "bridge_washout"}'
+        elif whole_body and kind in ("model_attributes_type", "dict_type", "model_type"):
+            sent = request.headers.get("content-type") or "none"
+            reason = f"the request body must be a JSON object ({reason})"
+            if "json" not in sent:
+                reason += f"; it came with content-type {sent}: send 'Content-Type: application/json'"
         detail = f"{field}: {reason}" if field else reason
         if len(errors) > 1:
             detail += f" (and {len(errors) - 1} more)"

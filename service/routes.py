@@ -550,6 +550,11 @@ def _sweep_refusal(exc: ApiError, case: sweeps.Case, source: str, body: SweepReq
     if problem.field == "preset":
         return exc
     key = (problem.field or "").removeprefix("parameters.")
+    # A preset's parameter is refused at the scene field it sets (friction at
+    # bodies[0].bearing.friction): the case's parameter of that name is the culprit.
+    named = [k for k in case.parameters if key.endswith(f".{k}")]
+    if named and key not in case.parameters:
+        key = named[0]
     if key and key in case.parameters:
         field = f"grid.{key}" if source == "grid" else f"cases[{case.index}].{key}"
     elif key and key in body.parameters:

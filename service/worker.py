@@ -165,12 +165,15 @@ def _dask_tasks_at_once() -> int:
 def _report_end(store: JobStore, job_id: str, summary, checkpoint_time: float | None) -> None:
     from engine.body_figures import body_figures
     from engine.results import open_store
+    from engine.run_quality import run_quality
 
     facts = summary.as_dict()
     facts.pop("out", None)  # the job's folder on the server: the job's own links serve it
     if summary.out is not None:
-        try:  # each body's force, release and displacement figures, as `isph run` prints them
-            facts["bodies"] = body_figures(open_store(summary.out))
+        try:  # each body's figures and the run's quality figures, as `isph run` prints them
+            root = open_store(summary.out)
+            facts["bodies"] = body_figures(root)
+            facts["quality"] = run_quality(root)
         except FileNotFoundError:
             pass
     reached = {"sim_time": summary.t, "step": summary.steps}

@@ -146,7 +146,16 @@ def test_bad_job_requests_name_the_field(make_settings, request_body, status, fi
 def test_malformed_json_and_unknown_things(make_settings):
     with client_for(make_settings(workers=0)) as client:
         malformed = client.post("/jobs", content=b'{"preset": ', headers={"content-type": "application/json"})
-        assert malformed.status_code == 400 and "JSON" in malformed.json()["detail"]
+        assert malformed.status_code == 400 and "not valid JSON" in malformed.json()["detail"]
+        assert "at character 11" in malformed.json()["detail"]
+        assert "field" not in malformed.json()  # a character offset is no field
+        # curl -d without a content type sends a form: say so
+        as_form = client.post(
+            "/jobs", content=b'{"preset": "dam_break"}', headers={"content-type": "x-www-form-urlencoded"}
+        )
+        assert as_form.status_code == 422 and "Content-Type: application/json" in as_form.json()["detail"]
+        empty = client.post("/jobs", headers={"content-type": "application/json"})
+        assert empty.status_code == 422 and "request body is empty" in empty.json()["detail"]
         missing = client.get("/jobs/0123456789abcdef")
         assert missing.status_code == 404 and missing.json()["field"] == "job_id"
         assert client.delete("/jobs/nope").status_code == 404

@@ -215,6 +215,12 @@ def test_an_explicit_list_of_cases_and_the_list_of_sweeps(make_settings):
             "case 0 (friction=0.3): dx: particle spacing must be > 0 m",
             None,
         ),
+        (
+            {"preset": "bridge_washout", "parameters": {"dx": 0.5}, "grid": {"friction": [0.3, -1.0]}},
+            "grid.friction",  # refused at the scene field the preset sets from it
+            "case 1 (friction=-1):",
+            None,
+        ),
         ({"preset": "no_such_preset", "grid": {"dx": [0.5]}}, "preset", "preset: unknown preset", None),
         ({"preset": "bridge_washout", "grid": {"dx": []}}, "grid.dx", "grid.dx: List should have", None),
         ({"preset": "bridge_washout", "cases": []}, "cases", "cases: List should have", None),

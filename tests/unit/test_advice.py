@@ -69,6 +69,7 @@ def test_a_history_of_too_few_rows_is_warned():
         ({"slab": -0.1}, "parameters.slab"),
         ({"inflow_velocity": -10.0}, "parameters.inflow_velocity"),
         ({"inflow_velocity": 0.0}, "parameters.inflow_velocity"),
+        ({"friction": -1.0}, "parameters.friction"),  # refused by the Bearing model it sets
     ],
 )
 def test_a_washout_section_or_bore_that_cannot_be_is_refused(parameters, field):
@@ -90,10 +91,50 @@ def test_isph_run_prints_each_bodys_figures_and_the_store_keeps_its_mass(tmp_pat
     assert girder["impact_time"] < girder["impact_end"] <= 1.6 + 1e-9
     assert "warning: bodies[0] (girder)" in proc.stderr
     assert "girder: streamwise force peak" in proc.stderr and "bearings" in proc.stderr
+    assert "run quality: density error median" in proc.stderr
 
     from engine.results import open_store
 
-    masses = open_store(out).attrs["bodies"]["girder"]
+    root = open_store(out)
+    density = root["diagnostics/density_error"][1:]
+    assert report["quality"]["density_error_max"] == density.max() and report["quality"]["rows"] > 10
+    masses = root.attrs["bodies"]["girder"]
     assert masses["mass"] == pytest.approx(14 * 2500.0)  # 14 particles of 1 m^2
     assert masses["shape_mass"] == pytest.approx(7.36 * 2500.0)
     assert masses["units"] == {"mass": "kg/m", "measure": "m^2"}
+
+
+class _Store(dict):
+    """What run_quality reads of a results store: arrays by path, and the root's attributes."""
+
+    def __init__(self, arrays: dict, scene: dict) -> None:
+        super().__init__(time=arrays.pop("time"), diagnostics=arrays)
+        self.attrs = {"scene": json.dumps(scene)}
+
+
+def test_run_quality_counts_what_the_numerics_missed():
+    import numpy as np
+
+    from engine.run_quality import describe, run_quality
+
+    rows = {
+        "time": np.array([0.0, 0.1, 0.2, 0.3, 0.4]),
+        "density_error": np.array([0.5, 0.01, 0.03, 0.02, 0.2]),  # the first row (the lattice) left out
+        "ppe_residual": np.array([0.0, 1e-8, 3e-7, 1e-7, 2e-7]),
+        "escaped": np.array([0.0, 0.0, 1.0, 1.0, 4.0]),  # a counter
+        "retries": np.array([0.0, 1.0, 0.0, 2.0, 0.0]),  # per step
+        "wall_corrections": np.array([0.0, 3.0, 0.0, 0.0, 1.0]),
+    }
+    quality = run_quality(_Store(rows, {"numerics": {"ppe_rtol": 1e-7}}))
+    assert quality == {
+        "rows": 5,
+        "density_error_median": pytest.approx(0.025),
+        "density_error_max": 0.2,
+        "ppe_rows_above_tolerance": 2,
+        "escaped": 4,
+        "retries": 3,
+        "wall_corrections": 4,
+    }
+    line = describe(quality)
+    assert "median 2.5%, largest 20.0%" in line and "missed its tolerance on 2 row(s)" in line
+    assert "4 particle(s) left as spray" in line and "3 step(s) retried" in line
