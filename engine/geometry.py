@@ -65,6 +65,28 @@ def shape_measure(shape: Box | Polygon | Circle, dim: int) -> float:
     return area if dim == 2 else area * (shape.span[1] - shape.span[0])
 
 
+def grown(shape: Box | Polygon | Circle, margin: float) -> Box | Polygon | Circle:
+    """The shape with its boundary moved out by `margin` (m): a box's faces, a circle's
+    radius, a polygon's edges (each moved along its outward normal and joined to its
+    neighbours where they meet, which holds while `margin` is small beside the edges)."""
+    if isinstance(shape, Box):
+        return Box(lo=[v - margin for v in shape.lo], hi=[v + margin for v in shape.hi])
+    if isinstance(shape, Circle):
+        return shape.model_copy(update={"radius": shape.radius + margin})
+    vertices = np.asarray(shape.vertices, dtype=float)
+    x, z = vertices.T
+    turning = 1.0 if float(np.dot(x, np.roll(z, -1)) - np.dot(z, np.roll(x, -1))) > 0 else -1.0
+    edges = np.roll(vertices, -1, axis=0) - vertices  # edge k runs from vertex k to k + 1
+    normals = turning * np.stack([edges[:, 1], -edges[:, 0]], axis=1)  # outward for either turning
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    before, after = np.roll(normals, 1, axis=0), normals  # the edges meeting at each vertex
+    bisector = before + after
+    # Moving both edges out by margin moves their corner by margin / cos(half the turn).
+    scale = margin / np.maximum(np.einsum("kd,kd->k", bisector, after), 1e-12)
+    moved = vertices + bisector * scale[:, None]
+    return shape.model_copy(update={"vertices": moved.tolist()})
+
+
 def push_outside(
     shape: Box | Polygon | Circle,
     points: np.ndarray,

@@ -35,7 +35,7 @@ import math
 
 import numpy as np
 
-from ..geometry import contains, push_outside
+from ..geometry import contains, grown, push_outside
 from ..rigid import (
     advance_orientation,
     centre_of_mass,
@@ -102,7 +102,11 @@ class RigidBodies:
         self.rho0 = scene.fluid.rho0
         self.gravity = gravity
         self.g = float(np.linalg.norm(gravity))
-        self.walls = [w.shape for w in scene.walls]
+        # A body's particles stand half a spacing inside its surface, as the walls' do:
+        # they meet a wall's surface half a spacing out from it, where the lattice first
+        # put them, not at its surface itself (which let a released girder sink dx/2 into
+        # its pier cap and onto the ground).
+        self.walls = [grown(w.shape, 0.5 * scene.numerics.dx) for w in scene.walls]
         self.shapes = [b.shape for b in scene.bodies]
         self.bearings = [b.bearing for b in scene.bodies]
         self.dx = scene.numerics.dx

@@ -9,7 +9,7 @@ import pytest
 
 from engine import build_preset, load_scene, run
 from engine.effects.bodies import bearing_gives_way
-from engine.geometry import contains
+from engine.geometry import BODY, build_particles, contains
 from engine.rigid import rotation_matrix
 from engine.scene import Bearing
 
@@ -205,26 +205,31 @@ def test_body_histories_follow_the_store_contract(tmp_path):
 
 
 def test_heavy_box_sinks_to_the_floor_and_rests_there():
-    """A 2 rho0 box sinks and rests on the floor: its bottom ends on the floor, never goes
-    through it, does not roll, and in its last 0.2 s stays on the floor (vertical speed
-    below 0.05 m/s: at most 0.021-0.035 m/s in 12 runs differing only below the PPE
-    tolerance, six either side of the change below).
+    """A 2 rho0 box sinks and rests on the floor: its lowest particles end half a spacing
+    above the floor's surface, never closer, as the floor's top particles stand half a
+    spacing below it (the two layers a spacing apart, as the lattice laid them); it does
+    not roll, and in its last 0.2 s stays there (vertical speed below 0.05 m/s: at most
+    0.021-0.035 m/s in 12 runs differing only below the PPE tolerance, six either side of
+    the change below).
 
     Its horizontal speed is not a test of rest: the contact is frictionless and the tank
     still sloshes from the box's fall, so the box goes with the water, and its speed in
     the last row was 0.006-0.084 m/s over 11 such runs of the engine before the multigrid's
     coarse operators were recomputed each step and 0.011-0.081 m/s over 12 after."""
-    summary = run(build_preset("floating_box", density_ratio=2.0, initial_draft=0.25, t_end=1.2))
+    scene = build_preset("floating_box", density_ratio=2.0, initial_draft=0.25, t_end=1.2)
+    particles = build_particles(scene)
+    lowest = float(particles.x[particles.kind == BODY, -1].min())  # the floor's surface is z = 0
+    summary = run(scene)
     assert summary.status == "complete", summary.error
     h = summary.history
-    bottom = 0.5 - 0.25 * 0.2 + h["bodies/box/displacement"][:, 2]
+    low = lowest + h["bodies/box/displacement"][:, 2]
     dx = 0.02
-    assert abs(bottom[-1]) < dx, f"bottom ends {bottom[-1]:.4f} m above the floor"
-    assert bottom.min() > -dx  # never through it
+    assert abs(low[-1] - 0.5 * dx) < 0.25 * dx, f"lowest particles end {low[-1]:.4f} m above the floor"
+    assert low.min() > 0.25 * dx  # never into the floor's particles' spacing
     assert np.abs(h["bodies/box/rotation"][:, 1]).max() < 0.05
     time = np.asarray(h["time"])
     last = time >= time[-1] - 0.2
-    assert np.abs(bottom[last]).max() < dx  # on the floor for the whole window
+    assert np.abs(low[last] - 0.5 * dx).max() < 0.5 * dx  # on the floor for the whole window
     assert np.abs(h["bodies/box/velocity"][last, 2]).max() < 0.05
 
 

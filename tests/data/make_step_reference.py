@@ -12,8 +12,8 @@ its coarse operators recomputed for each step's matrix once it falls behind, whi
 density term's one V-cycle depends on, and the
 engine's V-cycle itself, so that both steps' CG stops alike; the kernel-corrected divergence
 in the PPE source in open water of scenes that shift their particles; CG started from the
-last step's pressure less its density part, which each particle keeps as p_density), from
-a checkout of that commit:
+last step's pressure less its density part, which each particle keeps as p_density; bodies
+meeting walls half a spacing out from them, geometry.grown), from a checkout of that commit:
 
     git worktree add /tmp/plain 0fca541
     git -C /tmp/plain apply $PWD/tests/data/still_water_on_0fca541.patch

@@ -1,6 +1,7 @@
 """The wall guard's way out of a solid (engine.geometry.push_outside) and the wall normals."""
 
 import numpy as np
+import pytest
 
 from engine.geometry import contains, push_outside, wall_normals
 from engine.scene import Box
@@ -58,3 +59,25 @@ def test_wall_normals_point_to_the_nearest_open_space_and_a_corner_takes_the_dia
     np.testing.assert_allclose(
         normals, [[0, 1], [1, 0], [-1, 0], [d, d], [-1 / np.sqrt(5), 2 / np.sqrt(5)], [-d, -d]], atol=1e-12
     )
+
+
+def test_grown_shapes_move_every_face_out_by_the_margin():
+    import math
+
+    from engine.geometry import grown, shape_measure
+    from engine.scene import Box, Circle, Polygon
+
+    box = grown(Box(lo=[0.0, 0.0], hi=[2.0, 1.0]), 0.1)
+    assert box.lo == pytest.approx([-0.1, -0.1]) and box.hi == pytest.approx([2.1, 1.1])
+    assert grown(Circle(centre=[0, 0], radius=1.0), 0.1).radius == pytest.approx(1.1)
+    square = [[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]
+    for vertices in (square, square[::-1]):  # either turning
+        out = grown(Polygon(vertices=vertices), 0.1)
+        assert shape_measure(out, 2) == pytest.approx(1.2**2)
+        assert min(v[0] for v in out.vertices) == pytest.approx(-0.1)
+    # an L (one reflex corner): every edge 0.1 out, area = the L's grown by its perimeter
+    ell = Polygon(vertices=[[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]])
+    out = grown(ell, 0.1)
+    assert shape_measure(out, 2) == pytest.approx(3.0 + 8 * 0.1 + 5 * 0.01 - 0.01)
+    assert out.vertices[3] == pytest.approx([1.1, 1.1])  # the reflex corner, where its two edges meet
+    assert math.isclose(out.vertices[0][0], -0.1) and math.isclose(out.vertices[0][1], -0.1)

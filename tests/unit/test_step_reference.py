@@ -40,6 +40,13 @@ row by row: times and positions to 1e-6 of their scale, pressures and forces to 
 of their largest value, the bearings' release in the same row; in the washout a
 particle of the inflow or the sink may cross its threshold one step apart, so the
 fluid count may differ by 0.5% and the kinetic energy by 1%.
+
+Since bodies meet walls half a spacing out from them (engine/effects/bodies.py), the
+released girder stays level on its pier cap instead of sinking half a spacing into it
+and tipping: its rotation over the whole reference run is at most 4.6e-5 rad (0.2 mm at
+its edge), so that 1e-6 of it (4.6e-11 rad) is below what round-off moves (6.5e-11 rad
+here). Its rotation is therefore compared by what it moves the girder's edge, GIRDER_ARM
+from its centre, to 1e-6 of the displacement's scale, the tolerance of its position.
 """
 
 from pathlib import Path
@@ -51,6 +58,7 @@ from engine import build_preset, run
 
 DATA = Path(__file__).parent.parent / "data"
 AFTER_RELEASE = 11  # washout rows compared after the bearings give way (about 0.04 s)
+GIRDER_ARM = 5.0  # m, from the washout girder's centre to its edge (half its 10 m width)
 
 
 def _history(preset, **params):
@@ -64,9 +72,10 @@ def _reference(name):
         return {key.replace("__", "/"): saved[key] for key in saved.files}
 
 
-def _close(new, old, key, relative, rows=slice(None)):
-    """new and old agree on `rows` within `relative` of old's largest value over the run."""
-    scale = max(float(np.nanmax(np.abs(old))), 1e-30)
+def _close(new, old, key, relative, rows=slice(None), scale=None):
+    """new and old agree on `rows` within `relative` of old's largest value over the run
+    (or of `scale`)."""
+    scale = max(float(np.nanmax(np.abs(old))) if scale is None else scale, 1e-30)
     difference = float(np.nanmax(np.abs(np.asarray(new)[rows] - old[rows])))
     assert difference <= relative * scale, (
         f"{key}: differs by {difference:.3g}, {difference / scale:.2g} of its scale"
@@ -93,8 +102,11 @@ def test_washout_on_bearings_matches_the_plain_step():
     # path is set by round-off (module doc), not by the step.
     rows = slice(0, int(released[0]) + AFTER_RELEASE + 1)
     assert len(history["time"]) >= rows.stop and len(reference["time"]) >= rows.stop
-    for key in ("time", "bodies/girder/displacement", "bodies/girder/rotation"):
+    for key in ("time", "bodies/girder/displacement"):
         _close(history[key], reference[key], key, 1e-6, rows)
+    edge = "bodies/girder/rotation"  # as the displacement of the girder's edge (module doc)
+    reach = float(np.nanmax(np.abs(reference["bodies/girder/displacement"])))
+    _close(GIRDER_ARM * history[edge], GIRDER_ARM * reference[edge], edge, 1e-6, rows, scale=reach)
     for key in ("bodies/girder/force", "bodies/girder/moment", "bodies/girder/velocity", "probes/pressure"):
         _close(history[key], reference[key], key, 1e-4, rows)
     np.testing.assert_array_equal(
