@@ -20,6 +20,7 @@ import httpx
 import numpy as np
 
 from engine.forces import DESIGN_WINDOW, centred_running_mean, force_figures
+from engine.run_quality import describe as describe_quality
 
 
 def free_port() -> int:
@@ -128,6 +129,8 @@ def main(argv: list[str] | None = None) -> int:
                 f"estimate: {estimate['n_particles']} particles ({estimate['n_particles_end']} by t_end "
                 f"with the inflow's), {estimate['steps']} steps, about {estimate['wall_seconds']:.0f} s"
             )
+            for warning in estimate.get("warnings", []):
+                print(f"warning: {warning}")
             answer = client.post("/jobs", json=request, headers={"Idempotency-Key": f"demo-{time.time()}"})
             answer.raise_for_status()
             job_id = answer.json()["id"]
@@ -165,6 +168,9 @@ def main(argv: list[str] | None = None) -> int:
                 + (f"gave way at t = {release_time:.3f} s" if release_time is not None else "held to the end")
             )
             print(f"final girder displacement: x = {final_disp[0]:+.3f} m, z = {final_disp[2]:+.3f} m")
+            quality = (final.get("summary") or {}).get("quality")
+            if quality:
+                print(describe_quality(quality))
             figure = out / "washout_histories.png"
             plot(force, disp, release_time, figure)
             print(f"histories plotted in {figure}")
