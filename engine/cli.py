@@ -317,7 +317,7 @@ def cmd_sweep(args) -> int:
     import os
 
     try:
-        from service.sweeps import run_local, summary_table
+        from service.sweeps import clear_sweep, run_local, summary_table
     except ImportError as exc:
         print(
             f"error: sweeps need the service's extras: pip install 'isph-washout[service]' ({exc})",
@@ -332,6 +332,14 @@ def cmd_sweep(args) -> int:
     grid = _parse_grid(args.grid)
     workers = args.workers or len(os.sched_getaffinity(0))
     out = Path(args.out)
+    held = [name for name in ("sweep.json", "summary.csv") if (out / name).exists()]
+    if held and not args.overwrite:
+        raise SceneError(
+            f"--out: {out} already holds a sweep ({', '.join(held)}); give --overwrite to replace it "
+            "(its cases' runs too), or another directory"
+        )
+    if held:
+        clear_sweep(out)
     rows = run_local(args.preset, grid, parse_sets(args.set), out, workers, threads=args.threads)
     print(summary_table(rows))
     print(f"summary: {out / 'summary.csv'}", file=sys.stderr)
@@ -413,6 +421,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sweep.add_argument(
         "--out", required=True, help="output directory: OUT/<case>/results.zarr, OUT/summary.csv"
+    )
+    sweep.add_argument(
+        "--overwrite", action="store_true", help="replace an earlier sweep in --out (its cases' runs too)"
     )
     sweep.add_argument("--workers", type=int, help="cases run at once (default: one per core)")
     sweep.add_argument(

@@ -262,6 +262,29 @@ def build_cases(preset: str, grid: dict[str, list], parameters: dict) -> list[tu
     return built
 
 
+def clear_sweep(out: Path) -> list[str]:
+    """Remove an earlier local sweep from `out`: its cases' runs (engine.run_directory:
+    their folders too once nothing else is in them), sweep.json and summary.csv. Returns
+    the names removed; other files are left alone."""
+    from engine.run_directory import clear_run
+
+    removed = []
+    plan = out / "sweep.json"
+    names = [case["name"] for case in json.loads(plan.read_text()).get("cases", [])] if plan.exists() else []
+    for name in names:
+        folder = out / name
+        if folder.is_dir() and not folder.is_symlink():
+            clear_run(folder)
+            if not any(folder.iterdir()):
+                folder.rmdir()
+            removed.append(name)
+    for name in ("sweep.json", "summary.csv"):
+        if (out / name).exists():
+            (out / name).unlink()
+            removed.append(name)
+    return removed
+
+
 def run_local(
     preset: str,
     grid: dict[str, list],

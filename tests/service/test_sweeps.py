@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import sqlite3
 import subprocess
@@ -404,3 +405,31 @@ def test_isph_sweep_runs_every_case_and_writes_the_summary(tmp_path):
         assert float(row["girder_peak_uplift"]) == force[:, 2].max()
         assert float(row["girder_final_displacement_x"]) == store["bodies/girder/displacement"][-1, 0]
     assert float(rows[1]["girder_peak_force_x"]) > float(rows[0]["girder_peak_force_x"])
+
+    # The same --out again is refused, touching nothing; --overwrite replaces the sweep.
+    again = subprocess.run(
+        command + ["--grid", "inflow_velocity=10"] + common, capture_output=True, text=True, timeout=120
+    )
+    assert again.returncode == 2 and "already holds a sweep" in again.stderr and "--overwrite" in again.stderr
+    assert (out / "case01-inflow_velocity=12" / "results.zarr").exists()
+    replaced = subprocess.run(
+        command + ["--grid", "inflow_velocity=10", "--overwrite"] + common,
+        capture_output=True, text=True, timeout=180,
+    )  # fmt: skip
+    assert replaced.returncode == 0, replaced.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["case00-inflow_velocity=10", "summary.csv", "sweep.json"]
+
+
+def test_clear_sweep_removes_its_cases_runs_and_keeps_other_files(tmp_path):
+    from service.sweeps import clear_sweep
+
+    names = ["case00-friction=0.3", "case01-friction=0.6"]
+    (tmp_path / "sweep.json").write_text(json.dumps({"cases": [{"name": n} for n in names]}))
+    (tmp_path / "summary.csv").write_text("case\n")
+    for name in names:
+        (tmp_path / name / "results.zarr").mkdir(parents=True)
+    (tmp_path / names[1] / "notes.txt").write_text("mine")
+    (tmp_path / "README.txt").write_text("mine")
+    assert clear_sweep(tmp_path) == names + ["sweep.json", "summary.csv"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["README.txt", names[1]]
+    assert [p.name for p in (tmp_path / names[1]).iterdir()] == ["notes.txt"]
