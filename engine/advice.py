@@ -76,24 +76,37 @@ def time_step_warnings(scene: Scene, velocity_scale: float, h: float, cfl_limit:
     ]
 
 
-def history_warnings(scene: Scene) -> list[str]:
-    """A history interval that leaves fewer than MIN_HISTORY_ROWS rows over the run."""
+def history_warnings(scene: Scene, dt: float) -> list[str]:
+    """A history interval that leaves fewer than MIN_HISTORY_ROWS rows over the run, or
+    that skips steps (about `dt` s each) of a scene with bodies, whose figures (peaks,
+    impact mean, release force, bearing utilisation) are read from the rows recorded."""
     interval = scene.output.history_interval
     if interval is None:
         return []
+    warnings = []
     rows = math.ceil(scene.t_end / interval - 1e-9)  # one each interval, the last at t_end
-    if rows >= MIN_HISTORY_ROWS:
-        return []
-    return [
-        f"output.history_interval: {interval:g} s gives {rows} history row(s) over t_end = "
-        f"{scene.t_end:g} s; give at most {scene.t_end / MIN_HISTORY_ROWS:.3g} s for a readable history"
-    ]
+    if rows < MIN_HISTORY_ROWS:
+        warnings.append(
+            f"output.history_interval: {interval:g} s gives {rows} history row(s) over t_end = "
+            f"{scene.t_end:g} s; give at most {scene.t_end / MIN_HISTORY_ROWS:.3g} s for a readable history"
+        )
+    if scene.bodies and interval > 1.5 * dt:
+        warnings.append(
+            f"output.history_interval: one row every {interval:g} s (about {interval / dt:.0f} steps) leaves "
+            "out the steps between, and the bodies' figures (the force's peaks, the impact mean, the "
+            "force at a release, the bearings' utilisation) are read from the rows: leave it unset to "
+            "record every step"
+        )
+    return warnings
 
 
-def scene_warnings(scene: Scene, state: ParticleState, velocity_scale: float, h: float, cfl_limit: float):
-    """All of the above, as a tuple of messages that each name the field to change."""
+def scene_warnings(
+    scene: Scene, state: ParticleState, velocity_scale: float, h: float, cfl_limit: float, dt: float
+):
+    """All of the above, as a tuple of messages that each name the field to change; dt (s)
+    is the step the run is expected to take."""
     return tuple(
         body_warnings(scene, state)
         + time_step_warnings(scene, velocity_scale, h, cfl_limit)
-        + history_warnings(scene)
+        + history_warnings(scene, dt)
     )

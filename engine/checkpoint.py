@@ -34,6 +34,22 @@ CHECKPOINT_NAME = "checkpoint.h5"
 LAYOUT = 3
 
 
+def scene_differences(old, new, path: str = "") -> list[tuple[str, object, object]]:
+    """(dotted path, old value, new value) of every leaf where two scenes (plain JSON data)
+    differ, in document order."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        found = []
+        for key in list(old) + [k for k in new if k not in old]:
+            found += scene_differences(old.get(key), new.get(key), f"{path}.{key}" if path else str(key))
+        return found
+    if isinstance(old, list) and isinstance(new, list) and len(old) == len(new):
+        found = []
+        for k, (a, b) in enumerate(zip(old, new)):
+            found += scene_differences(a, b, f"{path}[{k}]")
+        return found
+    return [] if old == new else [(path, old, new)]
+
+
 def scene_digest(scene_json: str) -> str:
     return hashlib.sha256(scene_json.encode()).hexdigest()
 
@@ -138,10 +154,17 @@ def load(directory: Path, scene_json: str | None = None) -> Checkpoint:
                     f"({attrs['engine_version']}) or start afresh"
                 )
             if scene_json is not None and attrs["scene_digest"] != scene_digest(scene_json):
+                changed = scene_differences(json.loads(str(attrs["scene"])), json.loads(scene_json))
+                shown = "; ".join(
+                    f"{field}: {was!r} in the checkpoint, {now!r} given" for field, was, now in changed[:4]
+                )
+                more = f" (and {len(changed) - 4} more)" if len(changed) > 4 else ""
+                shown = shown or "its digest differs"
                 raise ResumeError(
-                    f"resume: the checkpoint in {directory} belongs to another scene (its scene digest "
-                    f"{attrs['scene_digest'][:12]} differs from {scene_digest(scene_json)[:12]}); resume "
-                    "with the scene that wrote it, or use another output directory"
+                    f"resume: the checkpoint in {directory} belongs to another scene ({shown}{more}); a run "
+                    "goes on only with the scene that wrote it, t_end included, so resume with that scene "
+                    "(isph run --resume --out DIR alone takes it from the checkpoint), or start afresh in "
+                    "another output directory"
                 )
             arrays = {name: f["particles"][name][()] for name in PER_PARTICLE}
             solver = {key: f["solver"][key][()] for key in f["solver"]}

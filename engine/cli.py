@@ -205,8 +205,7 @@ def cmd_run(args) -> int:
     out = Path(args.out)
     _check_out(out, args)
     cost = estimate(scene)
-    if not args.quiet:
-        print(f"estimate: {cost.describe()}", file=sys.stderr)
+    print(f"estimate: {cost.describe()}", file=sys.stderr)
     for warning in cost.warnings:
         print(f"warning: {warning}", file=sys.stderr)
     bar = None if args.quiet else _TqdmProgress(scene.t_end)
@@ -229,14 +228,13 @@ def cmd_run(args) -> int:
     if quality:
         report["quality"] = quality
     print(json.dumps(report, indent=2))
-    if not args.quiet:
-        from .body_figures import describe
-        from .run_quality import describe as describe_quality
+    from .body_figures import describe
+    from .run_quality import describe as describe_quality
 
-        for name, row in figures.items():
-            print(describe(name, row, scene.dim), file=sys.stderr)
-        if quality:
-            print(describe_quality(quality), file=sys.stderr)
+    for name, row in figures.items():
+        print(describe(name, row, scene.dim), file=sys.stderr)
+    if quality:
+        print(describe_quality(quality), file=sys.stderr)
     if summary.status != "complete":
         print(f"error: {summary.error}", file=sys.stderr)
         if summary.status == "stopped" and scene.output.checkpoint_interval is not None:
@@ -376,7 +374,11 @@ def build_parser() -> argparse.ArgumentParser:
         )
         if name == "run":
             p.add_argument("--out", required=True, help="output directory for results.zarr")
-            p.add_argument("--quiet", action="store_true", help="no progress bar")
+            p.add_argument(
+                "--quiet",
+                action="store_true",
+                help="no progress bar (the estimate and the figures still print)",
+            )
             p.add_argument(
                 "--resume",
                 action="store_true",

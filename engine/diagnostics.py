@@ -13,6 +13,7 @@ DIAGNOSTIC_UNITS = {
     "ppe_iterations": "1",
     "ppe_residual": "1",
     "density_error": "1",
+    "density_error_median": "1",
     "kinetic_energy": "J (J/m in 2D)",
     "n_fluid": "1",
     "wall_seconds": "s",
@@ -92,7 +93,11 @@ class Recorder:
         u = state.u.take(index, axis=0)
         speed2 = np.einsum("nd,nd->n", u, u)
         interior = fluid & ~state.free_surface
-        density_error = float(np.max(np.abs(state.sigma[interior] - 1.0))) if interior.any() else 0.0
+        deviation = np.abs(state.sigma[interior] - 1.0)
+        density_error = float(np.max(deviation)) if deviation.size else 0.0
+        # The largest is set by the particles just below the surface, whose kernel sums
+        # lose up to the free-surface threshold's 10% to the air; the median is the bulk's.
+        density_error_median = float(np.median(deviation)) if deviation.size else 0.0
         on_floor = index[state.x[:, -1].take(index) <= self.floor + 2.0 * self.dx]
         front = float(state.x[:, 0].take(on_floor).max()) if on_floor.size else np.nan
         return {
@@ -100,6 +105,7 @@ class Recorder:
             "ppe_iterations": float(report.get("ppe_iterations", 0)),
             "ppe_residual": float(report.get("ppe_residual", 0.0)),
             "density_error": density_error,
+            "density_error_median": density_error_median,
             "kinetic_energy": float(0.5 * np.sum(state.mass.take(index) * speed2)),
             "n_fluid": float(index.size),
             "wall_seconds": wall,

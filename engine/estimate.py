@@ -302,5 +302,5 @@ def estimate(scene: Scene | dict) -> Estimate:
         stage_shares=figures.stage_shares(
             [name for name, _ in stepper.stages], unknowns_mean * iterations / n_mean
         ),
-        warnings=scene_warnings(scene, state, scale, stepper.kernel.h, stepper.CFL_LIMIT),
+        warnings=scene_warnings(scene, state, scale, stepper.kernel.h, stepper.CFL_LIMIT, float(dt)),
     )

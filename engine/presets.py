@@ -447,7 +447,13 @@ def bridge_washout(
         ],
         probes=[
             Probe(name="front_face", x=[girder_front - 0.5 * dx] + side + [mid]),
-            Probe(name="soffit", x=[girder_front + 0.5 * web] + side + [soffit - 0.5 * dx]),
+            # Under the girder: in 3D the soffit between the piers; in 2D the cap beam is
+            # under the whole girder, so the water there meets the cap's underside.
+            (
+                Probe(name="soffit", x=[girder_front + 0.5 * web] + side + [soffit - 0.5 * dx])
+                if dim == 3
+                else Probe(name="cap_underside", x=[centre_x, soffit - pier_cap - 0.5 * dx])
+            ),
             Probe(name="deck_top", x=[centre_x] + side + [soffit + girder_height + 0.5 * dx]),
             Probe(name="rear_face", x=[girder_front + girder_width + 0.5 * dx] + side + [mid]),
         ],

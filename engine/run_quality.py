@@ -9,8 +9,10 @@ from .results import stored_scene
 
 
 def run_quality(root) -> dict:
-    """From the store `root`'s diagnostics over the rows written: the density error
-    max |rho/rho0 - 1| (its median and largest over the rows after the first), the rows
+    """From the store `root`'s diagnostics over the rows written: the bulk density error
+    (each row's median |rho/rho0 - 1| below the free surface: its median and largest over
+    the rows after the first), the largest density error (set near the surface, where the
+    kernel sums lose up to the free-surface threshold's 10% to the air), the rows
     whose pressure solve missed its tolerance, the particles that escaped as spray (the
     counter's last value), and the steps retried with a smaller dt and the wall guard's
     corrections summed over the rows (every step's, unless a history_interval thins them)."""
@@ -21,12 +23,14 @@ def run_quality(root) -> dict:
         return np.asarray(diagnostics[name][:n]) if name in diagnostics else np.empty(0)
 
     density = series("density_error")[1:]
+    bulk = series("density_error_median")[1:]
     residual = series("ppe_residual")[1:]
     rtol = float(stored_scene(root)["numerics"]["ppe_rtol"])
     escaped = series("escaped")
     return {
         "rows": int(n),
-        "density_error_median": float(np.median(density)) if density.size else None,
+        "bulk_density_error": float(np.median(bulk)) if bulk.size else None,
+        "bulk_density_error_max": float(bulk.max()) if bulk.size else None,
         "density_error_max": float(density.max()) if density.size else None,
         "ppe_rows_above_tolerance": int(np.count_nonzero(residual > rtol * 1.0001)),
         "escaped": int(escaped[-1]) if escaped.size else 0,
@@ -38,9 +42,9 @@ def run_quality(root) -> dict:
 def describe(quality: dict) -> str:
     """One line of run_quality for a person."""
     parts = []
-    if quality["density_error_max"] is not None:
-        median, largest = quality["density_error_median"], quality["density_error_max"]
-        parts.append(f"density error median {median:.1%}, largest {largest:.1%}")
+    if quality["bulk_density_error"] is not None:
+        median, largest = quality["bulk_density_error"], quality["bulk_density_error_max"]
+        parts.append(f"bulk density error {median:.2%} (at most {largest:.2%})")
     missed = quality["ppe_rows_above_tolerance"]
     parts.append(
         "the pressure solve met its tolerance on every row"

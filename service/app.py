@@ -160,7 +160,10 @@ def serve(settings: Settings) -> None:
     """Run the service with uvicorn (blocking). Refuses a non-loopback address without tokens."""
     import uvicorn
 
-    tokens = load_tokens(settings.tokens, settings.tokens_file)
+    try:
+        tokens = load_tokens(settings.tokens, settings.tokens_file)
+    except ValueError as exc:  # a short or malformed token, an unreadable tokens file
+        raise SystemExit(f"error: {exc}") from None
     if tokens.open and not is_loopback(settings.host):
         raise SystemExit(
             f"error: no bearer tokens are configured, so the service only listens on loopback, not on "

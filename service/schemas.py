@@ -251,6 +251,15 @@ class BodyPeaks(BaseModel):
     release_time: float | None = Field(
         None, description="first time the body was `released` (its bearings gave way), s; null if never"
     )
+    release_force_x: float | None = Field(
+        None,
+        description="force x in the row where the bearings gave way, N/m in 2D, N in 3D; null if they held",
+    )
+    bearing_utilisation: float | None = Field(
+        None,
+        description="the bearings' largest |F_h| / (mu max(W - F_z, 0) + shear capacity) over the rows "
+        "recorded while they held (1: at capacity); null for a body without bearings",
+    )
     final_displacement: dict[str, float | None] = Field(
         description="displacement at the last row, m: x and z in 2D, x, y and z in 3D"
     )

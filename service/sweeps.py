@@ -30,13 +30,23 @@ UNITS = {
     "impact_mean_force_x": "N/m in 2D, N in 3D",
     "peak_uplift": "N/m in 2D, N in 3D",
     "release_time": "s",
+    "release_force_x": "N/m in 2D, N in 3D",
+    "bearing_utilisation": "1",
     "impact_time": "s",
     "impact_end": "s",
     "final_displacement": "m",
     "sim_time": "s",
 }
 # A body's single-valued figures, in the order of the CSV columns.
-_FIGURES = ("peak_force_x", "smoothed_peak_force_x", "impact_mean_force_x", "peak_uplift", "release_time")
+_FIGURES = (
+    "peak_force_x",
+    "smoothed_peak_force_x",
+    "impact_mean_force_x",
+    "peak_uplift",
+    "release_time",
+    "release_force_x",
+    "bearing_utilisation",
+)
 _NAME_CHARACTERS = re.compile(r"[^A-Za-z0-9._=+-]")
 
 
@@ -158,7 +168,8 @@ def _body_columns(rows: list[dict]) -> list[tuple[str, str, str | None]]:
 def columns(rows: list[dict]) -> list[str]:
     """The header of the CSV form: case, name, the cases' own parameters, status,
     sim_time, then per body <body>_peak_force_x, _smoothed_peak_force_x,
-    _impact_mean_force_x, _peak_uplift, _release_time and
+    _impact_mean_force_x, _peak_uplift, _release_time, _release_force_x,
+    _bearing_utilisation and
     _final_displacement_x (_y in 3D) and _z."""
     body = ["_".join(p for p in column if p) for column in _body_columns(rows)]
     return ["case", "name", *_parameter_keys(rows), "status", "sim_time", *body]
@@ -317,7 +328,10 @@ def run_local(
     }
     (out / "sweep.json").write_text(json.dumps(plan, indent=2) + "\n")
     for case, scene in built:
-        echo(f"{case.name}: {estimate(scene).describe()}")
+        cost = estimate(scene)
+        echo(f"{case.name}: {cost.describe()}")
+        for warning in cost.warnings:
+            echo(f"{case.name}: warning: {warning}")
     outcomes: dict[int, dict] = {}
     started = time.monotonic()
     pool = ProcessPoolExecutor(max_workers=max(1, workers), mp_context=multiprocessing.get_context("spawn"))

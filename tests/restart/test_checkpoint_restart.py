@@ -135,8 +135,13 @@ def test_resume_refusals(tmp_path, straight):
     run(scene, out=out, progress=stop)
     before = _histories(out)
     other = build_preset("bridge_washout", **(WASHOUT | {"inflow_velocity": 8.0}))
-    with pytest.raises(ResumeError, match="belongs to another scene"):
+    with pytest.raises(ResumeError, match="belongs to another scene") as refused:
         run(other, out=out, resume=True)
+    # it names what differs, with both values (the faster bore's scene is taller too)
+    assert "in the checkpoint, " in str(refused.value) and " given" in str(refused.value)
+    longer = build_preset("bridge_washout", **(WASHOUT | {"t_end": 3.0}))
+    with pytest.raises(ResumeError, match=r"t_end: .* in the checkpoint, .* given.*t_end included"):
+        run(longer, out=out, resume=True)
     _same(before, _histories(out), skip=())  # a refusal touches nothing
 
     path = out / CHECKPOINT_NAME

@@ -62,6 +62,16 @@ def test_open_service_refuses_a_public_address(tmp_path):
     assert "only listens on loopback" in result.stderr and "ISPH_TOKENS" in result.stderr
 
 
+def test_a_short_token_stops_the_service_with_one_line(tmp_path):
+    result = subprocess.run(
+        [sys.executable, "-m", "engine.cli", "serve", "--data-dir", str(tmp_path)],
+        capture_output=True, text=True, timeout=60,
+        env={"PATH": "/usr/bin:/bin", "HOME": str(tmp_path), "ISPH_TOKENS": "alice:secret1"},
+    )  # fmt: skip
+    assert result.returncode != 0 and "Traceback" not in result.stderr
+    assert result.stderr.strip() == "error: ISPH_TOKENS entry 1: a token must be at least 16 characters"
+
+
 def test_limit_on_particles(make_settings):
     with client_for(make_settings(workers=0, max_particles=1500)) as client:
         answer = client.post("/jobs", json=SHORT_JOB)

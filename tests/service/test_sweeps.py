@@ -102,6 +102,12 @@ def test_a_grid_runs_every_case_and_its_summary_matches_each_jobs_histories(make
             gave_way = np.flatnonzero(released == 1.0)
             release = time_[gave_way[0]] if gave_way.size else None
             assert girder["release_time"] == release
+            # the bearings gave way where the force passed their capacity, and held below it
+            if gave_way.size:
+                assert girder["release_force_x"] == force[gave_way[0], 0]
+                assert girder["bearing_utilisation"] < 1.0
+            else:
+                assert girder["release_force_x"] is None and girder["bearing_utilisation"] <= 1.0
             # the mean from the impact stops where the bearings gave way, else at the last row
             assert girder["impact_end"] == (release if gave_way.size else time_[-1])
             within = (time_ >= girder["impact_time"]) & (time_ <= girder["impact_end"])
@@ -155,13 +161,15 @@ def test_an_explicit_list_of_cases_and_the_list_of_sweeps(make_settings):
                 "impact_mean_force_x": None,
                 "peak_uplift": None,
                 "release_time": None,
+                "release_force_x": None,
+                "bearing_utilisation": None,
                 "final_displacement": {"x": None, "z": None},
             }
         ]
         text = client.get(f"/sweeps/{sweep['id']}", params={"format": "csv"}).text
         header, first, _ = text.strip().splitlines()
         assert header.startswith("case,name,inflow_velocity,friction,status,sim_time,girder_peak_force_x")
-        assert first == "0,case00-inflow_velocity=8,8.0,,accepted,0.0,,,,,,,"
+        assert first == "0,case00-inflow_velocity=8,8.0,,accepted,0.0,,,,,,,,,"
 
         ids = [sweep["id"]] + [client.post("/sweeps", json=LISTED).json()["id"] for _ in range(2)]
         page = client.get("/sweeps", params={"limit": 2}).json()
@@ -389,6 +397,8 @@ def test_isph_sweep_runs_every_case_and_writes_the_summary(tmp_path):
         "girder_impact_mean_force_x",
         "girder_peak_uplift",
         "girder_release_time",
+        "girder_release_force_x",
+        "girder_bearing_utilisation",
         "girder_final_displacement_x",
         "girder_final_displacement_z",
     ]

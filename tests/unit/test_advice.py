@@ -52,6 +52,14 @@ def test_a_fixed_dt_the_cfl_check_will_stop_is_warned_and_a_safe_one_is_not():
     assert not [w for w in estimate(safe).warnings if w.startswith("numerics.dt")]
 
 
+def test_a_history_that_skips_steps_of_a_scene_with_bodies_is_warned():
+    thinned = estimate(build_preset("bridge_washout", dx=1.0, t_end=1.0, history_interval=0.1))
+    (warning,) = [w for w in thinned.warnings if "leaves out the steps" in w]
+    assert warning.startswith("output.history_interval: one row every 0.1 s") and "unset" in warning
+    every_step = estimate(build_preset("bridge_washout", dx=1.0, t_end=1.0))
+    assert not [w for w in every_step.warnings if w.startswith("output.history_interval")]
+
+
 def test_a_history_of_too_few_rows_is_warned():
     sparse = estimate(build_preset("dam_break", dx=0.02, t_end=0.3, history_interval=0.1))
     (warning,) = [w for w in sparse.warnings if w.startswith("output.history_interval")]
@@ -91,7 +99,7 @@ def test_isph_run_prints_each_bodys_figures_and_the_store_keeps_its_mass(tmp_pat
     assert girder["impact_time"] < girder["impact_end"] <= 1.6 + 1e-9
     assert "warning: bodies[0] (girder)" in proc.stderr
     assert "girder: streamwise force peak" in proc.stderr and "bearings" in proc.stderr
-    assert "run quality: density error median" in proc.stderr
+    assert "run quality: bulk density error" in proc.stderr
 
     from engine.results import open_store
 
@@ -120,6 +128,7 @@ def test_run_quality_counts_what_the_numerics_missed():
     rows = {
         "time": np.array([0.0, 0.1, 0.2, 0.3, 0.4]),
         "density_error": np.array([0.5, 0.01, 0.03, 0.02, 0.2]),  # the first row (the lattice) left out
+        "density_error_median": np.array([0.4, 0.001, 0.004, 0.002, 0.003]),
         "ppe_residual": np.array([0.0, 1e-8, 3e-7, 1e-7, 2e-7]),
         "escaped": np.array([0.0, 0.0, 1.0, 1.0, 4.0]),  # a counter
         "retries": np.array([0.0, 1.0, 0.0, 2.0, 0.0]),  # per step
@@ -128,7 +137,8 @@ def test_run_quality_counts_what_the_numerics_missed():
     quality = run_quality(_Store(rows, {"numerics": {"ppe_rtol": 1e-7}}))
     assert quality == {
         "rows": 5,
-        "density_error_median": pytest.approx(0.025),
+        "bulk_density_error": pytest.approx(0.0025),
+        "bulk_density_error_max": 0.004,
         "density_error_max": 0.2,
         "ppe_rows_above_tolerance": 2,
         "escaped": 4,
@@ -136,5 +146,23 @@ def test_run_quality_counts_what_the_numerics_missed():
         "wall_corrections": 4,
     }
     line = describe(quality)
-    assert "median 2.5%, largest 20.0%" in line and "missed its tolerance on 2 row(s)" in line
+    assert "bulk density error 0.25% (at most 0.40%)" in line and "missed its tolerance on 2 row(s)" in line
     assert "4 particle(s) left as spray" in line and "3 step(s) retried" in line
+
+
+def test_bearing_utilisation_is_the_release_criterions_demand_over_capacity():
+    import numpy as np
+
+    from engine.body_figures import bearing_utilisation
+
+    bearing = {"friction": 0.5, "shear_capacity": 10.0, "uplift_capacity": 0.0}
+    # W = 100: capacity 0.5 max(100 - F_z, 0) + 10; at F = (50, 0, 20) exactly 50 (1.0)
+    force = np.array([[10.0, 0.0, 0.0], [50.0, 0.0, 20.0], [-30.0, 0.0, 100.0]])
+    assert bearing_utilisation(force[:2], 100.0, bearing, ("x", "z")) == pytest.approx(1.0)
+    # lifted off (W - F_z = 0): only the shear capacity holds, 30 of 10
+    assert bearing_utilisation(force, 100.0, bearing, ("x", "z")) == pytest.approx(3.0)
+    # 3D: the horizontal force is |(F_x, F_y)|
+    assert bearing_utilisation(
+        np.array([[30.0, 40.0, 0.0]]), 100.0, bearing, ("x", "y", "z")
+    ) == pytest.approx(50.0 / 60.0)
+    assert bearing_utilisation(np.zeros((0, 3)), 100.0, bearing, ("x", "z")) is None

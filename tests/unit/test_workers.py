@@ -134,7 +134,11 @@ def test_a_body_in_water_on_two_threads_follows_one_threads_run(density_ratio, c
             continue
         one, two = np.asarray(one, dtype=float), np.asarray(histories[2][name], dtype=float)
         scale = float(np.max(np.abs(one))) if one.size else 0.0
-        np.testing.assert_allclose(two, one, rtol=0, atol=1e-6 * scale, err_msg=name)
+        # |sigma - 1| is a difference from 1: its rounding is some ulps of 1 (2.2e-16 each)
+        # whatever its size, so the density errors of a box still near its lattice (the
+        # bulk's median 3e-10 after four steps, its two sums 3e-15 apart) get that floor.
+        floor = 1e-13 if name.startswith("diagnostics/density_error") else 0.0
+        np.testing.assert_allclose(two, one, rtol=0, atol=max(1e-6 * scale, floor), err_msg=name)
 
 
 def test_small_malloc_thresholds_are_undone_only_where_the_environment_set_them():
