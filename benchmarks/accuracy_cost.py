@@ -179,6 +179,11 @@ RUNS_3D = [
     ("dam_break", {"dim": 3, "dx": L_DAM / 8}, "full"),
     ("dam_break", {"dim": 3, "dx": L_DAM / 10}, "full"),
     ("bridge_washout", {"dim": 3, "dx": 1.0, "span": 4.0, "girder": "fixed", "t_end": 2.0}, "full"),
+    # Two larger ones: with only runs of at most 13k particles the fitted 3D cost per
+    # particle-step was set by their fixed costs, and a 3D washout at dx 0.5 m (28k
+    # particles) took 2.6 times its estimate (a user review, 2026-12-22).
+    ("dam_break", {"dim": 3, "dx": L_DAM / 16}, "full"),
+    ("bridge_washout", {"dim": 3, "dx": 0.5, "span": 4.0, "girder": "fixed", "t_end": 2.0}, "full"),
 ]
 
 STAGES_ORDER = (
@@ -807,6 +812,7 @@ def fit_cost_model(rows: list[dict], method: str = "minimax") -> dict:
         totals: dict[str, float] = {}
         particle_steps: dict[str, float] = {}
         cg_work = 0.0
+        pressure_rate, cg_rate = [], []  # per run: pressure seconds and CG work per particle-step
         for r in mine:
             stages = json.loads(r["stage_seconds"] or "{}")
             for stage, secs in stages.items():
@@ -814,6 +820,14 @@ def fit_cost_model(rows: list[dict], method: str = "minimax") -> dict:
                 particle_steps[stage] = particle_steps.get(stage, 0.0) + r["steps"] * mean_particles(r)
             if "pressure" in stages:
                 cg_work += r["steps"] * mean_unknowns(r) * expected_iterations(law, r)
+                if r["steps"] > 0 and r.get("ppe_iterations_mean") not in (None, ""):
+                    pressure_rate.append(stages["pressure"] / (r["steps"] * mean_particles(r)))
+                    cg_rate.append(mean_unknowns(r) * float(r["ppe_iterations_mean"]) / mean_particles(r))
+        # The pressure stage's measured seconds per unknown-iteration: the slope of its seconds
+        # per particle-step against the runs' CG work per particle-step (least squares), which
+        # the stage shares move a scene's pressure share by. The fitted iteration_seconds is
+        # shared by the wall model of both dimensions and stands for more than the stage.
+        slope = float(np.polyfit(cg_rate, pressure_rate, 1)[0]) if len(set(cg_rate)) > 1 else 0.0
         order = sorted(totals, key=lambda s: STAGES_ORDER.index(s) if s in STAGES_ORDER else 99)
         cg_per_particle_step = cg_work / particle_steps["pressure"] if "pressure" in particle_steps else 0.0
         dims[str(dim)] = {
@@ -825,6 +839,7 @@ def fit_cost_model(rows: list[dict], method: str = "minimax") -> dict:
             "particle_bytes": float(f"{m1:.4g}"),
             "stage_particle_step_seconds": {s: float(f"{totals[s] / particle_steps[s]:.3g}") for s in order},
             "stage_iterations_per_particle_step": float(f"{cg_per_particle_step:.4g}"),
+            "pressure_iteration_seconds": float(f"{max(slope, 0.0):.4g}"),
         }
     return dims
 

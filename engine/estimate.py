@@ -61,6 +61,9 @@ class CostFigures:
     # the CG iterations per particle-step (unknowns x expected iterations) within its pressure.
     stage_particle_step_seconds: dict[str, float] = field(default_factory=dict)
     stage_iterations_per_particle_step: float = 0.0
+    # The pressure stage's measured seconds per unknown and CG iteration (the study's slope;
+    # 0: not calibrated, iteration_seconds stands in), which moves a scene's pressure share.
+    pressure_iteration_seconds: float = 0.0
 
     def stage_shares(self, stages: list[str], iterations_per_particle_step: float) -> dict[str, float]:
         """The fractions of a step's time that `stages` take, by the study's measured seconds
@@ -73,7 +76,8 @@ class CostFigures:
         }
         if "pressure" in known:
             cg_change = iterations_per_particle_step - self.stage_iterations_per_particle_step
-            known["pressure"] = max(known["pressure"] + self.iteration_seconds * cg_change, 0.0)
+            per_iteration = self.pressure_iteration_seconds or self.iteration_seconds
+            known["pressure"] = max(known["pressure"] + per_iteration * cg_change, 0.0)
         total = sum(known.values())
         return {s: v / total for s, v in known.items()} if total > 0 else {}
 
