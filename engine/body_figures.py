@@ -28,6 +28,26 @@ def body_names(root) -> list[str]:
     return sorted(name for name, _ in root["bodies"].groups())
 
 
+# Each body's single-valued figures, in the order body_figures gives them.
+FIGURES = (
+    "peak_force_x",
+    "smoothed_peak_force_x",
+    "impact_time",
+    "impact_end",
+    "impact_mean_force_x",
+    "peak_uplift",
+    "release_time",
+    "release_force_x",
+    "bearing_utilisation",
+)
+
+
+def empty_figures(motion: str | None, labels) -> dict:
+    """A body's figures before its store holds any row: all None (`labels`: the
+    displacement's components, x and z in 2D)."""
+    return {"motion": motion} | dict.fromkeys(FIGURES) | {"final_displacement": dict.fromkeys(labels)}
+
+
 def body_figures(root) -> dict[str, dict]:
     """{name: {peak_force_x, smoothed_peak_force_x, impact_time, impact_end,
     impact_mean_force_x, peak_uplift, release_time, release_force_x, bearing_utilisation,
@@ -53,19 +73,7 @@ def body_figures(root) -> dict[str, dict]:
     figures = {}
     for name in body_names(root):
         base = f"bodies/{name}"
-        row = {
-            "motion": motions.get(name),
-            "peak_force_x": None,
-            "smoothed_peak_force_x": None,
-            "impact_time": None,
-            "impact_end": None,
-            "impact_mean_force_x": None,
-            "peak_uplift": None,
-            "release_time": None,
-            "release_force_x": None,
-            "bearing_utilisation": None,
-            "final_displacement": dict.fromkeys(labels),
-        }
+        row = empty_figures(motions.get(name), labels)
         if all(f"{base}/{q}" in root for q in ("force", "released", "displacement")) and n > 0:
             force = np.asarray(root[f"{base}/force"][:n])
             released = np.flatnonzero(np.asarray(root[f"{base}/released"][:n]) == 1.0)

@@ -21,6 +21,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
+from engine.body_figures import empty_figures
+
 from . import results
 
 # The summary's figures, per body, and their units.
@@ -37,7 +39,7 @@ UNITS = {
     "final_displacement": "m",
     "sim_time": "s",
 }
-# A body's single-valued figures, in the order of the CSV columns.
+# The body figures (engine.body_figures.FIGURES) the CSV has, in the order of its columns.
 _FIGURES = (
     "peak_force_x",
     "smoothed_peak_force_x",
@@ -132,10 +134,7 @@ def summary_row(
     for body in scene.get("bodies", []):
         name = body["name"]
         found = (peaks or {}).get(name)
-        empty = dict.fromkeys(_FIGURES + ("impact_time", "impact_end"))
-        figures = found or (
-            empty | {"motion": body.get("motion"), "final_displacement": dict.fromkeys(labels)}
-        )
+        figures = found or empty_figures(body.get("motion"), labels)
         bodies.append({"body": name} | figures)
     return {
         "case": case.index,
