@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from typing import Annotated, Literal, Union
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from .kernels import KERNEL_NAMES
@@ -48,10 +49,82 @@ class Polygon(_Model):
 
     @field_validator("vertices")
     @classmethod
-    def _pairs(cls, v: list[list[float]]) -> list[list[float]]:
+    def _simple(cls, v: list[list[float]]) -> list[list[float]]:
+        """The vertices of one simple polygon, in either order. A closing vertex that
+        repeats the first is dropped (the polygon closes itself); coinciding neighbours,
+        zero area and edges that cross or touch are refused, naming the vertices."""
         if any(len(p) != 2 for p in v):
             raise ValueError("every vertex is an (x, z) pair")
+        if len(v) > 3 and v[-1] == v[0]:
+            v = v[:-1]
+        if len(v) < 3:
+            raise ValueError("a polygon needs at least 3 distinct vertices")
+        for k in range(len(v)):
+            if v[k] == v[(k + 1) % len(v)]:
+                raise ValueError(f"vertices[{k}] and vertices[{(k + 1) % len(v)}] coincide ({v[k]})")
+        crossing = _crossing_edges(v)
+        if crossing is not None:
+            a, b = crossing
+            n = len(v)
+            raise ValueError(
+                f"edges vertices[{a}]-vertices[{(a + 1) % n}] and vertices[{b}]-vertices[{(b + 1) % n}] "
+                "cross or touch: the polygon must not intersect itself (list its vertices in order "
+                "round its boundary)"
+            )
+        if _polygon_area(v) == 0.0:
+            raise ValueError("the vertices are collinear: the polygon has no area")
         return v
+
+
+def _polygon_area(vertices: list[list[float]]) -> float:
+    """Signed area by the shoelace formula (m^2), positive anticlockwise in (x, z)."""
+    n = len(vertices)
+    return 0.5 * sum(
+        vertices[k][0] * vertices[(k + 1) % n][1] - vertices[(k + 1) % n][0] * vertices[k][1]
+        for k in range(n)
+    )
+
+
+def _crossing_edges(vertices: list[list[float]]) -> tuple[int, int] | None:
+    """The first pair (a, b), a < b, of non-adjacent edges that cross or touch, or None.
+    Edge k runs from vertex k to k + 1; the orientation tests of two segments
+    (Cormen et al., Introduction to Algorithms, section 33.1), over all pairs at once."""
+    points = np.asarray(vertices, dtype=float)
+    n = len(points)
+    start, end = points, np.roll(points, -1, axis=0)
+    scale = float(np.abs(points).max()) or 1.0
+    tol = 1e-12 * scale * scale
+
+    def side(origin, tip, point):
+        # sign of the cross product (tip - origin) x (point - origin), zero within round-off
+        cross = (tip[..., 0] - origin[..., 0]) * (point[..., 1] - origin[..., 1]) - (
+            tip[..., 1] - origin[..., 1]
+        ) * (point[..., 0] - origin[..., 0])
+        return np.where(np.abs(cross) <= tol, 0.0, np.sign(cross))
+
+    def on_segment(origin, tip, point):
+        return (
+            (np.minimum(origin[..., 0], tip[..., 0]) - 1e-12 * scale <= point[..., 0])
+            & (point[..., 0] <= np.maximum(origin[..., 0], tip[..., 0]) + 1e-12 * scale)
+            & (np.minimum(origin[..., 1], tip[..., 1]) - 1e-12 * scale <= point[..., 1])
+            & (point[..., 1] <= np.maximum(origin[..., 1], tip[..., 1]) + 1e-12 * scale)
+        )
+
+    a, b = np.triu_indices(n, k=2)
+    keep = ~((a == 0) & (b == n - 1))  # the last edge and the first share vertex 0
+    a, b = a[keep], b[keep]
+    p1, p2, q1, q2 = start[a], end[a], start[b], end[b]
+    d1, d2 = side(q1, q2, p1), side(q1, q2, p2)
+    d3, d4 = side(p1, p2, q1), side(p1, p2, q2)
+    hit = (d1 * d2 < 0) & (d3 * d4 < 0)
+    hit |= (d1 == 0) & on_segment(q1, q2, p1)
+    hit |= (d2 == 0) & on_segment(q1, q2, p2)
+    hit |= (d3 == 0) & on_segment(p1, p2, q1)
+    hit |= (d4 == 0) & on_segment(p1, p2, q2)
+    if not hit.any():
+        return None
+    first = int(np.flatnonzero(hit)[0])
+    return int(a[first]), int(b[first])
 
 
 class Circle(_Model):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import json
 import math
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -341,3 +342,36 @@ def test_a_run_counts_the_particles_its_inflow_adds_against_the_machines_memory(
     with pytest.raises(SceneError, match=r"\(720 of them from the inflow by t_end\).*or a shorter t_end"):
         run(scene, out=tmp_path / "out")
     assert not (tmp_path / "out" / "results.zarr").exists()
+
+
+_SQUARE_ON_THE_FLOOR = [[0.1, 0.1], [0.2, 0.1], [0.2, 0.2], [0.1, 0.2]]
+
+
+@pytest.mark.parametrize(
+    ("vertices", "reason"),
+    [
+        (
+            [[0.1, 0.1], [0.2, 0.2], [0.2, 0.1], [0.1, 0.2]],
+            r"vertices\[0\]-vertices\[1\] and vertices\[2\]-vertices\[3\] cross",
+        ),
+        ([[0.1, 0.1], [0.3, 0.1], [0.3, 0.3], [0.2, 0.1], [0.1, 0.3]], r"cross or touch"),
+        ([[0.1, 0.1], [0.2, 0.1], [0.2, 0.1], [0.1, 0.2]], r"vertices\[1\] and vertices\[2\] coincide"),
+        ([[0.1, 0.1], [0.2, 0.1], [0.3, 0.1]], r"collinear"),
+    ],
+    ids=["bow-tie", "touching", "repeated vertex", "collinear"],
+)
+def test_a_polygon_that_is_not_simple_is_refused(base, vertices, reason):
+    def add_wall(d):
+        d["walls"].append({"name": "block", "shape": {"kind": "polygon", "vertices": vertices}})
+
+    msg = _refused(_edit(base, add_wall))
+    assert re.search(r"walls\.\d+\.shape\.polygon\.vertices", msg), msg
+    assert re.search(reason, msg), msg
+
+
+def test_a_polygon_closed_by_repeating_its_first_vertex_is_the_same_polygon():
+    from engine.scene import Polygon
+
+    closed = Polygon(vertices=_SQUARE_ON_THE_FLOOR + [_SQUARE_ON_THE_FLOOR[0]])
+    assert closed.vertices == Polygon(vertices=_SQUARE_ON_THE_FLOOR).vertices
+    assert Polygon(vertices=_SQUARE_ON_THE_FLOOR[::-1]).vertices == _SQUARE_ON_THE_FLOOR[::-1]
