@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from .forces import DESIGN_WINDOW, force_figures
+from .forces import DESIGN_WINDOW, force_figures, held_force_mean
 from .results import COMPONENT_LABELS, stored_scene
 
 
@@ -39,6 +39,8 @@ FIGURES = (
     "release_time",
     "release_force_x",
     "bearing_utilisation",
+    "peak_force_x_after_release",
+    "final_speed",
 )
 
 
@@ -51,16 +53,22 @@ def empty_figures(motion: str | None, labels) -> dict:
 def body_figures(root) -> dict[str, dict]:
     """{name: {peak_force_x, smoothed_peak_force_x, impact_time, impact_end,
     impact_mean_force_x, peak_uplift, release_time, release_force_x, bearing_utilisation,
-    final_displacement}} of every body in
-    the store `root` (a zarr group, engine.results.open_store): the largest force x over
-    time (N/m in 2D, N in 3D), the largest of its running mean over
-    engine.forces.DESIGN_WINDOW, its mean from the impact to the release (or to the last
-    row while the bearings hold: engine.forces.force_figures), the largest force z, the
-    first time `released` is 1 (None while the bearings hold) and force x in that row, the
-    bearings' largest share of their sliding capacity while they held (bearing_utilisation,
-    from the rows recorded) and the last displacement
-    (m: x, z in 2D; x, y, z in 3D), with the body's `motion` (fixed, free, bearing). None
-    for what the store does not hold yet."""
+    peak_force_x_after_release, final_speed, final_displacement}} of every body in the
+    store `root` (a zarr group, engine.results.open_store). None for what the store does not
+    hold yet.
+
+    The force figures (N/m in 2D, N in 3D) are those of the load the body carried where it
+    stood: for a body whose bearings gave way, over the rows up to the release (what
+    happens to the loose girder after it, tumbling and landing, is not the tsunami's load
+    on its bearings; its largest force x is peak_force_x_after_release), else over the whole
+    history: the largest force x, the largest of its running mean over
+    engine.forces.DESIGN_WINDOW, its mean from the impact to the release or the last row
+    (engine.forces.force_figures) and the largest force z. Then the first time `released` is
+    1 (None while the bearings hold), the force x the bearings answered to then (the mean
+    over their release window, engine.forces.held_force_mean), the bearings' largest share
+    of their sliding capacity while they held (bearing_utilisation, from the rows recorded,
+    with the same mean), and the body's speed (m/s) and displacement (m: x, z in 2D; x, y,
+    z in 3D) at the last row, with the body's `motion` (fixed, free, bearing)."""
     scene = stored_scene(root)
     motions = {b["name"]: b["motion"] for b in scene.get("bodies", [])}
     bearings = {b["name"]: b.get("bearing") for b in scene.get("bodies", [])}
@@ -78,21 +86,29 @@ def body_figures(root) -> dict[str, dict]:
             force = np.asarray(root[f"{base}/force"][:n])
             released = np.flatnonzero(np.asarray(root[f"{base}/released"][:n]) == 1.0)
             release_time = float(time[released[0]]) if released.size else None
-            last = np.asarray(root[f"{base}/displacement"][n - 1])
-            streamwise = force_figures(time, force[:, 0], until=release_time)
+            stood = released[0] + 1 if released.size else n  # the rows of the load where it stood
+            streamwise = force_figures(time[:stood], force[:stood, 0])
             bearing, mass = bearings.get(name), masses.get(name)
             if motions.get(name) == "bearing" and bearing is not None and mass is not None:
-                held = slice(1, released[0]) if released.size else slice(1, n)
-                row["bearing_utilisation"] = bearing_utilisation(force[held], mass * g, bearing, labels)
+                # a store written before the bearings had a window released on each step's force
+                settled = held_force_mean(time[:stood], force[:stood], bearing.get("release_window", 0.0))
+                held = slice(1, stood - 1) if released.size else slice(1, n)
+                row["bearing_utilisation"] = bearing_utilisation(settled[held], mass * g, bearing, labels)
                 if released.size:
-                    row["release_force_x"] = _finite(force[released[0], 0])
+                    row["release_force_x"] = _finite(settled[-1, 0])
+                    row["peak_force_x_after_release"] = _finite_max(force[stood:, 0])
+            if f"{base}/velocity" in root:
+                row["final_speed"] = _finite(
+                    float(np.linalg.norm(np.asarray(root[f"{base}/velocity"][n - 1])))
+                )
+            last = np.asarray(root[f"{base}/displacement"][n - 1])
             row.update(
                 peak_force_x=_finite(streamwise.peak),
                 smoothed_peak_force_x=_finite(streamwise.smoothed_peak),
                 impact_time=_finite(streamwise.impact_time),
                 impact_end=_finite(streamwise.impact_end),
                 impact_mean_force_x=_finite(streamwise.impact_mean),
-                peak_uplift=_finite_max(force[:, 2]),
+                peak_uplift=_finite_max(force[:stood, 2]),
                 release_time=release_time,
                 final_displacement={c: _finite(last[k]) for c, k in zip(labels, columns)},
             )
@@ -102,9 +118,10 @@ def body_figures(root) -> dict[str, dict]:
 
 def bearing_utilisation(force: np.ndarray, weight: float, bearing: dict, labels) -> float | None:
     """The largest share of their sliding capacity the bearings carried over the rows of
-    `force` (N/m in 2D, N in 3D; rows x 3 components): |F_h| / (mu max(W - F_z, 0) + S),
-    the release criterion's demand over its capacity (engine/effects/bodies.py), 1 at
-    capacity; inf where a horizontal force meets no capacity, None for no rows."""
+    `force` (the force they answer to, N/m in 2D, N in 3D; rows x 3 components):
+    |F_h| / (mu max(W - F_z, 0) + S), the release criterion's demand over its capacity
+    (engine/effects/bodies.py), 1 at capacity; inf where a horizontal force meets no
+    capacity, None for no rows."""
     if force.shape[0] == 0:
         return None
     horizontal = np.hypot(force[:, 0], force[:, 1]) if "y" in labels else np.abs(force[:, 0])
@@ -118,15 +135,21 @@ def _finite_or_inf(value: float) -> float | None:
     return value if math.isfinite(value) or value == math.inf else None
 
 
-def describe(name: str, row: dict, dim: int) -> str:
-    """One line of a body's figures for a person (kN/m in 2D, kN in 3D)."""
+STILL_MOVING = 0.1  # m/s: a body faster than this at the end has not come to rest
+
+
+def describe(name: str, row: dict, dim: int, t_end: float | None = None) -> str:
+    """One line of a body's figures for a person (kN/m in 2D, kN in 3D); `t_end` (s), the
+    run's last time, tells how long the impact had lasted."""
     unit = "kN/m" if dim == 2 else "kN"
 
     def kilo(value: float | None) -> str:
         return "n/a" if value is None else f"{value / 1e3:.0f} {unit}"
 
+    gave_way = row["motion"] == "bearing" and row["release_time"] is not None
+    held = " while held" if gave_way else ""
     parts = [
-        f"{name}: streamwise force peak {kilo(row['peak_force_x'])}, "
+        f"{name}: streamwise force{held} peak {kilo(row['peak_force_x'])}, "
         f"{DESIGN_WINDOW:g} s mean peak {kilo(row['smoothed_peak_force_x'])}"
     ]
     if row["impact_mean_force_x"] is not None:
@@ -134,21 +157,30 @@ def describe(name: str, row: dict, dim: int) -> str:
             f"mean {kilo(row['impact_mean_force_x'])} from the impact at t = {row['impact_time']:.3f} s "
             f"to t = {row['impact_end']:.3f} s"
         )
+    elif row["impact_time"] is None and row["peak_force_x"] is not None:
+        until = f" by t = {t_end:.3g} s" if t_end is not None else ""
+        parts.append(f"no impact recorded{until} (the water did not reach it)")
     if row["motion"] == "bearing":
-        if row["release_time"] is None:
+        if not gave_way:
             used = row["bearing_utilisation"]
             share = f", at most {used:.0%} of their sliding capacity" if used is not None else ""
-            parts.append(f"bearings held{share}")
-        else:
-            under, used = row["release_force_x"], row["bearing_utilisation"]
-            force = f" under a streamwise force of {kilo(under)}" if under is not None else ""
-            before = (
-                f" (the rows before: at most {used:.0%} of their sliding capacity)"
-                if used is not None
+            lasted = (
+                f" through {t_end - row['impact_time']:.2f} s of impact (to the end of the run)"
+                if t_end is not None and row["impact_time"] is not None
                 else ""
             )
+            parts.append(f"bearings held{lasted}{share}")
+        else:
+            under, used = row["release_force_x"], row["bearing_utilisation"]
+            force = f" under a settled streamwise force of {kilo(under)}" if under is not None else ""
+            before = f" (before it: at most {used:.0%} of their sliding capacity)" if used is not None else ""
             parts.append(f"bearings gave way at t = {row['release_time']:.3f} s{force}{before}")
+            if row.get("peak_force_x_after_release") is not None:
+                parts.append(f"force peak after the release {kilo(row['peak_force_x_after_release'])}")
     moved = ", ".join(f"{c} = {v:+.3f} m" for c, v in row["final_displacement"].items() if v is not None)
     if moved:
         parts.append(f"final displacement {moved}")
+    speed = row.get("final_speed")
+    if speed is not None and speed > STILL_MOVING:
+        parts.append(f"still moving at {speed:.2f} m/s at the end: not where it comes to rest (run longer)")
     return "; ".join(parts)

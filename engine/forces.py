@@ -48,6 +48,24 @@ def running_mean(t: np.ndarray, f: np.ndarray, window: float) -> tuple[np.ndarra
     return t[later], (integral[later] - before) / window
 
 
+def held_force_mean(t: np.ndarray, f: np.ndarray, window: float) -> np.ndarray:
+    """At each row k, the mean of f over the last `window` seconds as a bearing sees it
+    (engine/effects/bodies.py, settled_force): each row's value held over the time since
+    the row before, (1/T) integral from t_k - T to t_k, T = min(window, t_k - t_0); f_k itself
+    for window 0 and for the first row. f: rows x components (N or N/m)."""
+    t, f = np.asarray(t, dtype=float), np.asarray(f, dtype=float)
+    if t.size == 0 or window <= 0.0:
+        return f.copy()
+    steps = np.diff(t, prepend=t[0])
+    integral = np.cumsum(steps[:, None] * f, axis=0)  # piecewise linear in t between rows
+    start = np.maximum(t - window, t[0])
+    before = np.stack([np.interp(start, t, column) for column in integral.T], axis=1)
+    span = (t - start)[:, None]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        means = np.where(span > 0, (integral - before) / np.where(span > 0, span, 1.0), f)
+    return means
+
+
 def centred_running_mean(t: np.ndarray, f: np.ndarray, window: float = DESIGN_WINDOW):
     """running_mean with each mean placed at the middle of its window (t_k - window/2), so
     that a plot lines it up with the force it averages."""

@@ -13,6 +13,7 @@ from typing import Annotated, Literal, Union
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
+from .forces import DESIGN_WINDOW
 from .kernels import KERNEL_NAMES
 
 
@@ -161,11 +162,20 @@ class Bearing(_Model):
     """Bearings holding a girder on its piers (all forces per metre of span in 2D).
 
     Held while |F_horizontal| <= friction * max(W - F_uplift, 0) + shear_capacity and
-    F_uplift - W <= uplift_capacity, with W the girder's weight and F the fluid force."""
+    F_uplift - W <= uplift_capacity, with W the girder's weight and F the fluid force's
+    trailing mean over `release_window` (engine/effects/bodies.py): a bearing answers to the
+    force over a time like the structure's response, not to a one-step spike of the
+    sampled force, whose height follows dt and the solver's tolerance (engine/forces.py)."""
 
     friction: float = Field(0.6, ge=0, description="friction coefficient mu, 1")
     shear_capacity: float = Field(0.0, ge=0, description="shear resistance beyond friction, N (N/m in 2D)")
     uplift_capacity: float = Field(0.0, ge=0, description="net uplift the anchors hold, N (N/m in 2D)")
+    release_window: float = Field(
+        DESIGN_WINDOW,
+        ge=0,
+        description="s: the criterion is applied to the fluid force's mean over the last release_window "
+        "seconds (0: to each step's force)",
+    )
 
 
 class Body(_Model):
@@ -178,6 +188,12 @@ class Body(_Model):
     shape: Shape
     density: float = Field(gt=0, description="kg/m^3")
     motion: Literal["fixed", "free", "bearing"] = "free"
+    contact_friction: float | None = Field(
+        None,
+        ge=0,
+        description="Coulomb friction coefficient of the body sliding on walls, 1 (default: its "
+        "bearings' friction where it has bearings, else 0, frictionless)",
+    )
     velocity: list[float] | None = Field(None, description="initial velocity, m/s")
     angular_velocity: list[float] | None = Field(
         None, description="initial angular velocity (x, y, z), rad/s; a 2D body turns about y only"

@@ -19,7 +19,8 @@ from pathlib import Path
 import httpx
 import numpy as np
 
-from engine.forces import DESIGN_WINDOW, centred_running_mean, force_figures
+from engine.body_figures import describe as describe_body
+from engine.forces import DESIGN_WINDOW, centred_running_mean
 from engine.run_quality import describe as describe_quality
 
 
@@ -142,32 +143,18 @@ def main(argv: list[str] | None = None) -> int:
             base = f"/jobs/{job_id}/results/bodies/girder"
             force = client.get(base, params={"quantity": "force"}).raise_for_status().json()
             disp = client.get(base, params={"quantity": "displacement"}).raise_for_status().json()
-            released = client.get(base, params={"quantity": "released"}).raise_for_status().json()
-            fx = np.array(force["values"], dtype=float)[:, 0]
-            flags = np.array(released["values"], dtype=float)
-            times = np.array(released["time"], dtype=float)
-            release_time = float(times[np.argmax(flags > 0.5)]) if (flags > 0.5).any() else None
-            final_disp = disp["values"][-1]
-            streamwise = force_figures(np.array(force["time"], dtype=float), fx, until=release_time)
-            until = "the release" if release_time is not None else "the end"
-            print(
-                f"streamwise force on the girder: one-step peak {streamwise.peak / 1e3:.0f} kN/m at "
-                f"t = {streamwise.peak_time:.3f} s; peak of the {streamwise.window:g} s running mean "
-                f"{streamwise.smoothed_peak / 1e3:.0f} kN/m; mean from the impact "
-                f"(t = {streamwise.impact_time:.2f} s) to {until} (t = {streamwise.impact_end:.2f} s) "
-                f"{streamwise.impact_mean / 1e3:.0f} kN/m"
-            )
+            figures = (final.get("summary") or {}).get("bodies", {}).get("girder")
+            if figures is None:
+                print("the job's summary has no figures for the girder")
+                return 1
+            print(describe_body("girder", figures, 2, t_end=float(force["time"][-1])))
             if args.dx > 0.25:
                 print(
-                    f"  at dx = {args.dx:g} m the peaks move by a factor of about 3 with the solver settings "
-                    "and only the impact mean is settled (engine/forces.py, docs/accuracy-cost.md); "
-                    "a design peak needs a finer --dx"
+                    f"  at dx = {args.dx:g} m the one-step peak changes with the solver settings; the "
+                    f"{DESIGN_WINDOW:g} s mean and the impact mean are steadier (engine/forces.py, "
+                    "docs/accuracy-cost.md), and a design figure needs a finer --dx"
                 )
-            print(
-                "bearings: "
-                + (f"gave way at t = {release_time:.3f} s" if release_time is not None else "held to the end")
-            )
-            print(f"final girder displacement: x = {final_disp[0]:+.3f} m, z = {final_disp[2]:+.3f} m")
+            release_time = figures["release_time"]
             quality = (final.get("summary") or {}).get("quality")
             if quality:
                 print(describe_quality(quality))

@@ -227,7 +227,9 @@ class BodyPeaks(BaseModel):
         None, description="the body's motion in the scene"
     )
     peak_force_x: float | None = Field(
-        None, description="largest streamwise force (force x) over time, N/m in 2D, N in 3D"
+        None,
+        description="largest streamwise force (force x) over time, N/m in 2D, N in 3D; for a body whose "
+        "bearings gave way, over the rows up to the release (the load where it stood)",
     )
     smoothed_peak_force_x: float | None = Field(
         None,
@@ -247,18 +249,32 @@ class BodyPeaks(BaseModel):
         description="mean of force x from impact_time to impact_end (the load the bearings carried until "
         "they gave way, or to the last row), N/m in 2D, N in 3D",
     )
-    peak_uplift: float | None = Field(None, description="largest force z over time, N/m in 2D, N in 3D")
+    peak_uplift: float | None = Field(
+        None, description="largest force z over time (up to the release, as peak_force_x), N/m in 2D, N in 3D"
+    )
     release_time: float | None = Field(
         None, description="first time the body was `released` (its bearings gave way), s; null if never"
     )
     release_force_x: float | None = Field(
         None,
-        description="force x in the row where the bearings gave way, N/m in 2D, N in 3D; null if they held",
+        description="the settled force x the bearings gave way under: its mean over the bearing's "
+        "release_window up to the release, N/m in 2D, N in 3D; null if they held",
     )
     bearing_utilisation: float | None = Field(
         None,
         description="the bearings' largest |F_h| / (mu max(W - F_z, 0) + shear capacity) over the rows "
-        "recorded while they held (1: at capacity); null for a body without bearings",
+        "recorded while they held, F the force's mean over the release window (1: at capacity); null "
+        "for a body without bearings",
+    )
+    peak_force_x_after_release: float | None = Field(
+        None,
+        description="largest force x after the bearings gave way (the loose body carried, tumbling, "
+        "landing), N/m in 2D, N in 3D; null if they held",
+    )
+    final_speed: float | None = Field(
+        None,
+        description="the body's speed at the last row, m/s: above about 0.1 m/s it has not come to rest "
+        "and final_displacement is not where it ends up",
     )
     final_displacement: dict[str, float | None] = Field(
         description="displacement at the last row, m: x and z in 2D, x, y and z in 3D"

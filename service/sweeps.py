@@ -34,6 +34,8 @@ UNITS = {
     "release_time": "s",
     "release_force_x": "N/m in 2D, N in 3D",
     "bearing_utilisation": "1",
+    "peak_force_x_after_release": "N/m in 2D, N in 3D",
+    "final_speed": "m/s",
     "impact_time": "s",
     "impact_end": "s",
     "final_displacement": "m",
@@ -48,6 +50,8 @@ _FIGURES = (
     "release_time",
     "release_force_x",
     "bearing_utilisation",
+    "peak_force_x_after_release",
+    "final_speed",
 )
 _NAME_CHARACTERS = re.compile(r"[^A-Za-z0-9._=+-]")
 

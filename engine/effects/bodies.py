@@ -83,11 +83,62 @@ def init_bodies(scene: Scene, state: ParticleState) -> None:
 
 
 def bearing_gives_way(force: np.ndarray, weight: float, bearing) -> bool:
-    """Release criterion: |F_h| > mu max(W - F_up, 0) + shear capacity, or F_up - W > uplift capacity."""
+    """Release criterion: |F_h| > mu max(W - F_up, 0) + shear capacity, or F_up - W > uplift
+    capacity, for the force F the bearings answer to (settled_force)."""
     horizontal = float(np.linalg.norm(force[:-1]))
     uplift = float(force[-1])
     holding = bearing.friction * max(weight - uplift, 0.0) + bearing.shear_capacity
     return horizontal > holding or uplift - weight > bearing.uplift_capacity
+
+
+def settled_force(window_rows: np.ndarray, window: float) -> np.ndarray:
+    """The force the bearings answer to: the mean of the fluid force over the last `window`
+    seconds, (1/T) sum_k F_k dt_k over the steps in it, T = min(window, the time held), the
+    oldest step counted for the part of its dt inside the window; the last step's force for
+    window 0. `window_rows` holds one row [dt, F...] per step, oldest first (N or N/m)."""
+    dt, force = window_rows[:, 0], window_rows[:, 1:]
+    total = float(dt.sum())
+    if window <= 0.0 or total <= 0.0:
+        return force[-1].copy()
+    weights = dt.copy()
+    weights[0] -= max(total - window, 0.0)
+    return weights @ force / float(weights.sum())
+
+
+def trimmed_window(window_rows: np.ndarray, window: float) -> np.ndarray:
+    """The rows still needed for a window of `window` seconds: the oldest rows whose time is
+    wholly outside it dropped (the last row always kept)."""
+    dt = window_rows[:, 0]
+    # time covered by the rows after row k: drop row k when that alone spans the window
+    after = np.cumsum(dt[::-1])[::-1] - dt
+    keep = int(np.count_nonzero(after >= window))
+    return window_rows[min(keep, len(window_rows) - 1) :]
+
+
+def contact_friction(body) -> float:
+    """A body's Coulomb friction on walls: its own contact_friction, else its bearings'
+    friction (the girder slides on the concrete it stood on), else 0 (frictionless)."""
+    if body.contact_friction is not None:
+        return float(body.contact_friction)
+    return float(body.bearing.friction) if body.bearing is not None else 0.0
+
+
+def slide_with_friction(
+    T: np.ndarray, normal: np.ndarray, load: np.ndarray, mass: float, friction: float, dt: float
+) -> np.ndarray:
+    """The body's velocity T (m/s) after a step of Coulomb friction on a wall of outward
+    `normal` n: its sliding velocity T_s = T - (T.n) n slows by at most mu N dt / M, with
+    N = max(-load.n, 0) the load pressing it onto the wall (load = M g + F, F the fluid
+    force: N or N/m). That is the bearings' own friction capacity mu max(W - F_up, 0) on a
+    level wall, so a released girder slides on its cap against the friction that held it.
+    The friction acts on the translation only (its moment about the centre is left out)."""
+    sliding = T - float(T @ normal) * normal
+    speed = float(np.linalg.norm(sliding))
+    pressing = max(-float(load @ normal), 0.0)
+    if speed <= 0.0 or pressing <= 0.0:
+        return T
+    slowing = min(speed, friction * pressing * dt / mass)
+    return T - slowing * sliding / speed
 
 
 class RigidBodies:
@@ -109,6 +160,7 @@ class RigidBodies:
         self.walls = [grown(w.shape, 0.5 * scene.numerics.dx) for w in scene.walls]
         self.shapes = [b.shape for b in scene.bodies]
         self.bearings = [b.bearing for b in scene.bodies]
+        self.contact_friction = [contact_friction(b) for b in scene.bodies]
         self.dx = scene.numerics.dx
 
     def dt_limit(self, state) -> float:
@@ -126,15 +178,26 @@ class RigidBodies:
             body.moment = moment_of(r, forces)
             body.force_surface = surface[b]
             if body.mode == "bearing" and not body.released:
-                if bearing_gives_way(body.force, body.mass * self.g, self.bearings[b]):
-                    body.released = True
-                    body.release_time = state.t + dt
+                self._hold_or_release(state, body, self.bearings[b], dt)
             if body.moves:
-                self._move(state, body, idx, forces, ctx.u_start[idx], dt)
+                self._move(state, body, idx, forces, ctx.u_start[idx], dt, self.contact_friction[b])
                 self._keep_out_of_walls(state, body, idx)
             else:
                 state.u[idx] = 0.0
             self.keep_water_out(state, b, body)
+
+    def _hold_or_release(self, state, body: BodyState, bearing, dt: float) -> None:
+        """Add this step's force to the bearings' window and release the body when the
+        settled force breaks the criterion."""
+        row = np.concatenate([[dt], body.force])[None, :]
+        rows = row if body.force_window is None else np.vstack([body.force_window, row])
+        body.force_window = trimmed_window(rows, bearing.release_window)
+        if bearing_gives_way(
+            settled_force(body.force_window, bearing.release_window), body.mass * self.g, bearing
+        ):
+            body.released = True
+            body.release_time = state.t + dt
+            body.force_window = None
 
     def _surface_forces(self, ctx) -> list[np.ndarray]:
         state, pk = ctx.state, ctx.pk
@@ -152,13 +215,13 @@ class RigidBodies:
             out.append(pair[on_i].sum(axis=0) - pair[on_j].sum(axis=0))
         return out
 
-    def _move(self, state, body: BodyState, idx, forces, u_start, dt) -> None:
+    def _move(self, state, body: BodyState, idx, forces, u_start, dt, friction: float) -> None:
         m = state.mass[idx]
         v = u_start + dt * (self.gravity + forces / m[:, None])
         r = state.x[idx] - body.centre
         T, omega, _ = project_rigid(r, v, m)
         omega = np.atleast_1d(omega)
-        T, omega = self._stop_at_walls(state, body, idx, T, omega, dt)
+        T, omega = self._stop_at_walls(state, body, idx, T, omega, dt, friction)
         body.velocity = T
         body.omega = omega
         body.centre = body.centre + dt * T
@@ -171,10 +234,11 @@ class RigidBodies:
             body.omega = np.linalg.solve(inertia(state.x[idx] - body.centre, m), momentum)
         state.u[idx] = T + cross(body.omega, state.x[idx] - body.centre)
 
-    def _stop_at_walls(self, state, body: BodyState, idx, T, omega, dt):
-        """Inelastic, frictionless contact: if the step would carry body particles into a
-        wall, apply at the deepest of them the impulse j that stops its motion into the
-        wall, j = -(v_c . n) / (1/M + (r x n) . I^-1 (r x n)), to both T and omega."""
+    def _stop_at_walls(self, state, body: BodyState, idx, T, omega, dt, friction: float):
+        """Inelastic contact with Coulomb friction: if the step would carry body particles
+        into a wall, apply at the deepest of them the impulse j that stops its motion into
+        the wall, j = -(v_c . n) / (1/M + (r x n) . I^-1 (r x n)), to both T and omega;
+        then, with `friction` mu > 0, slow its sliding along the wall (slide_with_friction)."""
         m = state.mass[idx]
         for shape in self.walls:
             R = rotation_matrix(advance_orientation(body.orientation, omega, dt), self.dim)
@@ -186,6 +250,9 @@ class RigidBodies:
             depth = np.einsum("kd,kd->k", moved - predicted[inside], moved - predicted[inside])
             deepest = int(np.argmax(depth))
             n = normal[deepest]
+            if friction > 0.0:
+                load = body.mass * self.gravity + body.force
+                T = slide_with_friction(T, n, load, body.mass, friction, dt)
             k = idx[np.flatnonzero(inside)[deepest]]
             r = (state.x[k] - body.centre)[None, :]
             v_contact = T + cross(omega, r)[0]

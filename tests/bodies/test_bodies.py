@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from engine import build_preset, load_scene, run
-from engine.effects.bodies import bearing_gives_way
+from engine.effects.bodies import bearing_gives_way, settled_force, trimmed_window
+from engine.forces import held_force_mean
 from engine.geometry import BODY, build_particles, contains
 from engine.rigid import rotation_matrix
 from engine.scene import Bearing
@@ -114,7 +115,7 @@ def test_held_body_feels_archimedes(held_box):
     assert abs(fs - fz) / fz < 0.05
 
 
-def _bearing_box(uplift_capacity, friction=0.6, shear=0.0, steps=60):
+def _bearing_box(uplift_capacity, friction=0.6, shear=0.0, steps=60, window=None):
     scene = build_preset("floating_box", motion="fixed", initial_draft=1.5, density_ratio=0.5, t_end=10.0)
     data = scene.model_dump()
     data["bodies"][0]["motion"] = "bearing"
@@ -122,7 +123,7 @@ def _bearing_box(uplift_capacity, friction=0.6, shear=0.0, steps=60):
         "friction": friction,
         "shear_capacity": shear,
         "uplift_capacity": uplift_capacity,
-    }
+    } | ({} if window is None else {"release_window": window})
     return run(load_scene(data), max_steps=steps)
 
 
@@ -144,19 +145,45 @@ def test_bearing_without_capacity_lets_go_at_once_and_rises():
     assert h["bodies/box/displacement"][-1, 2] > 0.0  # a 0.5 rho0 box released under water rises
 
 
-def test_release_happens_when_the_recorded_force_first_breaks_the_criterion():
+@pytest.mark.parametrize("window", [0.0, 0.05])
+def test_release_happens_when_the_settled_force_first_breaks_the_criterion(window):
     # Net uplift of this box is 0.5 rho0 g V = 392 N/m; with a capacity just below it the
-    # bearing gives way exactly when the recorded force first crosses the criterion.
-    bearing = Bearing(friction=0.6, shear_capacity=0.0, uplift_capacity=380.0)
-    summary = _bearing_box(uplift_capacity=380.0, steps=80)
+    # bearing gives way exactly when the force it answers to, the recorded force's mean over
+    # its release window (each step's force for window 0), first crosses the criterion.
+    bearing = Bearing(friction=0.6, shear_capacity=0.0, uplift_capacity=380.0, release_window=window)
+    summary = _bearing_box(uplift_capacity=380.0, steps=80, window=window)
     h = summary.history
     weight = 500.0 * G * 0.4 * 0.2
-    force = h["bodies/box/force"][:, [0, 2]]
-    broken = np.array([bearing_gives_way(f, weight, bearing) for f in force])
+    settled = held_force_mean(h["time"], h["bodies/box/force"][:, [0, 2]], window)
+    broken = np.array([bearing_gives_way(f, weight, bearing) for f in settled])
+    broken[0] = False  # the first row is the start, before any step
     released = h["bodies/box/released"] > 0
     assert broken.any(), "the force never reached the criterion"
     assert int(np.argmax(released)) == int(np.argmax(broken))
     assert not released[: int(np.argmax(broken))].any()
+
+
+def test_a_one_step_spike_does_not_release_bearings_that_the_settled_force_leaves_holding():
+    """A force history that breaks the criterion for one step of 5 ms only (a spike 3 times
+    the capacity) leaves the bearings holding with a 0.1 s window, and releases them with
+    none: the runtime's incremental mean is the figures' held_force_mean."""
+    bearing = Bearing(friction=0.5, shear_capacity=0.0, uplift_capacity=1e9)
+    weight, steps = 1000.0, 60
+    force = np.zeros((steps, 2))
+    force[:, 0] = 300.0  # 0.6 of the capacity mu W = 500
+    force[30, 0] = 1500.0
+    rows = None
+    for window, expected in ((0.1, False), (0.0, True)):
+        bearing = bearing.model_copy(update={"release_window": window})
+        rows, gave_way = None, False
+        for f in force:
+            row = np.concatenate([[0.005], f])[None, :]
+            rows = trimmed_window(row if rows is None else np.vstack([rows, row]), window)
+            gave_way |= bearing_gives_way(settled_force(rows, window), weight, bearing)
+        assert gave_way is expected, window
+    t = 0.005 * np.arange(steps + 1)
+    means = held_force_mean(t, np.vstack([np.zeros((1, 2)), force]), 0.1)
+    assert means[31:, 0].max() == pytest.approx(300.0 + 1200.0 * 0.005 / 0.1)
 
 
 def test_half_density_box_placed_at_half_draft_stays_there():
@@ -265,3 +292,29 @@ def test_no_water_inside_a_body_after_any_step():
     assert summary.status == "complete", summary.error
     assert len(inside_counts) == summary.steps > 100
     assert max(inside_counts) == 0, f"water inside the box after {sum(c > 0 for c in inside_counts)} steps"
+
+
+@pytest.mark.parametrize("friction", [0.0, 0.5])
+def test_a_box_sliding_on_the_floor_stops_as_coulomb_friction_says(friction):
+    """A box on the floor in air, started at 1 m/s along it: with contact_friction mu it
+    slows at mu g and stops after v^2 / (2 mu g) (0.102 m for mu 0.5), within 5%; without
+    friction it keeps its speed within 1%."""
+    v0 = 1.0
+    body = {
+        "name": "box",
+        "shape": {"kind": "box", "lo": [0.3, 0.0], "hi": [0.5, 0.1]},
+        "density": 800.0,
+        "velocity": [v0, 0.0],
+        "contact_friction": friction,
+    }
+    summary = run(_air_scene(2, body, t_end=0.3))
+    assert summary.status == "complete", summary.error
+    h = summary.history
+    slid = h["bodies/box/displacement"][-1, 0]
+    speed = h["bodies/box/velocity"][-1, 0]
+    if friction == 0.0:
+        assert abs(speed - v0) < 0.01 * v0, speed
+    else:
+        assert abs(slid - v0**2 / (2 * friction * G)) < 0.05 * v0**2 / (2 * friction * G), slid
+        assert speed == 0.0
+    assert np.abs(h["bodies/box/displacement"][:, 2]).max() < 0.25 * 0.02  # it stays on the floor

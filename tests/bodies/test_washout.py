@@ -2,7 +2,8 @@
 
 What is checked is what the product promises a user: the run reaches its end, the
 streamwise force on a fixed girder is positive and finite after impact, a girder on
-bearings is released and carried downstream without entering the pier, and a
+bearings is released and carried downstream (against its bearings' friction) without
+entering the pier, and a
 cylinder entering water slows down without blowing up.
 """
 
@@ -45,11 +46,24 @@ def test_bearing_gives_way_and_girder_moves_downstream_outside_the_pier(bearing)
     h = summary.history
     released = h["bodies/girder/released"]
     assert released[0] == 0 and released[-1] == 1
-    assert h["bodies/girder/displacement"][-1, 0] > 0.5
+    assert h["bodies/girder/displacement"][-1, 0] > 0.05  # a tenth of a spacing downstream
     state = summary.state
     girder = state.body_particles(0)
     for wall in scene.walls:
         assert not contains(wall.shape, state.x[girder], 2).any(), wall.name
+
+
+def test_a_girder_on_lower_friction_bearings_gives_way_sooner_and_slides_further(bearing):
+    """The released girder slides on its cap against the bearings' friction (Coulomb,
+    engine/effects/bodies.py), so with friction 0.3 instead of 0.6 it gives way sooner and
+    ends further downstream."""
+    _scene, grippy = bearing
+    slippery = run(build_preset("bridge_washout", dx=0.5, girder="bearing", friction=0.3))
+    assert slippery.status == "complete", slippery.error
+    assert slippery.release_times["girder"] < grippy.release_times["girder"]
+    far = slippery.history["bodies/girder/displacement"][-1, 0]
+    near = grippy.history["bodies/girder/displacement"][-1, 0]
+    assert far > near + 0.5, (far, near)
 
 
 def test_water_entry_is_stable_and_the_cylinder_slows():

@@ -17,7 +17,7 @@ import pytest
 import zarr
 from service_helpers import ALICE, BOB, client_for, wait_for
 
-from engine.forces import running_mean_peak
+from engine.forces import held_force_mean, running_mean_peak
 from engine.workers import share_of_cores
 from service.auth import digest
 from service.store import JobStore
@@ -92,29 +92,36 @@ def test_a_grid_runs_every_case_and_its_summary_matches_each_jobs_histories(make
             time_, force = _history(client, case["job_id"], "force")
             _, released = _history(client, case["job_id"], "released")
             _, displacement = _history(client, case["job_id"], "displacement")
-            assert math.isfinite(girder["peak_force_x"]) and girder["peak_force_x"] > 0
-            assert girder["peak_force_x"] == force[:, 0].max()
-            # the running mean over 0.1 s of the history the job serves, below the one-step peak
-            assert girder["smoothed_peak_force_x"] == pytest.approx(
-                running_mean_peak(time_, force[:, 0], 0.1)
-            )
-            assert 0 < girder["smoothed_peak_force_x"] <= girder["peak_force_x"]
             gave_way = np.flatnonzero(released == 1.0)
             release = time_[gave_way[0]] if gave_way.size else None
+            # the force figures are those of the rows where the girder stood: to the release
+            stood = gave_way[0] + 1 if gave_way.size else time_.size
+            assert math.isfinite(girder["peak_force_x"]) and girder["peak_force_x"] > 0
+            assert girder["peak_force_x"] == force[:stood, 0].max()
+            # the running mean over 0.1 s of the history the job serves, below the one-step peak
+            assert girder["smoothed_peak_force_x"] == pytest.approx(
+                running_mean_peak(time_[:stood], force[:stood, 0], 0.1)
+            )
+            assert 0 < girder["smoothed_peak_force_x"] <= girder["peak_force_x"]
             assert girder["release_time"] == release
-            # the bearings gave way where the force passed their capacity, and held below it
+            # the bearings gave way where their settled force (its 0.1 s mean) passed their
+            # capacity, and held below it
+            settled = held_force_mean(time_[:stood], force[:stood], 0.1)
             if gave_way.size:
-                assert girder["release_force_x"] == force[gave_way[0], 0]
+                assert girder["release_force_x"] == pytest.approx(settled[-1, 0])
                 assert girder["bearing_utilisation"] < 1.0
+                assert girder["peak_force_x_after_release"] == force[stood:, 0].max()
             else:
                 assert girder["release_force_x"] is None and girder["bearing_utilisation"] <= 1.0
+                assert girder["peak_force_x_after_release"] is None
+            assert girder["final_speed"] >= 0.0
             # the mean from the impact stops where the bearings gave way, else at the last row
             assert girder["impact_end"] == (release if gave_way.size else time_[-1])
             within = (time_ >= girder["impact_time"]) & (time_ <= girder["impact_end"])
             assert girder["impact_mean_force_x"] == pytest.approx(
                 np.trapezoid(force[within, 0], time_[within]) / (girder["impact_end"] - girder["impact_time"])
             )
-            assert girder["peak_uplift"] == force[:, 2].max()
+            assert girder["peak_uplift"] == force[:stood, 2].max()
             assert girder["final_displacement"] == {"x": displacement[-1, 0], "z": displacement[-1, 2]}
         rows = summary["rows"]
         # friction 0.3 lets the bearings give way, 3.0 holds them; a faster bore pushes harder
@@ -163,13 +170,15 @@ def test_an_explicit_list_of_cases_and_the_list_of_sweeps(make_settings):
                 "release_time": None,
                 "release_force_x": None,
                 "bearing_utilisation": None,
+                "peak_force_x_after_release": None,
+                "final_speed": None,
                 "final_displacement": {"x": None, "z": None},
             }
         ]
         text = client.get(f"/sweeps/{sweep['id']}", params={"format": "csv"}).text
         header, first, _ = text.strip().splitlines()
         assert header.startswith("case,name,inflow_velocity,friction,status,sim_time,girder_peak_force_x")
-        assert first == "0,case00-inflow_velocity=8,8.0,,accepted,0.0,,,,,,,,,"
+        assert first == "0,case00-inflow_velocity=8,8.0,,accepted,0.0,,,,,,,,,,,"
 
         ids = [sweep["id"]] + [client.post("/sweeps", json=LISTED).json()["id"] for _ in range(2)]
         page = client.get("/sweeps", params={"limit": 2}).json()
@@ -399,6 +408,8 @@ def test_isph_sweep_runs_every_case_and_writes_the_summary(tmp_path):
         "girder_release_time",
         "girder_release_force_x",
         "girder_bearing_utilisation",
+        "girder_peak_force_x_after_release",
+        "girder_final_speed",
         "girder_final_displacement_x",
         "girder_final_displacement_z",
     ]
@@ -406,9 +417,11 @@ def test_isph_sweep_runs_every_case_and_writes_the_summary(tmp_path):
         store = zarr.open_group(str(out / row["name"] / "results.zarr"), mode="r")
         assert row["status"] == "successful" and float(row["sim_time"]) == pytest.approx(0.2)
         assert store.attrs["threads"] == threads
-        force = np.asarray(store["bodies/girder/force"][:])
+        gave_way = np.flatnonzero(np.asarray(store["bodies/girder/released"][:]) == 1.0)
+        stood = gave_way[0] + 1 if gave_way.size else None  # the rows up to a release
+        force = np.asarray(store["bodies/girder/force"][:stood])
         assert float(row["girder_peak_force_x"]) == force[:, 0].max() > 0
-        time_ = np.asarray(store["time"][:])
+        time_ = np.asarray(store["time"][:stood])
         assert float(row["girder_smoothed_peak_force_x"]) == pytest.approx(
             running_mean_peak(time_, force[:, 0])
         )
