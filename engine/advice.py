@@ -1,20 +1,29 @@
 """Warnings about a scene that runs but whose answer its settings weaken, given before
 the run with its cost estimate (engine/estimate.py): a body its particles misrepresent,
-a fixed time step the run's CFL check will stop, a history too sparse to read.
+a fixed time step the run's CFL check will stop, a history too sparse to read, and
+values that are valid but likely mistyped or unintended (setting_warnings).
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .geometry import BODY, shape_measure
-from .scene import Scene
+from .scene import Scene, shape_bounds
 from .state import ParticleState
 
 # A body's particles may cover this much more or less than its shape before the run is
 # warned: its weight, buoyancy and a bearing's friction capacity follow the particles.
 BODY_MEASURE_TOLERANCE = 0.05
 MIN_HISTORY_ROWS = 20  # fewer rows than this over the run is too sparse to read a history from
+STANDARD_GRAVITY = 9.81  # m/s^2
+GRAVITY_TOLERANCE = 0.02  # a g further than this fraction from STANDARD_GRAVITY is warned
+MIN_PLAUSIBLE_DENSITY = 100.0  # kg/m^3: below it a density was likely given in t/m^3 or g/cm^3
+MAX_PLAUSIBLE_FRICTION = 1.5  # a bearing's friction coefficient above it is unusual
+INFLOW_VELOCITY_TOLERANCE = 0.05  # relative difference of an inflow's and its block's velocity
+SUPPORT_GAP = 1.5  # in dx: a bearing body's wall must lie within this below its lowest point
 
 
 def body_measures(scene: Scene, state: ParticleState) -> list[tuple[str, float, float, float]]:
@@ -100,6 +109,131 @@ def history_warnings(scene: Scene, dt: float) -> list[str]:
     return warnings
 
 
+def _overlap(lo_a, hi_a, lo_b, hi_b, axes) -> bool:
+    """Whether two axis-aligned bounds (m) share a positive length along every one of `axes`."""
+    return all(min(hi_a[i], hi_b[i]) - max(lo_a[i], lo_b[i]) > 0 for i in axes)
+
+
+def density_warnings(scene: Scene) -> list[str]:
+    """A bearing body lighter than the water (it floats: under water its buoyancy exceeds
+    its weight), and any density below MIN_PLAUSIBLE_DENSITY kg/m^3 (a unit slip).
+
+    A free body lighter than the water is not warned: floating is what such bodies are for
+    (the floating_box and water_entry presets)."""
+    rho0 = scene.fluid.rho0
+    units = "did you give t/m^3 or g/cm^3? densities are kg/m^3 (water 1000, concrete about 2400)"
+    warnings = []
+    if rho0 < MIN_PLAUSIBLE_DENSITY:
+        warnings.append(f"fluid.rho0: {rho0:g} kg/m^3 is below {MIN_PLAUSIBLE_DENSITY:g} kg/m^3: {units}")
+    for k, body in enumerate(scene.bodies):
+        where = f"bodies[{k}] ({body.name}).density"
+        if body.motion == "bearing" and body.density < rho0:
+            warnings.append(
+                f"{where}: {body.density:g} kg/m^3 is below the fluid's rho0 = {rho0:g} kg/m^3, so the "
+                "body floats: once under water its buoyancy exceeds its weight, its bearings' friction holds "
+                "nothing and only their shear and uplift capacities keep it in place; check the density"
+            )
+        if body.density < MIN_PLAUSIBLE_DENSITY:
+            warnings.append(
+                f"{where}: {body.density:g} kg/m^3 is below {MIN_PLAUSIBLE_DENSITY:g} kg/m^3: {units}"
+            )
+    return warnings
+
+
+def gravity_warnings(scene: Scene) -> list[str]:
+    """A gravity g (m/s^2) further than GRAVITY_TOLERANCE from STANDARD_GRAVITY."""
+    warnings = []
+    for k, effect in enumerate(scene.effects):
+        if effect.kind != "gravity":
+            continue
+        off = abs(abs(effect.g) / STANDARD_GRAVITY - 1.0)
+        if off > GRAVITY_TOLERANCE:
+            warnings.append(
+                f"effects[{k}] (gravity).g: {effect.g:g} m/s^2 differs from the standard "
+                f"{STANDARD_GRAVITY:g} m/s^2 by {off:.0%}; g is in m/s^2, check the value"
+            )
+    return warnings
+
+
+def bearing_warnings(scene: Scene) -> list[str]:
+    """A bearing friction coefficient above MAX_PLAUSIBLE_FRICTION, and a bearing body with
+    no wall within SUPPORT_GAP dx below its lowest point over its horizontal extent (by the
+    shapes' bounds): held in mid-air until released, then nothing to rest on."""
+    d, dx = scene.dim, scene.numerics.dx
+    horizontal = range(d - 1)
+    walls = [shape_bounds(w.shape, d) for w in scene.walls]
+    warnings = []
+    for k, body in enumerate(scene.bodies):
+        if body.motion != "bearing":
+            continue
+        friction = body.bearing.friction
+        if friction > MAX_PLAUSIBLE_FRICTION:
+            warnings.append(
+                f"bodies[{k}] ({body.name}).bearing.friction: {friction:g} is unusual for a friction "
+                "coefficient (typical steel, elastomer and concrete bearings: 0.1-0.7); check the value"
+            )
+        lo, hi = shape_bounds(body.shape, d)
+        bottom, gap = lo[-1], SUPPORT_GAP * dx
+        supported = any(
+            _overlap(lo, hi, w_lo, w_hi, horizontal) and w_hi[-1] >= bottom - gap and w_lo[-1] <= bottom
+            for w_lo, w_hi in walls
+        )
+        if not supported:
+            warnings.append(
+                f"bodies[{k}] ({body.name}): motion 'bearing' with no wall within {SUPPORT_GAP:g} dx "
+                f"({gap:.3g} m) below its lowest point (z = {bottom:g} m) over its horizontal extent: its "
+                "bearings hold it in mid-air, and when they give way it has nothing to rest on; check its "
+                "position and the walls under it"
+            )
+    return warnings
+
+
+def inflow_warnings(scene: Scene) -> list[str]:
+    """An inflow without water_level whose zone's top (where the injected water then reaches)
+    is more than dx above the highest block it overlaps, and an inflow velocity that differs
+    by more than INFLOW_VELOCITY_TOLERANCE from the initial velocity of a block it overlaps."""
+    d, dx = scene.dim, scene.numerics.dx
+    warnings = []
+    for k, effect in enumerate(scene.effects):
+        if effect.kind != "inflow":
+            continue
+        zone_lo, zone_hi = effect.zone.lo, effect.zone.hi
+        overlapped = [
+            (b, block, *shape_bounds(block.shape, d))
+            for b, block in enumerate(scene.blocks)
+            if _overlap(zone_lo, zone_hi, *shape_bounds(block.shape, d), range(d))
+        ]
+        if effect.water_level is None and overlapped:
+            b, block, _, block_hi = max(overlapped, key=lambda item: item[3][-1])
+            if zone_hi[-1] > block_hi[-1] + dx:
+                warnings.append(
+                    f"effects[{k}] (inflow).water_level: not given, so the injected water reaches the "
+                    f"zone's top, z = {zone_hi[-1]:g} m, {zone_hi[-1] - block_hi[-1]:.3g} m above the top of "
+                    f"blocks[{b}] ({block.name}) at z = {block_hi[-1]:g} m, and the bore's depth follows it; "
+                    "give water_level (m) or check the zone's top"
+                )
+        inflow = np.asarray(effect.velocity, dtype=float)
+        for b, block, _, _ in overlapped:
+            initial = np.zeros(d) if block.velocity is None else np.asarray(block.velocity, dtype=float)
+            scale = max(float(np.linalg.norm(inflow)), float(np.linalg.norm(initial)))
+            if float(np.linalg.norm(inflow - initial)) > INFLOW_VELOCITY_TOLERANCE * scale:
+                warnings.append(
+                    f"effects[{k}] (inflow).velocity: {inflow.tolist()} m/s differs from the initial "
+                    f"velocity {initial.tolist()} m/s of blocks[{b}] ({block.name}), which its zone "
+                    f"overlaps, by more than {INFLOW_VELOCITY_TOLERANCE:.0%}: the zone's water is set to "
+                    "the inflow's velocity at once; check both"
+                )
+    return warnings
+
+
+def setting_warnings(scene: Scene) -> list[str]:
+    """Valid values that are likely mistyped or unintended, from the scene alone: densities,
+    gravity, bearings and inflows (the functions above)."""
+    return (
+        density_warnings(scene) + gravity_warnings(scene) + bearing_warnings(scene) + inflow_warnings(scene)
+    )
+
+
 def scene_warnings(
     scene: Scene, state: ParticleState, velocity_scale: float, h: float, cfl_limit: float, dt: float
 ):
@@ -109,4 +243,5 @@ def scene_warnings(
         body_warnings(scene, state)
         + time_step_warnings(scene, velocity_scale, h, cfl_limit)
         + history_warnings(scene, dt)
+        + setting_warnings(scene)
     )

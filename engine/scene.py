@@ -379,6 +379,31 @@ def shape_bounds(shape: Box | Polygon | Circle, dim: int) -> tuple[list[float], 
     return [lo2[0], y0, lo2[1]], [hi2[0], y1, hi2[1]]
 
 
+def _strictly_inside(shape: Box | Polygon | Circle, point: list[float], dim: int, tol: float) -> bool:
+    """Whether a point (m) lies inside the shape by more than `tol` (m): on its boundary, or
+    within tol of it, is outside (geometry.contains, which counts the boundary in, imports
+    this module). A polygon by the crossing number of a ray along +x."""
+    p = np.asarray(point, dtype=float)
+    if isinstance(shape, Box):
+        return bool(np.all(p > np.asarray(shape.lo) + tol) and np.all(p < np.asarray(shape.hi) - tol))
+    if dim == 3:
+        y0, y1 = shape.span
+        if not y0 + tol < p[1] < y1 - tol:
+            return False
+        p = p[[0, 2]]
+    if isinstance(shape, Circle):
+        return bool(np.hypot(*(p - np.asarray(shape.centre))) < shape.radius - tol)
+    a = np.asarray(shape.vertices, dtype=float)
+    edge = np.roll(a, -1, axis=0) - a
+    t = np.clip(np.einsum("ed,ed->e", p - a, edge) / np.einsum("ed,ed->e", edge, edge), 0.0, 1.0)
+    if np.min(np.linalg.norm(a + t[:, None] * edge - p, axis=1)) <= tol:
+        return False  # on an edge
+    spans = (a[:, 1] > p[1]) != (a[:, 1] + edge[:, 1] > p[1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cross_x = a[:, 0] + (p[1] - a[:, 1]) * edge[:, 0] / edge[:, 1]
+    return bool(np.count_nonzero(spans & (p[0] < cross_x)) % 2)
+
+
 class Scene(_Model):
     """A complete, validated simulation set-up."""
 
@@ -425,10 +450,13 @@ class Scene(_Model):
         for k, block in enumerate(self.blocks):
             if block.velocity is not None and len(block.velocity) != d:
                 raise ValueError(f"blocks[{k}].velocity: needs {d} components")
-        names = [b.name for b in self.bodies]
+        self._check_unique_names()
         for k, body in enumerate(self.bodies):
-            if names.count(body.name) > 1:
-                raise ValueError(f"bodies[{k}].name: {body.name!r} is used by more than one body")
+            if body.bearing is not None and body.motion != "bearing":
+                raise ValueError(
+                    f"bodies[{k}] ({body.name}).bearing: given with motion {body.motion!r}, which ignores "
+                    "it; set motion 'bearing' or drop the bearing"
+                )
             if body.velocity is not None and len(body.velocity) != d:
                 raise ValueError(f"bodies[{k}].velocity: needs {d} components")
             if body.angular_velocity is not None:
@@ -448,14 +476,94 @@ class Scene(_Model):
         for kind in set(kinds):
             if kinds.count(kind) > 1:
                 raise ValueError(f"effects: {kind!r} is listed more than once")
+        self._check_inflow_outflow()
+        tol = self._tolerance()
         for k, gauge in enumerate(self.gauges):
             if len(gauge.x) != d - 1:
                 raise ValueError(f"gauges[{k}].x: needs {d - 1} horizontal coordinate(s)")
+            for axis, x in enumerate(gauge.x):
+                a, b = self.domain.lo[axis], self.domain.hi[axis]
+                if not a - tol <= x <= b + tol:
+                    raise ValueError(
+                        f"gauges[{k}] ({gauge.name}).x: x[{axis}] = {x:g} m lies outside the domain's "
+                        f"[{a:g}, {b:g}] m along axis {axis}"
+                    )
         for k, probe in enumerate(self.probes):
             if len(probe.x) != d:
                 raise ValueError(f"probes[{k}].x: needs {d} coordinates")
             self._check_inside(f"probes[{k}] ({probe.name})", probe.x, probe.x)
+            self._check_probe_in_open_space(k, probe)
         return self
+
+    def _tolerance(self) -> float:
+        """Round-off allowance on positions (m), relative to the domain's extent."""
+        return 1e-9 * max(1.0, max(abs(v) for v in self.domain.hi + self.domain.lo))
+
+    def _check_unique_names(self) -> None:
+        """Names within each list differ: results, reports and messages tell them apart by name."""
+        groups = [
+            ("gauges", self.gauges),
+            ("probes", self.probes),
+            ("bodies", self.bodies),
+            ("walls", self.walls),
+            ("blocks", self.blocks),
+        ]
+        for group, items in groups:
+            first: dict[str, int] = {}
+            for k, item in enumerate(items):
+                if item.name in first:
+                    raise ValueError(
+                        f"{group}[{k}].name: {item.name!r} is also the name of {group}[{first[item.name]}]; "
+                        f"names within {group} must differ"
+                    )
+                first[item.name] = k
+
+    def _check_inflow_outflow(self) -> None:
+        """An inflow's water_level lies between its zone's bottom and the domain's top (m); an
+        outflow's zone leaves every body's bounds clear at the start (it would delete the
+        water at the body)."""
+        d = self.dim
+        top = self.domain.hi[d - 1]
+        tol = self._tolerance()
+        for k, effect in enumerate(self.effects):
+            if isinstance(effect, Inflow) and effect.water_level is not None:
+                level, bottom = effect.water_level, effect.zone.lo[d - 1]
+                if level > top + tol:
+                    raise ValueError(
+                        f"effects[{k}] (inflow).water_level: {level:g} m is above the domain's top "
+                        f"(z = {top:g} m)"
+                    )
+                if level < bottom - tol:
+                    raise ValueError(
+                        f"effects[{k}] (inflow).water_level: {level:g} m is below its zone's bottom "
+                        f"(z = {bottom:g} m), so no water would be injected"
+                    )
+            if isinstance(effect, Outflow):
+                for b, body in enumerate(self.bodies):
+                    lo, hi = shape_bounds(body.shape, d)
+                    if all(
+                        min(hi[axis], effect.zone.hi[axis]) - max(lo[axis], effect.zone.lo[axis]) > tol
+                        for axis in range(d)
+                    ):
+                        raise ValueError(
+                            f"effects[{k}] (outflow).zone: overlaps the bounds of body {body.name!r} "
+                            f"(bodies[{b}]) at the start: the outflow would delete the water at the "
+                            "body; keep the zone clear of it"
+                        )
+
+    def _check_probe_in_open_space(self, k: int, probe: Probe) -> None:
+        """A probe strictly inside a wall, or inside a body at the start, reads no water (0 Pa,
+        as in air); one on a solid's face is accepted (the pressure at the face)."""
+        tol = self._tolerance()
+        for group, kind, solids in (("walls", "wall", self.walls), ("bodies", "body", self.bodies)):
+            for index, solid in enumerate(solids):
+                if _strictly_inside(solid.shape, probe.x, self.dim, tol):
+                    when = " at the start" if kind == "body" else ""
+                    raise ValueError(
+                        f"probes[{k}] ({probe.name}).x: {[float(v) for v in probe.x]} lies inside {kind} "
+                        f"{solid.name!r} ({group}[{index}]){when}, where it would read 0 Pa as in air; "
+                        "move it into the water or onto the solid's face"
+                    )
 
     def _check_shape(self, where: str, shape: Box | Polygon | Circle) -> None:
         d = self.dim
@@ -467,7 +575,7 @@ class Scene(_Model):
         self._check_inside(where, lo, hi)
 
     def _check_inside(self, where: str, lo: list[float], hi: list[float]) -> None:
-        tol = 1e-9 * max(1.0, max(abs(v) for v in self.domain.hi + self.domain.lo))
+        tol = self._tolerance()
         for axis in range(self.dim):
             if lo[axis] < self.domain.lo[axis] - tol or hi[axis] > self.domain.hi[axis] + tol:
                 raise ValueError(

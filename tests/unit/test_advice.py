@@ -11,10 +11,11 @@ import sys
 import pytest
 
 from engine import build_preset
+from engine.advice import setting_warnings
 from engine.estimate import estimate
 from engine.geometry import shape_measure
-from engine.presets import girder_section
-from engine.scene import Box, Circle, Polygon, SceneError
+from engine.presets import PRESETS, girder_section
+from engine.scene import Box, Circle, Polygon, SceneError, load_scene
 
 
 def test_shape_measures_are_exact():
@@ -166,3 +167,132 @@ def test_bearing_utilisation_is_the_release_criterions_demand_over_capacity():
         np.array([[30.0, 40.0, 0.0]]), 100.0, bearing, ("x", "y", "z")
     ) == pytest.approx(50.0 / 60.0)
     assert bearing_utilisation(np.zeros((0, 3)), 100.0, bearing, ("x", "z")) is None
+
+
+# --- values that are valid but likely mistyped or unintended (setting_warnings) ------
+
+
+def _washout(edit=None, **params) -> list[str]:
+    """The setting warnings of the coarse 2D washout (dx = 1 m), edited as plain data."""
+    data = build_preset("bridge_washout", dx=1.0, **params).model_dump(mode="json")
+    if edit is not None:
+        edit(data)
+    return setting_warnings(load_scene(data))
+
+
+def _set(*path_and_value):
+    *path, key, value = path_and_value
+
+    def edit(data):
+        target = data
+        for part in path:
+            target = target[part]
+        target[key] = value
+
+    return edit
+
+
+@pytest.mark.parametrize(
+    "scene",
+    [pytest.param((name, {}), id=name) for name in PRESETS]
+    + [
+        pytest.param(("bridge_washout", {"dim": 3, "dx": 0.5}), id="bridge_washout-3d-dx0.5"),
+        pytest.param(("bridge_washout", {"girder": "fixed"}), id="bridge_washout-fixed"),
+        pytest.param(("bridge_washout", {"girder": "free"}), id="bridge_washout-free"),
+    ],
+)
+def test_no_preset_at_its_defaults_gets_a_setting_warning(scene):
+    name, params = scene
+    assert setting_warnings(build_preset(name, **params)) == []
+
+
+def test_a_bearing_body_lighter_than_the_water_is_warned_that_it_floats():
+    (warning,) = _washout(_set("bodies", 0, "density", 800.0))
+    assert warning.startswith("bodies[0] (girder).density: 800 kg/m^3 is below the fluid's rho0 = 1000")
+    assert "floats" in warning
+    assert _washout(_set("bodies", 0, "density", 1000.0)) == []
+
+
+def test_a_density_in_the_wrong_units_is_warned():
+    warnings = _washout(_set("bodies", 0, "density", 2.5))  # t/m^3
+    assert len(warnings) == 2 and "floats" in warnings[0]
+    assert warnings[1] == (
+        "bodies[0] (girder).density: 2.5 kg/m^3 is below 100 kg/m^3: did you give t/m^3 or g/cm^3? "
+        "densities are kg/m^3 (water 1000, concrete about 2400)"
+    )
+    (warning,) = _washout(_set("fluid", "rho0", 1.0))  # g/cm^3 (the girder is heavier still)
+    assert warning.startswith("fluid.rho0: 1 kg/m^3 is below 100 kg/m^3: did you give t/m^3")
+    # a free body lighter than the water floats, as the floating box is meant to: no warning
+    floating = build_preset("floating_box", density_ratio=0.2)
+    assert setting_warnings(floating) == []
+
+
+def test_a_gravity_off_by_more_than_two_percent_is_warned():
+    (warning,) = _washout(_set("effects", 0, "g", 9.0))
+    assert warning == (
+        "effects[0] (gravity).g: 9 m/s^2 differs from the standard 9.81 m/s^2 by 8%; g is in m/s^2, "
+        "check the value"
+    )
+    assert "by 100%" in _washout(_set("effects", 0, "g", 0.0))[0]
+    assert _washout(_set("effects", 0, "g", 9.7)) == []  # 1.1%
+
+
+def test_a_bearing_friction_above_one_and_a_half_is_warned():
+    (warning,) = _washout(friction=2.0)
+    assert warning.startswith("bodies[0] (girder).bearing.friction: 2 is unusual for a friction coefficient")
+    assert "0.1-0.7" in warning
+    assert _washout(friction=1.5) == []
+
+
+def test_a_bearing_body_with_no_wall_under_it_is_warned():
+    def lower_pier(by):
+        def edit(data):
+            data["probes"] = []  # the cap's underside probe would be in the lowered cap
+            pier = next(w for w in data["walls"] if w["name"] == "pier")["shape"]
+            pier["lo"][1] -= by
+            pier["hi"][1] -= by
+
+        return edit
+
+    (warning,) = _washout(lower_pier(2.0))  # 2 m below the soffit, more than 1.5 dx
+    assert warning.startswith(
+        "bodies[0] (girder): motion 'bearing' with no wall within 1.5 dx (1.5 m) below its lowest point "
+        "(z = 5 m)"
+    ), warning
+    assert "mid-air" in warning
+    assert _washout(lower_pier(1.0)) == []
+    # a wall that only touches the girder's horizontal extent (x 62-72 m) does not hold it
+    assert len(_washout(_set("walls", 2, "shape", "lo", 0, 72.0))) == 1
+    # nor does a girder that is fixed need one
+    assert _washout(lower_pier(2.0), girder="fixed") == []
+
+
+def test_an_inflow_without_a_water_level_above_its_water_is_warned():
+    (warning,) = _washout(_set("effects", 3, "water_level", None))
+    assert warning == (
+        "effects[3] (inflow).water_level: not given, so the injected water reaches the zone's top, "
+        "z = 8 m, 2 m above the top of blocks[0] (reservoir) at z = 6 m, and the bore's depth follows it; "
+        "give water_level (m) or check the zone's top"
+    )
+
+    def level_with_zone_top_within_dx(data):
+        data["effects"][3]["water_level"] = None
+        data["effects"][3]["zone"]["hi"][1] = 6.5
+
+    assert _washout(level_with_zone_top_within_dx) == []
+
+
+def test_an_inflow_faster_or_slower_than_its_blocks_water_is_warned():
+    (warning,) = _washout(_set("blocks", 0, "velocity", [9.0, 0.0]))
+    assert warning.startswith(
+        "effects[3] (inflow).velocity: [10.0, 0.0] m/s differs from the initial velocity [9.0, 0.0] m/s "
+        "of blocks[0] (reservoir)"
+    ), warning
+    assert "more than 5%" in warning
+    assert len(_washout(_set("blocks", 0, "velocity", None))) == 1  # at rest
+    assert _washout(_set("blocks", 0, "velocity", [9.8, 0.0])) == []  # 2%
+
+
+def test_setting_warnings_are_given_with_the_estimate():
+    scene = build_preset("bridge_washout", dx=1.0, t_end=0.1, friction=2.0)
+    assert any(w.startswith("bodies[0] (girder).bearing.friction") for w in estimate(scene).warnings)

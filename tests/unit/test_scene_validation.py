@@ -375,3 +375,121 @@ def test_a_polygon_closed_by_repeating_its_first_vertex_is_the_same_polygon():
     closed = Polygon(vertices=_SQUARE_ON_THE_FLOOR + [_SQUARE_ON_THE_FLOOR[0]])
     assert closed.vertices == Polygon(vertices=_SQUARE_ON_THE_FLOOR).vertices
     assert Polygon(vertices=_SQUARE_ON_THE_FLOOR[::-1]).vertices == _SQUARE_ON_THE_FLOOR[::-1]
+
+
+# --- placements and settings a review found accepted silently ------------------------
+
+
+@pytest.fixture(scope="module")
+def washout() -> dict:
+    """The coarse 2D washout as plain data: a girder on bearings, an inflow and an outflow."""
+    return build_preset("bridge_washout", dx=1.0).model_dump(mode="json")
+
+
+def test_a_gauge_outside_the_domain_is_refused(base):
+    msg = _refused(_edit(base, lambda d: d["gauges"][0].__setitem__("x", [5.0])))
+    assert msg.startswith("gauges[0] (centre).x: x[0] = 5 m lies outside the domain"), msg
+    # on the domain's edge is inside
+    load_scene(_edit(base, lambda d: d["gauges"][0].__setitem__("x", [d["domain"]["hi"][0]])))
+
+
+def test_a_3d_gauge_outside_the_domain_across_the_flow_is_refused():
+    data = build_preset("hydrostatic_tank", dx=0.1, dim=3).model_dump(mode="json")
+    data["gauges"][0]["x"] = [0.2, 2.0]
+    assert "gauges[0] (centre).x: x[1] = 2 m lies outside" in _refused(data)
+
+
+def _second_block(d):
+    d["blocks"].append(copy.deepcopy(d["blocks"][0]))
+
+
+def _second_gauge(d):
+    d["gauges"].append({"name": "centre", "x": [0.1]})
+
+
+@pytest.mark.parametrize(
+    "edit, expected",
+    [
+        (_second_gauge, "gauges[1].name: 'centre' is also the name of gauges[0]"),
+        (lambda d: d["probes"][2].__setitem__("name", d["probes"][0]["name"]), "probes[2].name: 'z=0.060'"),
+        (
+            lambda d: d["walls"][2].__setitem__("name", "left"),
+            "walls[2].name: 'left' is also the name of walls[1]",
+        ),
+        (_second_block, "blocks[1].name: 'water' is also the name of blocks[0]"),
+    ],
+    ids=["gauges", "probes", "walls", "blocks"],
+)
+def test_duplicate_names_within_a_list_are_refused(base, edit, expected):
+    msg = _refused(_edit(base, edit))
+    assert msg.startswith(expected), msg
+
+
+def test_duplicate_body_names_are_refused_and_names_in_different_lists_may_repeat(washout):
+    def second_girder(d):
+        d["bodies"].append(copy.deepcopy(d["bodies"][0]))
+
+    msg = _refused(_edit(washout, second_girder))
+    assert msg.startswith("bodies[1].name: 'girder' is also the name of bodies[0]"), msg
+    # a gauge and a probe may share a name: each list has its own
+    load_scene(_edit(washout, lambda d: d["gauges"][0].__setitem__("name", d["probes"][0]["name"])))
+
+
+def test_a_probe_inside_a_wall_is_refused_and_one_on_its_face_is_not(base):
+    msg = _refused(_edit(base, lambda d: d["probes"][0].__setitem__("x", [0.2, -0.05])))
+    assert msg.startswith("probes[0] (z=0.060).x: [0.2, -0.05] lies inside wall 'floor' (walls[0])"), msg
+    assert "0 Pa" in msg
+    load_scene(_edit(base, lambda d: d["probes"][0].__setitem__("x", [0.2, 0.0])))  # on the floor
+
+
+def test_a_probe_inside_a_body_at_the_start_is_refused(washout):
+    # in the girder's deck slab (z 7.1-7.5 m), and then between its webs under the slab
+    msg = _refused(_edit(washout, lambda d: d["probes"][0].__setitem__("x", [67.0, 7.3])))
+    assert msg.startswith("probes[0] (front_face).x: [67.0, 7.3] lies inside body 'girder' (bodies[0])")
+    assert "at the start" in msg
+    load_scene(_edit(washout, lambda d: d["probes"][0].__setitem__("x", [67.0, 6.0])))
+
+
+def test_a_probe_inside_a_circular_body_is_refused():
+    data = build_preset("water_entry").model_dump(mode="json")
+    centre = data["bodies"][0]["shape"]["centre"]
+    data["probes"] = [{"name": "in_cylinder", "x": centre}]
+    assert "lies inside body 'cylinder' (bodies[0]) at the start" in _refused(data)
+    data["probes"] = [{"name": "beside", "x": [centre[0] + 0.06, centre[1]]}]  # radius 0.055 m
+    load_scene(data)
+
+
+@pytest.mark.parametrize(
+    "level, reason",
+    [(100.0, "100 m is above the domain's top (z = "), (-1.0, "-1 m is below its zone's bottom (z = 0 m)")],
+)
+def test_an_inflow_level_outside_its_zone_and_domain_is_refused(washout, level, reason):
+    msg = _refused(_edit(washout, lambda d: d["effects"][3].__setitem__("water_level", level)))
+    assert msg.startswith(f"effects[3] (inflow).water_level: {reason}"), msg
+
+
+def test_an_outflow_over_a_body_is_refused(washout):
+    def reach_back(d):
+        d["effects"][4]["zone"]["lo"][0] = 70.0  # the girder spans x 62-72 m
+
+    msg = _refused(_edit(washout, reach_back))
+    assert msg.startswith("effects[4] (outflow).zone: overlaps the bounds of body 'girder' (bodies[0])"), msg
+    assert "delete the water" in msg
+    load_scene(_edit(washout, lambda d: d["effects"][4]["zone"]["lo"].__setitem__(0, 72.0)))  # touching
+
+
+@pytest.mark.parametrize("motion", ["fixed", "free"])
+def test_a_bearing_on_a_body_that_does_not_use_it_is_refused(washout, motion):
+    msg = _refused(_edit(washout, lambda d: d["bodies"][0].__setitem__("motion", motion)))
+    assert msg.startswith(f"bodies[0] (girder).bearing: given with motion '{motion}'"), msg
+    assert "set motion 'bearing' or drop the bearing" in msg
+    # the preset leaves the bearing out for such a girder
+    assert build_preset("bridge_washout", dx=1.0, girder=motion).bodies[0].bearing is None
+
+
+def test_a_probe_inside_a_3d_body_is_refused_within_its_span_only():
+    data = build_preset("bridge_washout", dim=3, dx=1.0).model_dump(mode="json")
+    data["probes"][0]["x"] = [67.0, 6.1, 7.3]  # in the deck slab, mid-span
+    assert "lies inside body 'girder' (bodies[0]) at the start" in _refused(data)
+    data["probes"][0]["x"] = [67.0, -0.5, 7.3]  # beyond the span (0-12.2 m): in the side wall
+    assert "lies inside wall 'side_front' (walls[" in _refused(data)
