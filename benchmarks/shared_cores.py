@@ -69,7 +69,7 @@ def make_start(target: int, developed_T: float, where: Path) -> int:
         if report["t"] >= t_stop:
             raise RunStopped(f"developed flow reached at T = {developed_T}")
 
-    summary = run(scene(target, checkpoint=True), out=where, progress=stop_there)
+    summary = run(scene(target, checkpoint=True), out=where, progress=stop_there, overwrite=True)
     if summary.status != "stopped":
         raise RuntimeError(f"the run to the developed flow ended {summary.status}: {summary.error}")
     return summary.steps

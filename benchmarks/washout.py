@@ -27,7 +27,7 @@ params = json.loads(sys.argv[1])
 out = sys.argv[2]
 scene = build_preset("bridge_washout", **params)
 start = time.perf_counter()
-summary = run(scene, out=out)
+summary = run(scene, out=out, overwrite=True)
 wall = time.perf_counter() - start
 h = summary
 from engine.results import open_store, read_series

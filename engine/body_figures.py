@@ -82,7 +82,8 @@ def body_figures(root) -> dict[str, dict]:
     for name in body_names(root):
         base = f"bodies/{name}"
         row = empty_figures(motions.get(name), labels)
-        if all(f"{base}/{q}" in root for q in ("force", "released", "displacement")) and n > 0:
+        # a lone first row (a run that stopped in its first step) holds no figure yet
+        if all(f"{base}/{q}" in root for q in ("force", "released", "displacement")) and n > 1:
             force = np.asarray(root[f"{base}/force"][:n])
             released = np.flatnonzero(np.asarray(root[f"{base}/released"][:n]) == 1.0)
             release_time = float(time[released[0]]) if released.size else None

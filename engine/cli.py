@@ -177,20 +177,6 @@ def _check_out(out: Path, args) -> None:
         )
 
 
-def _store_figures(out: Path, scene) -> tuple[dict, dict]:
-    """Each body's force, release and displacement figures (none for a scene without
-    bodies) and the run's quality figures, from the run's store (neither if it made none)."""
-    from .body_figures import body_figures
-    from .results import open_store
-    from .run_quality import run_quality
-
-    try:
-        root = open_store(out)
-    except FileNotFoundError:
-        return {}, {}
-    return (body_figures(root) if scene.bodies else {}), run_quality(root)
-
-
 def _check_threads(threads: int | None) -> None:
     if threads is not None and threads < 1:
         raise SceneError(f"--threads: must be at least 1, not {threads}")
@@ -217,16 +203,15 @@ def cmd_run(args) -> int:
                 bar(info)
 
         try:
-            summary = run(scene, out=out, progress=progress, resume=args.resume, threads=args.threads)
+            # the directory was checked above: a run there is replaced only with --overwrite
+            summary = run(
+                scene, out=out, progress=progress, resume=args.resume, threads=args.threads, overwrite=True
+            )
         finally:
             if bar is not None:
                 bar.close()
     report = summary.as_dict()
-    figures, quality = _store_figures(out, scene)
-    if figures:
-        report["bodies"] = figures
-    if quality:
-        report["quality"] = quality
+    figures, quality = summary.bodies, summary.quality
     print(json.dumps(report, indent=2))
     from .body_figures import describe
     from .run_quality import describe as describe_quality

@@ -23,6 +23,11 @@ class RunStopped(Exception):
     """
 
 
+class RunDirectoryError(ValueError):
+    """A fresh run asked to write into a directory that holds another run's results,
+    without overwrite=True: nothing there is touched."""
+
+
 class ResumeError(ValueError):
     """A run that cannot be resumed (no checkpoint, another scene or engine, a damaged
     file): the message says which, and nothing already written is touched."""

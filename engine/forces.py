@@ -10,13 +10,14 @@ and tens of time steps at the resolutions used) and the mean over the impact: to
 body's release where its bearings give way (the load they carried), else to the end.
 
 How far each can be trusted, from the accuracy-cost study (docs/accuracy-cost.md, study of
-2026-12-13 21:55, 2D bridge washout with the girder fixed): at dx 0.5 m, over nine runs
-that differ only in the PPE tolerance, alpha and kernel, the one-step peak ranged 237-895
-kN/m, the 0.1 s running mean's peak 158-430 kN/m and the impact mean 112-144 kN/m; over
-dx 1, 0.5, 0.25 and 0.125 m the impact mean went 48, 144, 133, 118 kN/m (its error against
-the finest falling at every refinement) and the smoothed peak 76, 430, 183, 138 kN/m.
-At 0.5 m only the impact mean is settled; the peaks need finer spacing (at 0.25 m the
-smoothed peak is still 33% above the 0.125 m run's).
+2026-12-22 15:28, 2D bridge washout with the girder fixed, 3 s): at dx 0.5 m, over the ten
+runs that differ only in the PPE tolerance, alpha and kernel, the one-step peak ranged
+213-364 kN/m (a factor 1.7), the 0.1 s running mean's peak 152-233 kN/m and the impact mean
+(to t_end) 109-143 kN/m; over dx 1, 0.5, 0.25 and 0.125 m the impact mean went 51, 128,
+135, 116 kN/m and the smoothed peak 86, 191, 158, 135 kN/m, neither settling at every
+refinement. The impact mean is the steadiest of the three, the one-step peak the least;
+at 0.25 m the smoothed peak is still 17% above the 0.125 m run's. (The study of 2026-12-13
+had given 237-895, 158-430 and 112-144 kN/m at 0.5 m.)
 """
 
 from __future__ import annotations
@@ -49,21 +50,25 @@ def running_mean(t: np.ndarray, f: np.ndarray, window: float) -> tuple[np.ndarra
 
 
 def held_force_mean(t: np.ndarray, f: np.ndarray, window: float) -> np.ndarray:
-    """At each row k, the mean of f over the last `window` seconds as a bearing sees it
-    (engine/effects/bodies.py, settled_force): each row's value held over the time since
-    the row before, (1/T) integral from t_k - T to t_k, T = min(window, t_k - t_0); f_k itself
-    for window 0 and for the first row. f: rows x components (N or N/m)."""
+    """At each row k, the mean of f over the last `window` seconds, as the bearings see it
+    (engine/effects/bodies.py): (1/T) integral of f from t_k - T to t_k, T = min(window,
+    t_k - t_0), f taken linear between rows as in running_mean (so where T = window the two
+    agree); f_k itself for window 0 and at the first row. f: rows x components (N or N/m)."""
     t, f = np.asarray(t, dtype=float), np.asarray(f, dtype=float)
-    if t.size == 0 or window <= 0.0:
+    if t.size < 2 or window <= 0.0:
         return f.copy()
-    steps = np.diff(t, prepend=t[0])
-    integral = np.cumsum(steps[:, None] * f, axis=0)  # piecewise linear in t between rows
+    step = np.diff(t)
+    integral = np.concatenate(
+        [np.zeros((1,) + f.shape[1:]), np.cumsum(0.5 * (f[1:] + f[:-1]) * step[:, None], axis=0)]
+    )
     start = np.maximum(t - window, t[0])
-    before = np.stack([np.interp(start, t, column) for column in integral.T], axis=1)
+    j = np.clip(np.searchsorted(t, start, side="right") - 1, 0, t.size - 2)
+    into = (start - t[j])[:, None]
+    slope = (f[j + 1] - f[j]) / np.where(step[j] > 0, step[j], np.inf)[:, None]
+    before = integral[j] + f[j] * into + 0.5 * slope * into**2
     span = (t - start)[:, None]
     with np.errstate(divide="ignore", invalid="ignore"):
-        means = np.where(span > 0, (integral - before) / np.where(span > 0, span, 1.0), f)
-    return means
+        return np.where(span > 0, (integral - before) / np.where(span > 0, span, 1.0), f)
 
 
 def centred_running_mean(t: np.ndarray, f: np.ndarray, window: float = DESIGN_WINDOW):

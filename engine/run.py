@@ -16,13 +16,13 @@ from .checkpoint import Checkpoint, LoopPosition
 from .diagnostics import DIAGNOSTIC_UNITS, Recorder
 from .effects import build_effects
 from .effects.bodies import init_bodies
-from .errors import ResumeError, RunStopped, SimulationError
+from .errors import ResumeError, RunDirectoryError, RunStopped, SimulationError
 from .estimate import counts_over_the_run
 from .geometry import FLUID, WALL, build_particles, lattice
 from .kernels import Kernel
-from .results import ResultsWriter, Series
+from .results import ResultsWriter, Series, open_store
 from .rigid import moment_to_xyz, rotation_vector, to_xyz
-from .run_directory import RESULTS_NAME, SNAPSHOTS_DIR, clear_run
+from .run_directory import RESULTS_NAME, SNAPSHOTS_DIR, clear_run, run_entries
 from .scene import Scene, SceneError, load_scene
 from .snapshots import SnapshotWriter
 from .state import ParticleState, initial_state
@@ -44,6 +44,10 @@ class RunSummary:
     n_wall: int
     out: Path | None
     release_times: dict[str, float | None] = field(default_factory=dict)
+    # each body's figures (engine.body_figures.body_figures) and the run's quality figures
+    # (engine.run_quality.run_quality), as in `isph run`'s report and a job's summary
+    bodies: dict[str, dict] = field(default_factory=dict)
+    quality: dict = field(default_factory=dict)
     history: dict[str, np.ndarray] = field(default_factory=dict)
     state: ParticleState | None = None
     resumed_from: float | None = None  # the checkpoint's time, for a resumed run
@@ -65,6 +69,8 @@ class RunSummary:
             "n_fluid": self.n_fluid,
             "n_wall": self.n_wall,
             "release_times": self.release_times,
+            "bodies": self.bodies,
+            "quality": self.quality,
             "particle_steps_per_second": round(self.particle_steps_per_second, 1),
             "out": str(self.out) if self.out else None,
             "resumed_from": self.resumed_from,
@@ -74,21 +80,44 @@ class RunSummary:
 class _MemoryWriter:
     """Collects history rows in memory when a run has no output directory."""
 
-    def __init__(self, series: list[Series]) -> None:
+    def __init__(self, series: list[Series], scene_json: str, dimension: int) -> None:
         self.rows: dict[str, list] = {"time": []} | {s.path: [] for s in series}
+        self.attrs: dict = {"scene": scene_json, "dimension": dimension}
 
     def append(self, row: dict) -> None:
         for path in self.rows:
             self.rows[path].append(np.asarray(row[path], dtype=float))
 
     def set_attrs(self, **attrs) -> None:
-        pass
+        self.attrs.update(attrs)
 
     def close(self, status: str, error: str | None = None, **attrs) -> None:
         pass
 
     def history(self) -> dict[str, np.ndarray]:
         return {k: np.array(v) for k, v in self.rows.items()}
+
+    def as_group(self):
+        """The rows as an in-memory zarr group laid out as a results store, for the readers
+        of one (engine.body_figures, engine.run_quality)."""
+        import zarr
+
+        root = zarr.open_group(store=zarr.storage.MemoryStore(), mode="w", zarr_format=3)
+        root.update_attributes(self.attrs)
+        for path, values in self.history().items():
+            root.create_array(path, data=values)
+        return root
+
+
+def _summary_figures(scene: Scene, root) -> tuple[dict, dict]:
+    """Each body's figures (engine.body_figures) and the run's quality figures
+    (engine.run_quality) from a results store's group, or empty where it holds no row."""
+    from .body_figures import body_figures
+    from .run_quality import run_quality
+
+    if root["time"].shape[0] == 0:
+        return {}, {}
+    return (body_figures(root) if scene.bodies else {}), run_quality(root)
 
 
 def lattice_kernel_sum(scene: Scene) -> float:
@@ -242,7 +271,7 @@ def _open_outputs(scene: Scene, out_dir: Path | None, flush_seconds: float, save
                 flush_seconds=flush_seconds,
             )
         else:
-            writer = _MemoryWriter(series)
+            writer = _MemoryWriter(series, scene_json, scene.dim)
     snapshots = None
     if output.snapshot_interval is not None:
         keep = loop.snapshots if saved is not None else None
@@ -258,6 +287,7 @@ def run(
     flush_seconds: float = 5.0,
     resume: bool = False,
     threads: int | Callable[[], int] | None = None,
+    overwrite: bool = False,
 ) -> RunSummary:
     """Run a scene to its t_end (or `max_steps`).
 
@@ -275,8 +305,9 @@ def run(
     at that interval and at a clean stop. `resume=True` continues from that checkpoint,
     so that the histories have no missing and no duplicated rows (ResumeError if it
     cannot: no checkpoint, another scene, another engine layout, a damaged file). A fresh
-    run first removes an earlier run's results.zarr, checkpoint, snapshots and plots from
-    `out` (engine/run_directory.py); `isph run` asks for --overwrite before it does.
+    run into an `out` that holds an earlier run's results.zarr, checkpoint, snapshots or
+    plots raises RunDirectoryError before any work, unless `overwrite=True`, which removes
+    them first (engine/run_directory.py; `isph run --overwrite`).
 
     `threads` (default: two where the process may use two cores, else one) is how many
     threads the pair search and the sums over the pairs use; they split only large
@@ -292,7 +323,7 @@ def run(
     # too short to gain from threads, and on a busy machine OpenBLAS's waiting threads
     # made each of them several hundred times slower (docs/performance.md).
     with threadpool_limits(limits=1, user_api="blas"):
-        return _run(scene, out, progress, max_steps, flush_seconds, resume, threads, thread_source)
+        return _run(scene, out, progress, max_steps, flush_seconds, resume, threads, thread_source, overwrite)
 
 
 def _run(
@@ -304,11 +335,18 @@ def _run(
     resume: bool,
     threads: int,
     thread_source: Callable[[], int] | None,
+    overwrite: bool = False,
 ) -> RunSummary:
     scene = scene if isinstance(scene, Scene) else load_scene(scene)
     out_dir = Path(out) if out is not None else None
     if resume and out_dir is None:
         raise ResumeError("resume: give the output directory of the run to resume (out=...)")
+    found = run_entries(out_dir) if out_dir is not None and not resume and not overwrite else []
+    if found:
+        raise RunDirectoryError(
+            f"out: {out_dir} already holds a run ({', '.join(found)}); pass overwrite=True to replace "
+            "it, resume=True to go on with it, or another directory"
+        )
     _refuse_without_output(scene, out_dir)
     saved = None
     if resume:
@@ -415,6 +453,8 @@ def _run(
         threads=threads,
         release_times={b.name: b.release_time for b in state.bodies if b.mode == "bearing"},
     )
+    memory = isinstance(writer, _MemoryWriter)
+    figures, quality = _summary_figures(scene, writer.as_group() if memory else open_store(out_dir))
     return RunSummary(
         status=status,
         error=error,
@@ -428,7 +468,9 @@ def _run(
         n_wall=int((state.kind == WALL).sum()),
         out=out_dir,
         release_times={b.name: b.release_time for b in state.bodies if b.mode == "bearing"},
-        history=writer.history() if isinstance(writer, _MemoryWriter) else {},
+        bodies=figures,
+        quality=quality,
+        history=writer.history() if memory else {},
         state=state,
         resumed_from=resumed_from,
     )

@@ -47,7 +47,7 @@ class BodyState:
     force: np.ndarray | None = None
     force_surface: np.ndarray | None = None
     moment: np.ndarray | None = None
-    # While the bearings hold: one row [dt, force...] per step over the bearings' release
+    # While the bearings hold: one row [t, force...] per step over the bearings' release
     # window (engine/effects/bodies.py, settled_force); None otherwise.
     force_window: np.ndarray | None = None
 

@@ -447,7 +447,8 @@ class JobStore:
         sim_time: float | None = None,
         step: int | None = None,
     ) -> bool:
-        """A running job ends successful or failed (a no-op if it was dismissed meanwhile)."""
+        """A running job ends successful or failed. One dismissed meanwhile keeps its status
+        and message, and gets the summary of the rows its run wrote (its figures so far)."""
         assert status in ("successful", "failed")
         fields = {"status": status, "message": message, "finished": time.time(), "pid": None}
         if sim_time is not None:
@@ -456,7 +457,11 @@ class JobStore:
             fields["progress"] = 100.0
         if summary is not None:
             fields["summary"] = summary
-        return self._update_if(job_id, ("running",), **fields)
+        if self._update_if(job_id, ("running",), **fields):
+            return True
+        if summary is not None:
+            self._update_if(job_id, ("dismissed",), summary=summary)
+        return False
 
     def mark_resuming(self, job_id: str, t: float) -> bool:
         return self._update_if(

@@ -251,7 +251,7 @@ def _run_case(scene: dict, out: str, name: str, report_seconds: float, threads: 
                 flush=True,
             )
 
-    summary = run(load_scene(scene), out=out, progress=progress, threads=threads)
+    summary = run(load_scene(scene), out=out, progress=progress, threads=threads, overwrite=True)
     return {
         "status": "successful" if summary.status == "complete" else "failed",
         "t": summary.t,

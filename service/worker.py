@@ -142,6 +142,7 @@ def run_job(
             flush_seconds=1.0,
             resume=resume_at is not None,
             threads=(lambda: share["threads"]) if share_among is not None else threads,
+            overwrite=True,  # the job's own folder: what a lost attempt left there is its own
         )
         _report_end(store, job_id, summary, saved_time(out))
     except BaseException as exc:  # noqa: BLE001 - a job process must always leave a final state
@@ -163,19 +164,9 @@ def _dask_tasks_at_once() -> int:
 
 
 def _report_end(store: JobStore, job_id: str, summary, checkpoint_time: float | None) -> None:
-    from engine.body_figures import body_figures
-    from engine.results import open_store
-    from engine.run_quality import run_quality
-
+    # with each body's figures and the run's quality figures, as `isph run` prints them
     facts = summary.as_dict()
     facts.pop("out", None)  # the job's folder on the server: the job's own links serve it
-    if summary.out is not None:
-        try:  # each body's figures and the run's quality figures, as `isph run` prints them
-            root = open_store(summary.out)
-            facts["bodies"] = body_figures(root)
-            facts["quality"] = run_quality(root)
-        except FileNotFoundError:
-            pass
     reached = {"sim_time": summary.t, "step": summary.steps}
     if summary.status == "complete":
         resumed = (

@@ -179,7 +179,7 @@ def run_ours(args, report_only: bool = False) -> dict:
         )
         load0 = os.getloadavg()[0]
         t0 = time.perf_counter()
-        summary = run(scene, out=out)
+        summary = run(scene, out=out, overwrite=True)
         total = time.perf_counter() - t0
         if summary.status != "complete":
             raise PeerError(f"our engine's run {summary.status}: {summary.error}")

@@ -35,6 +35,7 @@ import math
 
 import numpy as np
 
+from ..forces import held_force_mean
 from ..geometry import contains, grown, push_outside
 from ..rigid import (
     advance_orientation,
@@ -92,27 +93,19 @@ def bearing_gives_way(force: np.ndarray, weight: float, bearing) -> bool:
 
 
 def settled_force(window_rows: np.ndarray, window: float) -> np.ndarray:
-    """The force the bearings answer to: the mean of the fluid force over the last `window`
-    seconds, (1/T) sum_k F_k dt_k over the steps in it, T = min(window, the time held), the
-    oldest step counted for the part of its dt inside the window; the last step's force for
-    window 0. `window_rows` holds one row [dt, F...] per step, oldest first (N or N/m)."""
-    dt, force = window_rows[:, 0], window_rows[:, 1:]
-    total = float(dt.sum())
-    if window <= 0.0 or total <= 0.0:
-        return force[-1].copy()
-    weights = dt.copy()
-    weights[0] -= max(total - window, 0.0)
-    return weights @ force / float(weights.sum())
+    """The force the bearings answer to at the last of `window_rows` (one row [t, F...] per
+    step, oldest first; N or N/m): the mean of the fluid force over the last `window` seconds,
+    the force taken linear between steps (engine.forces.held_force_mean, which the body's
+    figures read from its history rows with the same window); the last force for window 0."""
+    return held_force_mean(window_rows[:, 0], window_rows[:, 1:], window)[-1]
 
 
 def trimmed_window(window_rows: np.ndarray, window: float) -> np.ndarray:
-    """The rows still needed for a window of `window` seconds: the oldest rows whose time is
-    wholly outside it dropped (the last row always kept)."""
-    dt = window_rows[:, 0]
-    # time covered by the rows after row k: drop row k when that alone spans the window
-    after = np.cumsum(dt[::-1])[::-1] - dt
-    keep = int(np.count_nonzero(after >= window))
-    return window_rows[min(keep, len(window_rows) - 1) :]
+    """The rows a window of `window` seconds ending at the last row still needs: those at or
+    after its start, and the one before it (the force is linear between them)."""
+    t = window_rows[:, 0]
+    first = max(int(np.searchsorted(t, t[-1] - window, side="right")) - 1, 0)
+    return window_rows[first:]
 
 
 def contact_friction(body) -> float:
@@ -189,8 +182,10 @@ class RigidBodies:
     def _hold_or_release(self, state, body: BodyState, bearing, dt: float) -> None:
         """Add this step's force to the bearings' window and release the body when the
         settled force breaks the criterion."""
-        row = np.concatenate([[dt], body.force])[None, :]
-        rows = row if body.force_window is None else np.vstack([body.force_window, row])
+        row = np.concatenate([[state.t + dt], body.force])[None, :]
+        # the window starts from the force the history's first row holds, zero at the start
+        start = np.concatenate([[state.t], np.zeros_like(body.force)])[None, :]
+        rows = np.vstack([start if body.force_window is None else body.force_window, row])
         body.force_window = trimmed_window(rows, bearing.release_window)
         if bearing_gives_way(
             settled_force(body.force_window, bearing.release_window), body.mass * self.g, bearing

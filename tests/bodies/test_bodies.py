@@ -172,18 +172,20 @@ def test_a_one_step_spike_does_not_release_bearings_that_the_settled_force_leave
     force = np.zeros((steps, 2))
     force[:, 0] = 300.0  # 0.6 of the capacity mu W = 500
     force[30, 0] = 1500.0
-    rows = None
+    t = 0.005 * np.arange(steps + 1)
+    history = np.vstack([np.zeros((1, 2)), force])  # the first row: the start, no force yet
     for window, expected in ((0.1, False), (0.0, True)):
         bearing = bearing.model_copy(update={"release_window": window})
-        rows, gave_way = None, False
-        for f in force:
-            row = np.concatenate([[0.005], f])[None, :]
-            rows = trimmed_window(row if rows is None else np.vstack([rows, row]), window)
-            gave_way |= bearing_gives_way(settled_force(rows, window), weight, bearing)
+        rows, gave_way, settled = np.array([[0.0, 0.0, 0.0]]), False, []
+        for k in range(1, steps + 1):
+            rows = trimmed_window(np.vstack([rows, np.concatenate([[t[k]], history[k]])]), window)
+            settled.append(settled_force(rows, window))
+            gave_way |= bearing_gives_way(settled[-1], weight, bearing)
         assert gave_way is expected, window
-    t = 0.005 * np.arange(steps + 1)
-    means = held_force_mean(t, np.vstack([np.zeros((1, 2)), force]), 0.1)
-    assert means[31:, 0].max() == pytest.approx(300.0 + 1200.0 * 0.005 / 0.1)
+        np.testing.assert_allclose(settled, held_force_mean(t, history, window)[1:], rtol=1e-12)
+    # the spike, linear to its neighbours, adds 1200 N/m over 2 x 5 ms / 2 to the 0.1 s mean
+    means = held_force_mean(t, history, 0.1)
+    assert means[25:, 0].max() == pytest.approx(300.0 + 1200.0 * 0.005 / 0.1)
 
 
 def test_half_density_box_placed_at_half_draft_stays_there():

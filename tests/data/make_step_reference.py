@@ -13,7 +13,9 @@ density term's one V-cycle depends on, and the
 engine's V-cycle itself, so that both steps' CG stops alike; the kernel-corrected divergence
 in the PPE source in open water of scenes that shift their particles; CG started from the
 last step's pressure less its density part, which each particle keeps as p_density; bodies
-meeting walls half a spacing out from them, geometry.grown), from a checkout of that commit:
+meeting walls half a spacing out from them, geometry.grown; the bearings answering to the
+force's trailing mean over their release_window, and a released body sliding on walls
+against Coulomb friction), from a checkout of that commit:
 
     git worktree add /tmp/plain 0fca541
     git -C /tmp/plain apply $PWD/tests/data/still_water_on_0fca541.patch
@@ -40,7 +42,7 @@ HERE = Path(__file__).parent
 
 CASES = {
     "step_reference_dam_break": ("dam_break", {"dx": 0.146 / 10, "t_end": 0.3, "ppe_rtol": 1e-8}),
-    "step_reference_washout": ("bridge_washout", {"girder": "bearing", "t_end": 1.7, "ppe_rtol": 2e-9}),
+    "step_reference_washout": ("bridge_washout", {"girder": "bearing", "t_end": 1.8, "ppe_rtol": 2e-9}),
 }
 
 

@@ -8,8 +8,10 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from engine import build_preset, run
+from engine.errors import RunDirectoryError
 from engine.results import open_store, read_series
 from engine.run_directory import RUN_ENTRIES, clear_run, run_entries
 
@@ -52,9 +54,17 @@ def test_clear_run_removes_the_run_entries_and_nothing_else(tmp_path):
     assert run_entries(tmp_path / "absent") == []
 
 
+def test_a_fresh_run_refuses_a_directory_holding_a_run_unless_told(tmp_path):
+    _an_earlier_run(tmp_path)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    with pytest.raises(RunDirectoryError, match=r"already holds a run .*overwrite=True"):
+        run(build_preset("dam_break", dx=0.02, t_end=0.01), out=tmp_path)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing touched
+
+
 def test_a_fresh_run_keeps_nothing_of_an_earlier_one(tmp_path):
     _an_earlier_run(tmp_path)
-    summary = run(build_preset("dam_break", dx=0.02, t_end=0.01), out=tmp_path)
+    summary = run(build_preset("dam_break", dx=0.02, t_end=0.01), out=tmp_path, overwrite=True)
     assert summary.status == "complete"
     # The scene keeps no snapshots or checkpoints: the old ones must not pass for its own.
     assert run_entries(tmp_path) == ["results.zarr"]

@@ -35,18 +35,29 @@ the step of 2026-12-13 that searches no wall-wall pairs, whose pair order change
 sum's rounding: 0.45e-6 of its scale 11 rows after the release, 1.0e-6 at 16, 1.55e-6 at
 20, where that step and the reference differed by 1.04e-6; 20 rows had been chosen at
 c97a159 from displacement 2.4e-7 and force 2.0e-6 there). Scales are the largest
-values over the whole reference run. Compared
-row by row: times and positions to 1e-6 of their scale, pressures and forces to 1e-4
-of their largest value, the bearings' release in the same row; in the washout a
+values over the whole reference run. Compared row by row: times and positions to 1e-6
+of their scale (the released girder's as below), pressures and forces to 1e-4 of their
+largest value, the bearings' release in the same row; in the washout a
 particle of the inflow or the sink may cross its threshold one step apart, so the
 fluid count may differ by 0.5% and the kinetic energy by 1%.
 
+Since a released girder slides against its bearings' friction (engine/effects/bodies.py),
+it creeps about 1 cm on its cap by the run's end, so that the largest displacement over the
+run, the displacement's scale, is no longer set by a girder carried off downstream beyond
+the rows compared: with it, the displacement agreed to 1.3e-6 of its scale (1.5e-8 m)
+against forces that agree to 4e-6-1.1e-5 of theirs and velocities to 8.6e-6, all of it
+from the solve's tolerance, not round-off (a 1e-14 m nudge of the engine's fluid positions
+at t = 1 s moves it by 8e-10 of its scale). So the displacement, the twice-integrated force,
+is compared after the release to the force's and velocity's 1e-4 of its scale, and before
+it exactly (zero in both runs).
+
 Since bodies meet walls half a spacing out from them (engine/effects/bodies.py), the
 released girder stays level on its pier cap instead of sinking half a spacing into it
-and tipping: its rotation over the whole reference run is at most 4.6e-5 rad (0.2 mm at
-its edge), so that 1e-6 of it (4.6e-11 rad) is below what round-off moves (6.5e-11 rad
-here). Its rotation is therefore compared by what it moves the girder's edge, GIRDER_ARM
-from its centre, to 1e-6 of the displacement's scale, the tolerance of its position.
+and tipping: its rotation over the whole reference run is at most 7.3e-5 rad (0.4 mm at
+its edge; 4.6e-5 rad before the bearings' window and friction), so that 1e-6 of it
+(7e-11 rad) is about what round-off moves (6.5e-11 rad measured before them). Its
+rotation is therefore compared by what it moves the girder's edge, GIRDER_ARM from its
+centre, to 1e-6 of the displacement's scale.
 """
 
 from pathlib import Path
@@ -95,15 +106,20 @@ def test_dam_break_matches_the_plain_step():
 
 def test_washout_on_bearings_matches_the_plain_step():
     reference = _reference("step_reference_washout")
-    history = _history("bridge_washout", girder="bearing", t_end=1.7, ppe_rtol=2e-9)
+    history = _history("bridge_washout", girder="bearing", t_end=1.8, ppe_rtol=2e-9)
     released = np.flatnonzero(reference["bodies/girder/released"] == 1.0)
     assert released.size, "the reference girder must be released"
     # Compared up to AFTER_RELEASE rows past the release: beyond that the sliding girder's
     # path is set by round-off (module doc), not by the step.
     rows = slice(0, int(released[0]) + AFTER_RELEASE + 1)
     assert len(history["time"]) >= rows.stop and len(reference["time"]) >= rows.stop
-    for key in ("time", "bodies/girder/displacement"):
-        _close(history[key], reference[key], key, 1e-6, rows)
+    _close(history["time"], reference["time"], "time", 1e-6, rows)
+    # held, the girder does not move at all in either; released, its displacement is the
+    # twice-integrated force, compared as the force and the velocity are (module doc)
+    held = slice(0, int(released[0]))
+    moved = "bodies/girder/displacement"
+    np.testing.assert_array_equal(history[moved][held], reference[moved][held])
+    _close(history[moved], reference[moved], moved, 1e-4, rows)
     edge = "bodies/girder/rotation"  # as the displacement of the girder's edge (module doc)
     reach = float(np.nanmax(np.abs(reference["bodies/girder/displacement"])))
     _close(GIRDER_ARM * history[edge], GIRDER_ARM * reference[edge], edge, 1e-6, rows, scale=reach)
