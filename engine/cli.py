@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import signal
 import sys
 from pathlib import Path
 
-from .errors import ResumeError
+from .errors import ResumeError, RunDirectoryError
 from .presets import PRESETS, build_preset, preset_parameters
 from .scene import SceneError, load_scene
 
@@ -428,9 +429,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return args.func(args)
-    except (SceneError, ResumeError) as exc:
+    except (SceneError, ResumeError, RunDirectoryError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # `isph scene ... | head`: the reader has what it wanted
+        # point stdout at /dev/null so that the interpreter's final flush does not fail again
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130

@@ -327,6 +327,48 @@ def _check_section(width: float, height: float, slab: float, web: float) -> None
         )
 
 
+def _check_washout_layout(params: dict, dim: int) -> None:
+    """The washout's lengths and density positive, and its parts in order along the flow
+    and up from the ground, each refusal naming the parameter given (not the wall or body
+    the preset would have built from it)."""
+    for name, unit in (
+        ("water_depth", "m"),
+        ("reservoir_length", "m"),
+        ("girder_density", "kg/m^3"),
+        ("soffit", "m"),
+        ("pier_cap", "m"),
+        ("pier_thickness", "m"),
+        ("span", "m"),
+        ("length", "m"),
+    ):
+        if not params[name] > 0:
+            raise SceneError(f"parameters.{name}: {params[name]:g} {unit}; it must be above 0")
+    if params["pier_overhang"] < 0:
+        raise SceneError(f"parameters.pier_overhang: {params['pier_overhang']:g} m; it must be 0 or more")
+    if dim == 2 and params["pier_cap"] > params["soffit"]:
+        raise SceneError(
+            f"parameters.pier_cap: {params['pier_cap']:g} m is more than soffit = {params['soffit']:g} m; "
+            "the cap beam hangs from the soffit and must end above the ground"
+        )
+    upstream = params["girder_front"] - params["pier_overhang"]
+    if not upstream > params["reservoir_length"]:
+        raise SceneError(
+            f"parameters.girder_front: the pier starts at x = {upstream:g} m, not downstream of the "
+            f"reservoir (reservoir_length = {params['reservoir_length']:g} m); move the girder downstream"
+        )
+    end = params["girder_front"] + params["girder_width"] + params["pier_overhang"]
+    if not end < params["length"] - 8.0:
+        raise SceneError(
+            f"parameters.length: {params['length']:g} m leaves no room for the 8 m sink downstream of the "
+            f"pier, which ends at x = {end:g} m; give length > {end + 8.0:g} m"
+        )
+    if dim == 3 and not 2 * params["pier_thickness"] < params["span"]:
+        raise SceneError(
+            f"parameters.pier_thickness: two piers of {params['pier_thickness']:g} m do not fit apart in "
+            f"span = {params['span']:g} m"
+        )
+
+
 def bridge_washout(
     dx: Annotated[float, Param("particle spacing", "m")] = 0.25,
     dim: Annotated[int, Param("2 (x-z section) or 3 (span extruded along y)")] = 2,
@@ -366,6 +408,22 @@ def bridge_washout(
     if girder not in ("fixed", "free", "bearing"):
         raise SceneError(f"parameters.girder: {girder!r} is not one of fixed, free, bearing")
     _check_section(girder_width, girder_height, slab, web)
+    _check_washout_layout(
+        dict(
+            water_depth=water_depth,
+            reservoir_length=reservoir_length,
+            girder_density=girder_density,
+            soffit=soffit,
+            pier_cap=pier_cap,
+            pier_thickness=pier_thickness,
+            span=span,
+            length=length,
+            pier_overhang=pier_overhang,
+            girder_front=girder_front,
+            girder_width=girder_width,
+        ),
+        dim,
+    )
     if not inflow_velocity > 0:
         raise SceneError(
             f"parameters.inflow_velocity: {inflow_velocity:g} m/s; the bore runs along +x from the "

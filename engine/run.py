@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,7 +28,7 @@ from .scene import Scene, SceneError, load_scene
 from .snapshots import SnapshotWriter
 from .state import ParticleState, initial_state
 from .step import Stepper
-from .workers import checked_threads
+from .workers import checked_threads, settle_malloc_thresholds
 
 
 @dataclass
@@ -319,6 +320,7 @@ def run(
     """
     thread_source = threads if callable(threads) else None
     threads = checked_threads(thread_source() if thread_source is not None else threads)
+    settle_malloc_thresholds(os.environ)  # what the step's arrays cost must not depend on history
     # The step's BLAS calls (norms and dot products of the pressure solve) are on vectors
     # too short to gain from threads, and on a busy machine OpenBLAS's waiting threads
     # made each of them several hundred times slower (docs/performance.md).

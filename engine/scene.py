@@ -204,6 +204,12 @@ class Body(_Model):
     def _bearing_for_bearing_motion(self) -> "Body":
         if self.motion == "bearing" and self.bearing is None:
             raise ValueError("motion 'bearing' needs bearing parameters")
+        for field in ("velocity", "angular_velocity"):
+            if getattr(self, field) is not None and self.motion != "free":
+                raise ValueError(
+                    f"{field}: given with motion {self.motion!r}, which starts at rest and would ignore "
+                    "it; only a 'free' body starts moving"
+                )
         return self
 
 
@@ -587,6 +593,8 @@ class Scene(_Model):
             raise ValueError(f"{where}: a box needs {d} coordinates in a {d}D scene")
         if d == 3 and not isinstance(shape, Box) and shape.span is None:
             raise ValueError(f"{where}: a {shape.kind} in 3D needs a y span")
+        if d == 2 and not isinstance(shape, Box) and shape.span is not None:
+            raise ValueError(f"{where}: a {shape.kind} in 2D takes no span (a 2D section has no y extent)")
         lo, hi = shape_bounds(shape, d)
         self._check_inside(where, lo, hi)
 

@@ -69,6 +69,21 @@ def undo_small_malloc_thresholds(environ: Mapping[str, str]) -> bool:
     return mallopt((M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES), (M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES))
 
 
+def settle_malloc_thresholds(environ: Mapping[str, str]) -> bool:
+    """Fix glibc's mmap threshold at 32 MiB and its trim threshold at 64 MiB, the values
+    its dynamic thresholds grow to at most, unless the process was started with
+    MALLOC_MMAP_THRESHOLD_ (a choice of its own); True if set.
+
+    Left dynamic, the thresholds rise only when a large mapped array is freed, so that what
+    the step's arrays cost depended on what the process had done before the run: a 10k
+    particle dam break's viscosity stage took 0.08-0.12 s over 131 steps in a process that
+    had imported json before the engine, against 0.03 s otherwise and 0.027 s with the
+    thresholds fixed, its pair arrays mapped and their pages faulted in anew at each step."""
+    if "MALLOC_MMAP_THRESHOLD_" in environ:
+        return False
+    return mallopt((M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES), (M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES))
+
+
 def checked_threads(threads: int | None) -> int:
     """The thread count a run asks for, checked: None gives the default, two where the
     process has two cores or more, else one (the engine's sums are cut in two parts, so

@@ -493,3 +493,49 @@ def test_a_probe_inside_a_3d_body_is_refused_within_its_span_only():
     assert "lies inside body 'girder' (bodies[0]) at the start" in _refused(data)
     data["probes"][0]["x"] = [67.0, -0.5, 7.3]  # beyond the span (0-12.2 m): in the side wall
     assert "lies inside wall 'side_front' (walls[" in _refused(data)
+
+
+@pytest.mark.parametrize("motion", ["fixed", "bearing"])
+def test_an_initial_velocity_on_a_body_that_starts_at_rest_is_refused(base, motion):
+    def add_body(d):
+        body = {
+            "name": "box",
+            "shape": {"kind": "box", "lo": [0.1, 0.7], "hi": [0.2, 0.8]},
+            "density": 500.0,
+            "motion": motion,
+            "velocity": [1.0, 0.0],
+        }
+        if motion == "bearing":
+            body["bearing"] = {}
+        d["domain"]["hi"][1] = 1.0
+        d["bodies"].append(body)
+
+    msg = _refused(_edit(base, add_body))
+    assert "bodies.0" in msg and "velocity" in msg and "only a 'free' body starts moving" in msg, msg
+
+
+def test_a_span_on_a_2d_shape_is_refused(base):
+    def add_wall(d):
+        shape = {"kind": "polygon", "vertices": _SQUARE_ON_THE_FLOOR, "span": [0.0, 1.0]}
+        d["walls"].append({"name": "block", "shape": shape})
+
+    msg = _refused(_edit(base, add_wall))
+    assert "takes no span" in msg, msg
+
+
+@pytest.mark.parametrize(
+    ("parameter", "value", "reason"),
+    [
+        ("girder_density", -2500.0, "must be above 0"),
+        ("water_depth", -6.0, "must be above 0"),
+        ("soffit", 0.0, "must be above 0"),
+        ("pier_cap", 6.0, "more than soffit"),
+        ("length", 70.0, "no room for the 8 m sink"),
+        ("girder_front", 40.0, "not downstream of the reservoir"),
+    ],
+)
+def test_a_washout_parameter_that_breaks_its_layout_is_refused_by_name(parameter, value, reason):
+    with pytest.raises(SceneError) as info:
+        build_preset("bridge_washout", **{parameter: value})
+    message = str(info.value)
+    assert message.startswith(f"parameters.{parameter}: ") and reason in message, message
