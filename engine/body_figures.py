@@ -137,6 +137,10 @@ def _finite_or_inf(value: float) -> float | None:
 
 
 STILL_MOVING = 0.1  # m/s: a body faster than this at the end has not come to rest
+# Bearings that held within this share of their capacity could as well have given way: over
+# cfl 0.2-0.3, ppe_rtol 1e-6-1e-7 and alpha 0.01-0.1 the 2D washout's settled force at dx 0.5
+# m moved by about 6% either way, and bearings at 93-99% of it held in some runs, not others.
+MARGINAL = 0.1
 
 
 def describe(name: str, row: dict, dim: int, t_end: float | None = None) -> str:
@@ -158,13 +162,18 @@ def describe(name: str, row: dict, dim: int, t_end: float | None = None) -> str:
             f"mean {kilo(row['impact_mean_force_x'])} from the impact at t = {row['impact_time']:.3f} s "
             f"to t = {row['impact_end']:.3f} s"
         )
-    elif row["impact_time"] is None and row["peak_force_x"] is not None:
+    elif row["impact_time"] is None and row["peak_force_x"] is not None and not gave_way:
         until = f" by t = {t_end:.3g} s" if t_end is not None else ""
         parts.append(f"no impact recorded{until} (the water did not reach it)")
     if row["motion"] == "bearing":
         if not gave_way:
             used = row["bearing_utilisation"]
             share = f", at most {used:.0%} of their sliding capacity" if used is not None else ""
+            if used is not None and used >= 1.0 - MARGINAL:
+                share += (
+                    f" (a marginal verdict: within {MARGINAL:.0%} of it, about what the solver's "
+                    "settings move the settled force by)"
+                )
             lasted = (
                 f" through {t_end - row['impact_time']:.2f} s of impact (to the end of the run)"
                 if t_end is not None and row["impact_time"] is not None

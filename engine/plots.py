@@ -39,7 +39,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .forces import DESIGN_WINDOW, centred_running_mean
+from .forces import DESIGN_WINDOW, centred_running_mean, held_force_mean
 from .results import COMPONENT_LABELS, open_store, read_series
 from .run_directory import PLOTS_DIR
 
@@ -293,18 +293,49 @@ def _force_figure(run: _Run, body: str) -> Figure:
     t_mean, f_mean = centred_running_mean(run.time[finite], force[finite, 0])
     if t_mean.size:
         top.plot(t_mean, f_mean, color="k", lw=1.6, label=f"F_x, {DESIGN_WINDOW:g} s mean")
+    _bearing_lines(top, run, body, force * 1e3)
     top.set_ylabel(f"force (kN{per})")
     _lines(bottom, run.time, moment, _shown_components(run.dim, True), "M")
     bottom.set_ylabel(("moment about y" if run.dim == 2 else "moment") + f" (kN m{per})")
-    _mark_release([top, bottom], _release_time(run, body))
-    peak = _peak(run.time, force[:, 0])
+    released = _release_time(run, body)
+    _mark_release([top, bottom], released)
+    # as the body's figures (engine/body_figures.py): up to the release, the load it stood
+    stood = run.time <= released if released is not None else np.ones(n, dtype=bool)
+    peak = _peak(run.time[stood], force[stood, 0])
     peak_text = "no data" if peak is None else f"{peak[0]:.4g} kN{per} at t = {peak[1]:.3g} s"
-    if t_mean.size:
-        peak_text += f"; {DESIGN_WINDOW:g} s mean {f_mean.max():.4g} kN{per}"
+    if released is not None:
+        peak_text += " while held"
+    held_mean = f_mean[t_mean + 0.5 * DESIGN_WINDOW <= released] if released is not None else f_mean
+    if held_mean.size:
+        peak_text += f"; {DESIGN_WINDOW:g} s mean {held_mean.max():.4g} kN{per}"
     top.set_title(f"{body}: fluid force and moment\n(peak streamwise force {peak_text})", fontsize=10)
     _finish([top, bottom])
     fig.tight_layout()
     return fig
+
+
+def _bearing_lines(ax, run: _Run, body: str, force: np.ndarray) -> None:
+    """On a body held by bearings, while they hold: the horizontal force they answer to
+    (its trailing mean over their release_window, engine.forces.held_force_mean) and their
+    sliding capacity mu max(W - F_z, 0) + S from the same mean (kN/m in 2D, kN in 3D)."""
+    spec = next((b for b in run.scene.get("bodies", []) if b["name"] == body), None)
+    mass = dict(run.root.attrs.get("bodies", {})).get(body, {}).get("mass")
+    if spec is None or spec.get("motion") != "bearing" or not spec.get("bearing") or mass is None:
+        return
+    bearing = spec["bearing"]
+    g = next((e["g"] for e in run.scene.get("effects", []) if e.get("kind") == "gravity"), 0.0)
+    released = run.series(f"bodies/{body}/released")
+    gave_way = np.flatnonzero(released > 0.5) if released is not None else np.empty(0, int)
+    held = gave_way[0] + 1 if gave_way.size else run.time.size
+    if held < 2:
+        return
+    settled = held_force_mean(run.time[:held], force[:held], bearing.get("release_window", 0.0))
+    horizontal = np.hypot(settled[:, 0], settled[:, 1])
+    capacity = bearing["friction"] * np.maximum(mass * g - settled[:, 2], 0.0) + bearing["shear_capacity"]
+    window = bearing.get("release_window", 0.0)
+    label = f"|F_h|, last {window:g} s mean"
+    ax.plot(run.time[:held], horizontal / 1e3, color="tab:red", lw=1.2, label=label)
+    ax.plot(run.time[:held], capacity / 1e3, color="tab:red", ls="--", lw=1.2, label="bearing capacity")
 
 
 def _motion_figure(run: _Run, body: str) -> Figure:

@@ -92,6 +92,14 @@ def bearing_gives_way(force: np.ndarray, weight: float, bearing) -> bool:
     return horizontal > holding or uplift - weight > bearing.uplift_capacity
 
 
+# A body within this many spacings of a wall (beyond the half spacing its particles stand
+# inside their surfaces) touches it, for friction: twice the 1e-3 dx that _keep_out_of_walls
+# leaves between a body it pushed out and the wall, which a body at rest then falls by g dt^2
+# in a step, less than that at the steps used (0.49 mm at dt 7 ms against 0.5 mm at dx 0.5
+# m), so that a body resting on its cap would otherwise slide free of friction on such steps.
+CONTACT_BAND = 2e-3
+
+
 def settled_force(window_rows: np.ndarray, window: float) -> np.ndarray:
     """The force the bearings answer to at the last of `window_rows` (one row [t, F...] per
     step, oldest first; N or N/m): the mean of the fluid force over the last `window` seconds,
@@ -151,6 +159,7 @@ class RigidBodies:
         # put them, not at its surface itself (which let a released girder sink dx/2 into
         # its pier cap and onto the ground).
         self.walls = [grown(w.shape, 0.5 * scene.numerics.dx) for w in scene.walls]
+        self.contact_bands = [grown(w.shape, (0.5 + CONTACT_BAND) * scene.numerics.dx) for w in scene.walls]
         self.shapes = [b.shape for b in scene.bodies]
         self.bearings = [b.bearing for b in scene.bodies]
         self.contact_friction = [contact_friction(b) for b in scene.bodies]
@@ -230,26 +239,30 @@ class RigidBodies:
         state.u[idx] = T + cross(body.omega, state.x[idx] - body.centre)
 
     def _stop_at_walls(self, state, body: BodyState, idx, T, omega, dt, friction: float):
-        """Inelastic contact with Coulomb friction: if the step would carry body particles
-        into a wall, apply at the deepest of them the impulse j that stops its motion into
-        the wall, j = -(v_c . n) / (1/M + (r x n) . I^-1 (r x n)), to both T and omega;
-        then, with `friction` mu > 0, slow its sliding along the wall (slide_with_friction)."""
+        """Inelastic contact with Coulomb friction. If the step would carry body particles
+        into a wall or within CONTACT_BAND of it (the gap _keep_out_of_walls leaves is half
+        of it), apply where they touch it (their centroid r, the normal n of the deepest)
+        the impulse j that stops its motion into the wall there,
+        j = -(v_c . n) / (1/M + (r x n) . I^-1 (r x n)), to both T and omega: at a flat face
+        resting on its support the centroid lies under the centre and the impulse does not
+        rock the body, at a corner it is the corner; a body at rest on a wall stays there
+        instead of dropping through the gap every other step. Then, with `friction` mu > 0,
+        slow its sliding once (slide_with_friction) along the deepest contact's normal."""
         m = state.mass[idx]
-        for shape in self.walls:
+        touching, touching_depth = None, -math.inf
+        for band in self.contact_bands:
             R = rotation_matrix(advance_orientation(body.orientation, omega, dt), self.dim)
             predicted = body.centre + dt * T + state.body_offset[idx] @ R.T
-            inside = contains(shape, predicted, self.dim)
-            if not inside.any():
+            near = np.flatnonzero(contains(band, predicted, self.dim))
+            if near.size == 0:
                 continue
-            moved, normal = push_outside(shape, predicted[inside], self.dim, 0.0)
-            depth = np.einsum("kd,kd->k", moved - predicted[inside], moved - predicted[inside])
+            moved, normal = push_outside(band, predicted[near], self.dim, 0.0)
+            depth = np.einsum("kd,kd->k", moved - predicted[near], moved - predicted[near])
             deepest = int(np.argmax(depth))
             n = normal[deepest]
-            if friction > 0.0:
-                load = body.mass * self.gravity + body.force
-                T = slide_with_friction(T, n, load, body.mass, friction, dt)
-            k = idx[np.flatnonzero(inside)[deepest]]
-            r = (state.x[k] - body.centre)[None, :]
+            if depth[deepest] > touching_depth:
+                touching, touching_depth = n, float(depth[deepest])
+            r = (state.x[idx[near]].mean(axis=0) - body.centre)[None, :]
             v_contact = T + cross(omega, r)[0]
             into = float(v_contact @ n)
             if into >= 0.0:
@@ -260,6 +273,9 @@ class RigidBodies:
             j = -into / (1.0 / body.mass + float(arm @ turn))
             T = T + (j / body.mass) * n
             omega = omega + j * turn
+        if friction > 0.0 and touching is not None:
+            load = body.mass * self.gravity + body.force
+            T = slide_with_friction(T, touching, load, body.mass, friction, dt)
         return T, omega
 
     def _keep_out_of_walls(self, state, body: BodyState, idx) -> None:

@@ -46,11 +46,31 @@ def test_bearing_gives_way_and_girder_moves_downstream_outside_the_pier(bearing)
     h = summary.history
     released = h["bodies/girder/released"]
     assert released[0] == 0 and released[-1] == 1
-    assert h["bodies/girder/displacement"][-1, 0] > 0.05  # a tenth of a spacing downstream
+    slid = h["bodies/girder/displacement"][-1, 0]
+    expected = _coulomb_slide(h, scene.bodies[0].bearing.friction, summary.state.bodies[0].mass)
+    # downstream, as far as Coulomb friction lets the recorded force carry it (measured:
+    # 0.034 m against 0.032 at cfl 0.25, 0.130 against 0.110 at cfl 0.3)
+    assert slid > 0.0 and abs(slid - expected) <= 0.25 * expected + 0.005, (slid, expected)
     state = summary.state
     girder = state.body_particles(0)
     for wall in scene.walls:
         assert not contains(wall.shape, state.x[girder], 2).any(), wall.name
+
+
+def _coulomb_slide(history, friction, mass) -> float:
+    """The girder's slide along x after its release (m) by Coulomb's law from its recorded
+    rows: it accelerates at (F_x - mu max(W - F_z, 0)) / M while sliding or while F_x is above
+    mu N, and sticks when its speed comes to 0 (W = M g, M the run's mass of it, kg/m)."""
+    t, force = history["time"], history["bodies/girder/force"]
+    first = int(np.argmax(history["bodies/girder/released"] == 1.0))
+    weight = mass * 9.81
+    x, u = history["bodies/girder/displacement"][first, 0], 0.0
+    for k in range(first + 1, t.size):
+        dt, normal = t[k] - t[k - 1], max(weight - force[k, 2], 0.0)
+        if u > 0.0 or force[k, 0] > friction * normal:
+            u = max(u + dt * (force[k, 0] - friction * normal) / mass, 0.0)
+        x += u * dt
+    return x
 
 
 def test_a_girder_on_lower_friction_bearings_gives_way_sooner_and_slides_further(bearing):

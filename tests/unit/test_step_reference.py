@@ -42,22 +42,22 @@ particle of the inflow or the sink may cross its threshold one step apart, so th
 fluid count may differ by 0.5% and the kinetic energy by 1%.
 
 Since a released girder slides against its bearings' friction (engine/effects/bodies.py),
-it creeps about 1 cm on its cap by the run's end, so that the largest displacement over the
-run, the displacement's scale, is no longer set by a girder carried off downstream beyond
-the rows compared: with it, the displacement agreed to 1.3e-6 of its scale (1.5e-8 m)
-against forces that agree to 4e-6-1.1e-5 of theirs and velocities to 8.6e-6, all of it
-from the solve's tolerance, not round-off (a 1e-14 m nudge of the engine's fluid positions
-at t = 1 s moves it by 8e-10 of its scale). So the displacement, the twice-integrated force,
-is compared after the release to the force's and velocity's 1e-4 of its scale, and before
-it exactly (zero in both runs).
+it creeps a few millimetres on its cap by the run's end (3.7 mm), so that the largest
+displacement over the run, the displacement's scale, is no longer set by a girder carried
+off downstream beyond the rows compared: with it (before the contact's friction band),
+the displacement agreed to 1.3e-6 of its scale (1.5e-8 m) against forces that agree to
+4e-6-1.1e-5 of theirs and velocities to 8.6e-6, all of it from the solve's tolerance, not
+round-off (a 1e-14 m nudge of the engine's fluid positions at t = 1 s moved it by 8e-10 of
+its scale). So the girder's displacement and rotation, the twice-integrated force and
+moment, are compared after the release to the force's and velocity's 1e-4 of their scale,
+and before it exactly (zero in both runs).
 
-Since bodies meet walls half a spacing out from them (engine/effects/bodies.py), the
-released girder stays level on its pier cap instead of sinking half a spacing into it
-and tipping: its rotation over the whole reference run is at most 7.3e-5 rad (0.4 mm at
-its edge; 4.6e-5 rad before the bearings' window and friction), so that 1e-6 of it
-(7e-11 rad) is about what round-off moves (6.5e-11 rad measured before them). Its
-rotation is therefore compared by what it moves the girder's edge, GIRDER_ARM from its
-centre, to 1e-6 of the displacement's scale.
+Since bodies meet walls half a spacing out from them, the released girder stays level on
+its pier cap instead of sinking half a spacing into it and tipping: its rotation over the
+whole reference run is at most 6.0e-5 rad (0.3 mm at its edge), so that 1e-6 of it is
+below what round-off moves (6.5e-11 rad, measured before the friction). Its rotation is
+therefore compared by what it moves the girder's edge, GIRDER_ARM from its centre, against
+the displacement's scale.
 """
 
 from pathlib import Path
@@ -121,8 +121,9 @@ def test_washout_on_bearings_matches_the_plain_step():
     np.testing.assert_array_equal(history[moved][held], reference[moved][held])
     _close(history[moved], reference[moved], moved, 1e-4, rows)
     edge = "bodies/girder/rotation"  # as the displacement of the girder's edge (module doc)
+    np.testing.assert_array_equal(history[edge][held], reference[edge][held])
     reach = float(np.nanmax(np.abs(reference["bodies/girder/displacement"])))
-    _close(GIRDER_ARM * history[edge], GIRDER_ARM * reference[edge], edge, 1e-6, rows, scale=reach)
+    _close(GIRDER_ARM * history[edge], GIRDER_ARM * reference[edge], edge, 1e-4, rows, scale=reach)
     for key in ("bodies/girder/force", "bodies/girder/moment", "bodies/girder/velocity", "probes/pressure"):
         _close(history[key], reference[key], key, 1e-4, rows)
     np.testing.assert_array_equal(
