@@ -158,6 +158,9 @@ def _makers(run: _Run) -> dict[str, Callable[[], Figure]]:
     for body in _body_names(run):
         makers[f"{body}_force"] = lambda body=body: _force_figure(run, body)
         makers[f"{body}_motion"] = lambda body=body: _motion_figure(run, body)
+    for key, (path, _label, _scale) in STATION_PLOTS.items():
+        if run.scene.get(key) and path in run.root:
+            makers[key] = lambda key=key: _stations_figure(run, key)
     makers["diagnostics"] = lambda: _diagnostics_figure(run)
     snapshots = _snapshot_file(run)
     if snapshots is not None:
@@ -382,6 +385,33 @@ def _diagnostics_panel(ax, run: _Run, key: str, label: str, log: bool) -> None:
     units = _units_for(run.units(path), run.dim)
     ax.set_ylabel(f"{label} ({units})" if units else label)
     ax.grid(True, alpha=0.4)
+
+
+# The scene's stations: {scene key: (history, axis label, factor from its SI unit)}.
+STATION_PLOTS = {
+    "gauges": ("gauges/level", "water level (m)", 1.0),
+    "probes": ("probes/pressure", "pressure (kPa)", 1e-3),
+}
+
+
+def _stations_figure(run: _Run, key: str) -> Figure:
+    """The scene's gauges' water levels (m) or its probes' pressures (kPa) against time, one
+    line per station named as in the scene, with the bearings' release marked."""
+    path, label, factor = STATION_PLOTS[key]
+    names = [station["name"] for station in run.scene[key]]
+    values = _columns(run.series(path), run.time.size) * factor
+    fig = Figure(figsize=(8, 4.5))
+    ax = fig.subplots()
+    for column, name in enumerate(names[: values.shape[1]]):
+        ax.plot(run.time, values[:, column], lw=1.2, label=name)
+    ax.set_ylabel(label)
+    releases = [t for t in (_release_time(run, body) for body in _body_names(run)) if t is not None]
+    _mark_release([ax], min(releases) if releases else None)
+    kind = "water level at the gauges" if key == "gauges" else "pressure at the probes"
+    ax.set_title(f"{run.scene.get('name', run.directory.name)}: {kind}")
+    _finish([ax])
+    fig.tight_layout()
+    return fig
 
 
 def _diagnostics_figure(run: _Run) -> Figure:

@@ -341,7 +341,7 @@ def test_plots_are_served_as_png(make_settings):
         assert client.get(f"/jobs/{job_id}/results/plots").status_code == 404  # nothing yet
         wait_for(client, job_id, finished)
         listing = client.get(f"/jobs/{job_id}/results/plots").json()
-        assert listing["plots"] == ["girder_force", "girder_motion", "diagnostics"]
+        assert listing["plots"] == ["girder_force", "girder_motion", "gauges", "probes", "diagnostics"]
         for name in listing["plots"]:
             image = client.get(f"/jobs/{job_id}/results/plots/{name}.png")
             assert image.status_code == 200 and image.headers["content-type"] == "image/png"

@@ -14,7 +14,7 @@ from engine import build_preset, run
 from engine.plots import PLOTS_DIR, _open, _release_time, available_plots, plot_one, plot_run
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-WASHOUT_PLOTS = ["girder_force", "girder_motion", "diagnostics", "snapshot"]
+WASHOUT_PLOTS = ["girder_force", "girder_motion", "gauges", "probes", "diagnostics", "snapshot"]
 
 
 @pytest.fixture(scope="module")
@@ -85,12 +85,13 @@ def test_directory_without_a_store_raises_file_not_found(tmp_path):
         plot_run(tmp_path)
 
 
-def test_run_without_bodies_gives_just_diagnostics(tmp_path):
+def test_run_without_bodies_gives_its_stations_and_diagnostics(tmp_path):
     run(build_preset("hydrostatic_tank", dx=0.05, t_end=0.05), out=tmp_path)
-    assert available_plots(tmp_path) == ["diagnostics"]
+    assert available_plots(tmp_path) == ["gauges", "probes", "diagnostics"]
     paths = plot_run(tmp_path)
-    assert list(paths) == ["diagnostics"]
-    assert_png(paths["diagnostics"])
+    assert list(paths) == ["gauges", "probes", "diagnostics"]
+    for path in paths.values():
+        assert_png(path)
     with pytest.raises(KeyError, match="diagnostics"):
         plot_one(tmp_path, "snapshot")
 
@@ -99,7 +100,7 @@ def test_store_with_one_row(tmp_path):
     run(build_preset("floating_box", dx=0.05), out=tmp_path, max_steps=0)
     assert _open(tmp_path).time.size == 1
     paths = plot_run(tmp_path)
-    assert list(paths) == ["box_force", "box_motion", "diagnostics"]
+    assert list(paths) == ["box_force", "box_motion", "gauges", "diagnostics"]
     for path in paths.values():
         assert_png(path)
 
@@ -158,3 +159,15 @@ def test_3d_run_plots(washout_3d):
     paths = plot_run(washout_3d)
     for path in paths.values():
         assert_png(path)
+
+
+def test_station_plots_have_a_line_per_gauge_and_probe_named_as_in_the_scene(washout):
+    from engine.plots import _makers
+
+    run_ = _open(washout)
+    for key in ("gauges", "probes"):
+        figure = _makers(run_)[key]()
+        labels = [line.get_label() for line in figure.axes[0].get_lines()]
+        names = [station["name"] for station in run_.scene[key]]
+        assert labels[: len(names)] == names, (key, labels)
+        assert any(label.startswith("bearing release") for label in labels)  # the washout's girder gave way
