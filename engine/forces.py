@@ -137,8 +137,6 @@ def force_figures(
         # it, with quiet rows between, is not (it had made a 0.4 s "impact" of 43 kN/m)
         quiet = np.flatnonzero(np.abs(f[: top + 1]) <= threshold)
         start = int(quiet[-1]) + 1 if quiet.size and abs(f[top]) > threshold else int(hit[0])
-        if end <= start + 1:  # a stretch of one row has no mean: from the first crossing then
-            start = int(hit[0])
     if hit.size and end > start + 1:
         impact_time, impact_end = float(t[start]), float(t[end - 1])
         impact_mean = float(np.trapezoid(f[start:end], t[start:end]) / (impact_end - impact_time))
