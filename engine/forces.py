@@ -114,8 +114,8 @@ def force_figures(
     until: float | None = None,
 ) -> ForceFigures:
     """Peak, smoothed peak and impact mean of a force history f(t); the impact starts at the
-    first sample of the stretch with |f| > threshold that holds the peak (threshold default:
-    IMPACT_FRACTION of the largest |f|, which holds for any scale and for N/m or N alike).
+    first sample with |f| > threshold (default: IMPACT_FRACTION of the largest |f|, which
+    holds for any scale and for N/m or N alike).
 
     The impact mean is (1/(t_e - t_i)) integral of f from t_i to t_e, t_i the impact, t_e
     `until` (s; a body's release, after which the force is no longer what its bearings
@@ -132,12 +132,8 @@ def force_figures(
         threshold = IMPACT_FRACTION * float(np.abs(f).max())
     hit = np.flatnonzero(np.abs(f) > threshold)
     end = int(np.searchsorted(t, until, side="right")) if until is not None else t.size
-    if hit.size:
-        # the impact is the stretch above the threshold that holds the peak: a splash before
-        # it, with quiet rows between, is not (it had made a 0.4 s "impact" of 43 kN/m)
-        quiet = np.flatnonzero(np.abs(f[: top + 1]) <= threshold)
-        start = int(quiet[-1]) + 1 if quiet.size and abs(f[top]) > threshold else int(hit[0])
-    if hit.size and end > start + 1:
+    if hit.size and end > hit[0] + 1:
+        start = hit[0]
         impact_time, impact_end = float(t[start]), float(t[end - 1])
         impact_mean = float(np.trapezoid(f[start:end], t[start:end]) / (impact_end - impact_time))
     else:

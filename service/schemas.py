@@ -237,9 +237,7 @@ class BodyPeaks(BaseModel):
         "the one-step impact spike, N/m in 2D, N in 3D",
     )
     impact_time: float | None = Field(
-        None,
-        description="the impact: where the stretch of rows with |force x| above 5% of its largest value "
-        "that holds the peak begins (a splash before it is not the impact), s",
+        None, description="the impact: the first time |force x| is above 5% of its largest value, s"
     )
     impact_end: float | None = Field(
         None,

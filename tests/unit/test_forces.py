@@ -45,17 +45,6 @@ def test_impact_mean_starts_at_the_threshold():
     assert figures.impact_mean == pytest.approx(300.0)
 
 
-def test_a_splash_before_the_impact_is_not_the_impact():
-    """A splash of 140 N/m for 10 ms at 0.5 s, quiet rows, then the impact at 1 s: the impact
-    is the stretch above the threshold that holds the peak, so its mean is the impact's."""
-    t = np.linspace(0.0, 2.0, 2001)
-    f = np.where(t >= 1.0, 300.0, 0.5)
-    f[(t >= 0.5) & (t < 0.51)] = 140.0
-    figures = force_figures(t, f)
-    assert figures.impact_time == pytest.approx(1.0)
-    assert figures.impact_mean == pytest.approx(300.0)
-
-
 def test_the_impact_mean_stops_at_a_release_and_so_does_not_follow_the_run_length():
     """A bearing-held body: 300 N/m from the impact at 1 s, released at 1.5 s, after which
     it is carried along and the force falls to 20. Bounded by the release the mean is the
