@@ -143,9 +143,10 @@ STILL_MOVING = 0.1  # m/s: a body faster than this at the end has not come to re
 MARGINAL = 0.1
 
 
-def describe(name: str, row: dict, dim: int, t_end: float | None = None) -> str:
+def describe(name: str, row: dict, dim: int, t_end: float | None = None, complete: bool = True) -> str:
     """One line of a body's figures for a person (kN/m in 2D, kN in 3D); `t_end` (s), the
-    run's last time, tells how long the impact had lasted."""
+    run's last time, tells how long the impact had lasted; a run that did not complete
+    (`complete` False: stopped or failed) gives no verdict on bearings that had held."""
     unit = "kN/m" if dim == 2 else "kN"
 
     def kilo(value: float | None) -> str:
@@ -179,7 +180,11 @@ def describe(name: str, row: dict, dim: int, t_end: float | None = None) -> str:
                 if t_end is not None and row["impact_time"] is not None
                 else ""
             )
-            parts.append(f"bearings held{lasted}{share}")
+            if complete:
+                parts.append(f"bearings held{lasted}{share}")
+            else:
+                until = f" to t = {t_end:.3g} s" if t_end is not None else ""
+                parts.append(f"bearings had held{until}{share} when the run ended early: no verdict")
         else:
             under, used = row["release_force_x"], row["bearing_utilisation"]
             force = f" under a settled streamwise force of {kilo(under)}" if under is not None else ""

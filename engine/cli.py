@@ -218,7 +218,8 @@ def cmd_run(args) -> int:
     from .run_quality import describe as describe_quality
 
     for name, row in figures.items():
-        print(describe(name, row, scene.dim, t_end=summary.t), file=sys.stderr)
+        line = describe(name, row, scene.dim, t_end=summary.t, complete=summary.status == "complete")
+        print(line, file=sys.stderr)
     if quality:
         print(describe_quality(quality), file=sys.stderr)
     if summary.status != "complete":

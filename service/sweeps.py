@@ -51,6 +51,8 @@ _FIGURES = (
     "release_force_x",
     "bearing_utilisation",
     "peak_force_x_after_release",
+    "impact_time",
+    "impact_end",
     "final_speed",
 )
 _NAME_CHARACTERS = re.compile(r"[^A-Za-z0-9._=+-]")

@@ -192,3 +192,30 @@ def test_checkpoints_are_written_atomically(tmp_path, monkeypatch):
         assert float(f.attrs["t"]) == pytest.approx(calls[0])  # the first, complete one
     assert run(scene, out=out, resume=True).status == "complete"
     assert os.path.exists(out / "results.zarr")
+
+
+def test_a_checkpoint_keeps_the_bearings_force_window():
+    """The rows of the bearings' release window ([t, F...] per step) come back from a
+    checkpoint's JSON as the same array, so a run resumed while the girder is held and
+    loaded averages over the same steps as the uninterrupted one."""
+    import json
+
+    from engine.checkpoint import _body_from_json, _body_to_json
+    from engine.state import BodyState
+
+    window = np.array([[1.50, 1.2e5, 0.0, -3.0e3], [1.51, 1.4e5, 0.0, -2.5e3]])
+    body = BodyState(
+        name="girder",
+        mode="bearing",
+        mass=2.2e4,
+        inertia=np.eye(1),
+        centre0=np.zeros(2),
+        centre=np.zeros(2),
+        velocity=np.zeros(2),
+        orientation=np.zeros(1),
+        omega=np.zeros(1),
+        force_window=window,
+    )
+    back = _body_from_json(json.loads(json.dumps(_body_to_json(body))))
+    assert isinstance(back.force_window, np.ndarray)
+    np.testing.assert_array_equal(back.force_window, window)

@@ -296,3 +296,21 @@ def test_an_inflow_faster_or_slower_than_its_blocks_water_is_warned():
 def test_setting_warnings_are_given_with_the_estimate():
     scene = build_preset("bridge_washout", dx=1.0, t_end=0.1, friction=2.0)
     assert any(w.startswith("bodies[0] (girder).bearing.friction") for w in estimate(scene).warnings)
+
+
+def test_a_run_that_ended_early_gives_no_verdict_on_bearings_that_had_held():
+    from engine.body_figures import describe, empty_figures
+
+    row = empty_figures("bearing", ("x", "z")) | {
+        "peak_force_x": 2e3,
+        "smoothed_peak_force_x": 1e3,
+        "impact_time": 1.11,
+        "impact_end": 1.24,
+        "impact_mean_force_x": 1.5e3,
+        "bearing_utilisation": 0.01,
+        "final_displacement": {"x": 0.0, "z": 0.0},
+        "final_speed": 0.0,
+    }
+    stopped = describe("girder", row, 2, t_end=1.24, complete=False)
+    assert "no verdict" in stopped and "bearings held" not in stopped
+    assert "bearings held through 0.13 s of impact" in describe("girder", row, 2, t_end=1.24)
