@@ -10,7 +10,7 @@ import math
 import numpy as np
 
 from .forces import DESIGN_WINDOW, force_figures, held_force_mean
-from .results import COMPONENT_LABELS, stored_scene
+from .results import COMPONENT_LABELS, stored_scene, written_time
 
 
 def _finite(value) -> float | None:
@@ -39,6 +39,7 @@ FIGURES = (
     "release_time",
     "release_force_x",
     "bearing_utilisation",
+    "bearing_utilisation_time",
     "peak_force_x_after_release",
     "final_speed",
 )
@@ -53,7 +54,8 @@ def empty_figures(motion: str | None, labels) -> dict:
 def body_figures(root) -> dict[str, dict]:
     """{name: {peak_force_x, smoothed_peak_force_x, impact_time, impact_end,
     impact_mean_force_x, peak_uplift, release_time, release_force_x, bearing_utilisation,
-    peak_force_x_after_release, final_speed, final_displacement}} of every body in the
+    bearing_utilisation_time, peak_force_x_after_release, final_speed, final_displacement}}
+    of every body in the
     store `root` (a zarr group, engine.results.open_store). None for what the store does not
     hold yet.
 
@@ -67,15 +69,16 @@ def body_figures(root) -> dict[str, dict]:
     1 (None while the bearings hold), the force x the bearings answered to then (the mean
     over their release window, engine.forces.held_force_mean), the bearings' largest share
     of their sliding capacity while they held (bearing_utilisation, from the rows recorded,
-    with the same mean), and the body's speed (m/s) and displacement (m: x, z in 2D; x, y,
-    z in 3D) at the last row, with the body's `motion` (fixed, free, bearing)."""
+    with the same mean) and the time of that row (bearing_utilisation_time), and the body's
+    speed (m/s) and displacement (m: x, z in 2D; x, y, z in 3D) at the last row, with the
+    body's `motion` (fixed, free, bearing)."""
     scene = stored_scene(root)
     motions = {b["name"]: b["motion"] for b in scene.get("bodies", [])}
     bearings = {b["name"]: b.get("bearing") for b in scene.get("bodies", [])}
     g = next((e["g"] for e in scene.get("effects", []) if e.get("kind") == "gravity"), 0.0)
     masses = {name: attrs.get("mass") for name, attrs in dict(root.attrs.get("bodies", {})).items()}
-    n = root["time"].shape[0]
-    time = np.asarray(root["time"][:n])
+    time = written_time(root)  # of a run still going, only the rows written whole
+    n = time.size
     labels = ("x", "z") if int(root.attrs.get("dimension", 2)) == 2 else ("x", "y", "z")
     columns = [COMPONENT_LABELS.index(c) for c in labels]
     figures = {}
@@ -94,7 +97,13 @@ def body_figures(root) -> dict[str, dict]:
                 # a store written before the bearings had a window released on each step's force
                 settled = held_force_mean(time[:stood], force[:stood], bearing.get("release_window", 0.0))
                 held = slice(1, stood - 1) if released.size else slice(1, n)
-                row["bearing_utilisation"] = bearing_utilisation(settled[held], mass * g, bearing, labels)
+                shares = bearing_shares(settled[held], mass * g, bearing, labels)
+                # None rather than inf (a horizontal force against no capacity): the figures go
+                # into JSON, which has no inf, and a held row cannot have it
+                row["bearing_utilisation"] = _finite(float(np.nanmax(shares))) if shares.size else None
+                if shares.size and np.isfinite(shares).any():
+                    closest = int(np.nanargmax(np.where(np.isfinite(shares), shares, -np.inf)))
+                    row["bearing_utilisation_time"] = float(time[held][closest])
                 if released.size:
                     row["release_force_x"] = _finite(settled[-1, 0])
                     row["peak_force_x_after_release"] = _finite_max(force[stood:, 0])
@@ -117,19 +126,22 @@ def body_figures(root) -> dict[str, dict]:
     return figures
 
 
-def bearing_utilisation(force: np.ndarray, weight: float, bearing: dict, labels) -> float | None:
-    """The largest share of their sliding capacity the bearings carried over the rows of
-    `force` (the force they answer to, N/m in 2D, N in 3D; rows x 3 components):
+def bearing_shares(force: np.ndarray, weight: float, bearing: dict, labels) -> np.ndarray:
+    """The share of their sliding capacity the bearings carried in each row of `force` (the
+    force they answer to, N/m in 2D, N in 3D; rows x 3 components):
     |F_h| / (mu max(W - F_z, 0) + S), the release criterion's demand over its capacity
-    (engine/effects/bodies.py), 1 at capacity; inf where a horizontal force meets no
-    capacity, None for no rows."""
-    if force.shape[0] == 0:
-        return None
+    (engine/effects/bodies.py), 1 at capacity; inf where a horizontal force meets no capacity."""
     horizontal = np.hypot(force[:, 0], force[:, 1]) if "y" in labels else np.abs(force[:, 0])
     capacity = bearing["friction"] * np.maximum(weight - force[:, 2], 0.0) + bearing["shear_capacity"]
     with np.errstate(divide="ignore", invalid="ignore"):
-        share = np.where(horizontal > 0, horizontal / capacity, 0.0)
-    return _finite_or_inf(float(np.nanmax(share)))
+        return np.where(horizontal > 0, horizontal / capacity, 0.0)
+
+
+def bearing_utilisation(force: np.ndarray, weight: float, bearing: dict, labels) -> float | None:
+    """The largest of bearing_shares over the rows of `force`; None for no rows."""
+    if force.shape[0] == 0:
+        return None
+    return _finite_or_inf(float(np.nanmax(bearing_shares(force, weight, bearing, labels))))
 
 
 def _finite_or_inf(value: float) -> float | None:
@@ -180,6 +192,12 @@ def describe(name: str, row: dict, dim: int, t_end: float | None = None, complet
                 if t_end is not None and row["impact_time"] is not None
                 else ""
             )
+            closest = row.get("bearing_utilisation_time")
+            if complete and t_end is not None and closest is not None and closest >= t_end - DESIGN_WINDOW:
+                share += (
+                    "; their load was still rising at the end of the run, so a longer run may see "
+                    "them give way"
+                )
             if complete:
                 parts.append(f"bearings held{lasted}{share}")
             else:

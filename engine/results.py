@@ -173,9 +173,19 @@ def open_store(path: str | Path):
     return zarr.open_group(store=str(store), mode="r", use_consolidated=False)
 
 
+def written_time(root) -> np.ndarray:
+    """The `time` rows written so far (s). A writer appends an array by resizing it and
+    then writing the block, so a reader of a run still going can find the time array
+    longer than what holds values, its last rows the fill value (0) after later times: the
+    rows are cut where time stops increasing (or is not finite)."""
+    time = np.asarray(root["time"][: root["time"].shape[0]], dtype=float)
+    bad = np.flatnonzero(~np.isfinite(time[1:]) | (np.diff(time) <= 0.0))
+    return time[: bad[0] + 1] if bad.size else time
+
+
 def read_series(root, path: str) -> np.ndarray:
-    """A history array cut to the rows whose time has been written."""
-    n = root["time"].shape[0]
+    """A history array cut to the rows whose time has been written (written_time)."""
+    n = written_time(root).size
     return np.asarray(root[path][:n])
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .results import stored_scene
+from .results import stored_scene, written_time
 
 
 def run_quality(root) -> dict:
@@ -16,7 +16,7 @@ def run_quality(root) -> dict:
     whose pressure solve missed its tolerance, the particles that escaped as spray (the
     counter's last value), and the steps retried with a smaller dt and the wall guard's
     corrections summed over the rows (every step's, unless a history_interval thins them)."""
-    n = root["time"].shape[0]
+    n = written_time(root).size
     diagnostics = root["diagnostics"]
 
     def series(name: str) -> np.ndarray:

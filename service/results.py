@@ -22,7 +22,7 @@ import numpy as np
 
 from engine.body_figures import body_figures
 from engine.body_figures import body_names as _body_names
-from engine.results import COMPONENT_LABELS, open_store
+from engine.results import COMPONENT_LABELS, open_store, written_time
 
 QUANTITIES = ("displacement", "rotation", "velocity", "force", "force_surface", "moment", "released")
 
@@ -67,8 +67,8 @@ def body_history(
     if body not in names:
         listed = ", ".join(names) if names else "none"
         raise ResultsNotFound(f"body: no body named {body!r} in this job (bodies: {listed})")
-    n = root["time"].shape[0]
-    time = np.asarray(root["time"][:n])
+    time = written_time(root)  # of a running job, the rows written whole
+    n = time.size
     array = root[f"bodies/{body}/{quantity}"]
     values = np.asarray(array[:n])
     keep = _window(time, t_start, t_end)
@@ -94,8 +94,8 @@ def body_peaks(job_dir: Path) -> dict:
 
 def diagnostics(job_dir: Path, t_start: float | None = None, t_end: float | None = None) -> dict:
     root = _open(job_dir)
-    n = root["time"].shape[0]
-    time = np.asarray(root["time"][:n])
+    time = written_time(root)
+    n = time.size
     keep = _window(time, t_start, t_end)
     group = root["diagnostics"]
     series = {}

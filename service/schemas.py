@@ -266,6 +266,11 @@ class BodyPeaks(BaseModel):
         "recorded while they held, F the force's mean over the release window (1: at capacity); null "
         "for a body without bearings",
     )
+    bearing_utilisation_time: float | None = Field(
+        None,
+        description="when the bearings came closest to their capacity while they held, s: at the end of "
+        "a run whose bearings held, their load was still rising",
+    )
     peak_force_x_after_release: float | None = Field(
         None,
         description="largest force x after the bearings gave way (the loose body carried, tumbling, "

@@ -314,3 +314,22 @@ def test_a_run_that_ended_early_gives_no_verdict_on_bearings_that_had_held():
     stopped = describe("girder", row, 2, t_end=1.24, complete=False)
     assert "no verdict" in stopped and "bearings held" not in stopped
     assert "bearings held through 0.13 s of impact" in describe("girder", row, 2, t_end=1.24)
+
+
+def test_bearings_that_held_while_their_load_still_rose_are_said_to_need_a_longer_run():
+    from engine.body_figures import describe, empty_figures
+
+    row = empty_figures("bearing", ("x", "z")) | {
+        "peak_force_x": 9e4,
+        "smoothed_peak_force_x": 8e4,
+        "impact_time": 2.0,
+        "impact_end": 3.0,
+        "impact_mean_force_x": 6e4,
+        "bearing_utilisation": 0.7,
+        "final_displacement": {"x": 0.0, "z": 0.0},
+        "final_speed": 0.0,
+    }
+    rising = describe("girder", row | {"bearing_utilisation_time": 2.98}, 2, t_end=3.0)
+    assert "still rising at the end of the run" in rising
+    settled = describe("girder", row | {"bearing_utilisation_time": 2.3}, 2, t_end=3.0)
+    assert "still rising" not in settled and "bearings held through 1.00 s of impact" in settled

@@ -221,3 +221,20 @@ def test_going_on_from_a_checkpoint_drops_the_stale_consolidated_metadata(comple
     assert _consolidated(copy)
     reread = xr.open_zarr(copy)
     assert reread.sizes["time"] == 4 and reread.attrs["status"] == "complete"
+
+
+def test_a_reader_of_a_running_store_sees_only_the_rows_written_whole(tmp_path):
+    """A writer appends by resizing an array and then writing it, so a reader can meet a
+    time array whose last rows are still its fill value: written_time cuts them, and so
+    do read_series and the body figures that read it."""
+    import zarr
+
+    from engine.results import read_series, written_time
+
+    root = zarr.open_group(str(tmp_path / "r.zarr"), mode="w", zarr_format=3)
+    time = root.create_array("time", shape=(5,), dtype="float64", fill_value=0.0)
+    time[:3] = [0.0, 0.1, 0.2]  # rows 3 and 4 resized in but not written yet
+    force = root.create_array("force", shape=(5,), dtype="float64", fill_value=0.0)
+    force[:5] = [0.0, 1.0, 2.0, 3.0, 4.0]
+    np.testing.assert_array_equal(written_time(root), [0.0, 0.1, 0.2])
+    np.testing.assert_array_equal(read_series(root, "force"), [0.0, 1.0, 2.0])
