@@ -33,42 +33,40 @@ IMPACT_FRACTION = 0.05  # the impact starts where |f| first exceeds this share o
 def running_mean(t: np.ndarray, f: np.ndarray, window: float) -> tuple[np.ndarray, np.ndarray]:
     """Trailing mean of f over `window` seconds at each sample time t_k >= t_0 + window:
     (1/window) integral of f from t_k - window to t_k, f taken linear between samples
-    (which need not be evenly spaced), so the integral is exact for a piecewise-linear f.
-    Returns (times, means); both empty when the history is shorter than the window."""
+    (which need not be evenly spaced), so the integral is exact for a piecewise-linear f:
+    held_force_mean at the rows whose window is whole. Returns (times, means); both empty
+    when the history is shorter than the window."""
     t, f = np.asarray(t, dtype=float), np.asarray(f, dtype=float)
     if t.size < 2 or t[-1] - t[0] < window:
         return np.empty(0), np.empty(0)
-    step = np.diff(t)
-    integral = np.concatenate([[0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * step)])
     later = t >= t[0] + window - 1e-12
-    start = np.clip(t[later] - window, t[0], t[-1])
-    j = np.clip(np.searchsorted(t, start, side="right") - 1, 0, t.size - 2)
-    into = start - t[j]
-    slope = (f[j + 1] - f[j]) / np.where(step[j] > 0, step[j], np.inf)
-    before = integral[j] + f[j] * into + 0.5 * slope * into**2
-    return t[later], (integral[later] - before) / window
+    return t[later], held_force_mean(t, f, window)[later]
 
 
 def held_force_mean(t: np.ndarray, f: np.ndarray, window: float) -> np.ndarray:
     """At each row k, the mean of f over the last `window` seconds, as the bearings see it
     (engine/effects/bodies.py): (1/T) integral of f from t_k - T to t_k, T = min(window,
-    t_k - t_0), f taken linear between rows as in running_mean (so where T = window the two
-    agree); f_k itself for window 0 and at the first row. f: rows x components (N or N/m)."""
+    t_k - t_0), f taken linear between rows (so that the integral is exact for a
+    piecewise-linear f); f_k itself for window 0 and at the first row. f: rows, or rows x
+    components (N or N/m)."""
     t, f = np.asarray(t, dtype=float), np.asarray(f, dtype=float)
     if t.size < 2 or window <= 0.0:
         return f.copy()
+    rows = f.reshape(t.size, -1)  # components as columns, one for a single series
     step = np.diff(t)
     integral = np.concatenate(
-        [np.zeros((1,) + f.shape[1:]), np.cumsum(0.5 * (f[1:] + f[:-1]) * step[:, None], axis=0)]
+        [np.zeros((1, rows.shape[1])), np.cumsum(0.5 * (rows[1:] + rows[:-1]) * step[:, None], axis=0)]
     )
-    start = np.maximum(t - window, t[0])
+    span = np.minimum(window, t - t[0])  # T, the window's length at each row
+    start = t - span
     j = np.clip(np.searchsorted(t, start, side="right") - 1, 0, t.size - 2)
     into = (start - t[j])[:, None]
-    slope = (f[j + 1] - f[j]) / np.where(step[j] > 0, step[j], np.inf)[:, None]
-    before = integral[j] + f[j] * into + 0.5 * slope * into**2
-    span = (t - start)[:, None]
+    slope = (rows[j + 1] - rows[j]) / np.where(step[j] > 0, step[j], np.inf)[:, None]
+    before = integral[j] + rows[j] * into + 0.5 * slope * into**2
+    span = span[:, None]
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(span > 0, (integral - before) / np.where(span > 0, span, 1.0), f)
+        means = np.where(span > 0, (integral - before) / np.where(span > 0, span, 1.0), rows)
+    return means.reshape(f.shape)
 
 
 def centred_running_mean(t: np.ndarray, f: np.ndarray, window: float = DESIGN_WINDOW):
