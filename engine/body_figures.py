@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 
+from .effects.bodies import sliding_capacity
 from .forces import DESIGN_WINDOW, force_figures, held_force_mean
 from .results import COMPONENT_LABELS, stored_scene, written_time
 
@@ -75,7 +76,7 @@ def body_figures(root) -> dict[str, dict]:
     scene = stored_scene(root)
     motions = {b["name"]: b["motion"] for b in scene.get("bodies", [])}
     bearings = {b["name"]: b.get("bearing") for b in scene.get("bodies", [])}
-    g = next((e["g"] for e in scene.get("effects", []) if e.get("kind") == "gravity"), 0.0)
+    g = scene_gravity(scene)
     masses = {name: attrs.get("mass") for name, attrs in dict(root.attrs.get("bodies", {})).items()}
     time = written_time(root)  # of a run still going, only the rows written whole
     n = time.size
@@ -90,12 +91,11 @@ def body_figures(root) -> dict[str, dict]:
             force = np.asarray(root[f"{base}/force"][:n])
             released = np.flatnonzero(np.asarray(root[f"{base}/released"][:n]) == 1.0)
             release_time = float(time[released[0]]) if released.size else None
-            stood = released[0] + 1 if released.size else n  # the rows of the load where it stood
+            stood = rows_stood(released, n)
             streamwise = force_figures(time[:stood], force[:stood, 0])
             bearing, mass = bearings.get(name), masses.get(name)
             if motions.get(name) == "bearing" and bearing is not None and mass is not None:
-                # a store written before the bearings had a window released on each step's force
-                settled = held_force_mean(time[:stood], force[:stood], bearing.get("release_window", 0.0))
+                settled = settled_bearing_force(time[:stood], force[:stood], bearing)
                 held = slice(1, stood - 1) if released.size else slice(1, n)
                 shares = bearing_shares(settled[held], mass * g, bearing, labels)
                 # None rather than inf (a horizontal force against no capacity): the figures go
@@ -126,13 +126,36 @@ def body_figures(root) -> dict[str, dict]:
     return figures
 
 
+def scene_gravity(scene: dict) -> float:
+    """The |g| of a stored scene's gravity effect (m/s^2), 0 without one."""
+    return next((e["g"] for e in scene.get("effects", []) if e.get("kind") == "gravity"), 0.0)
+
+
+def rows_stood(released: np.ndarray, n: int) -> int:
+    """How many of n rows show the body where it stood: up to and with the first of the
+    `released` rows (the indices where `released` is 1), all n if there is none."""
+    return int(released[0]) + 1 if released.size else n
+
+
+def settled_bearing_force(time: np.ndarray, force: np.ndarray, bearing: dict) -> np.ndarray:
+    """The force the bearings answered to at each row (rows x components, N or N/m): its
+    mean over their release_window (engine.forces.held_force_mean), each row's own force
+    for a store written before the bearings had a window."""
+    return held_force_mean(time, force, bearing.get("release_window", 0.0))
+
+
+def horizontal_force(force: np.ndarray, labels) -> np.ndarray:
+    """|F_h| of each row (x in 2D, |(x, y)| in 3D; N or N/m)."""
+    return np.hypot(force[:, 0], force[:, 1]) if "y" in labels else np.abs(force[:, 0])
+
+
 def bearing_shares(force: np.ndarray, weight: float, bearing: dict, labels) -> np.ndarray:
     """The share of their sliding capacity the bearings carried in each row of `force` (the
     force they answer to, N/m in 2D, N in 3D; rows x 3 components):
     |F_h| / (mu max(W - F_z, 0) + S), the release criterion's demand over its capacity
     (engine/effects/bodies.py), 1 at capacity; inf where a horizontal force meets no capacity."""
-    horizontal = np.hypot(force[:, 0], force[:, 1]) if "y" in labels else np.abs(force[:, 0])
-    capacity = bearing["friction"] * np.maximum(weight - force[:, 2], 0.0) + bearing["shear_capacity"]
+    horizontal = horizontal_force(force, labels)
+    capacity = sliding_capacity(weight, force[:, 2], bearing["friction"], bearing["shear_capacity"])
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(horizontal > 0, horizontal / capacity, 0.0)
 

@@ -39,7 +39,9 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .forces import DESIGN_WINDOW, centred_running_mean, held_force_mean
+from .body_figures import horizontal_force, rows_stood, scene_gravity, settled_bearing_force
+from .effects.bodies import sliding_capacity
+from .forces import DESIGN_WINDOW, centred_running_mean
 from .results import COMPONENT_LABELS, open_store, read_series
 from .run_directory import PLOTS_DIR
 
@@ -319,25 +321,25 @@ def _force_figure(run: _Run, body: str) -> Figure:
 
 def _bearing_lines(ax, run: _Run, body: str, force: np.ndarray) -> None:
     """On a body held by bearings, while they hold: the horizontal force they answer to
-    (its trailing mean over their release_window, engine.forces.held_force_mean) and their
-    sliding capacity mu max(W - F_z, 0) + S from the same mean (kN/m in 2D, kN in 3D)."""
+    (its trailing mean over their release_window) and their sliding capacity
+    mu max(W - F_z, 0) + S from the same mean (kN/m in 2D, kN in 3D), as the body's figures
+    read them (engine/body_figures.py)."""
     spec = next((b for b in run.scene.get("bodies", []) if b["name"] == body), None)
     mass = dict(run.root.attrs.get("bodies", {})).get(body, {}).get("mass")
     if spec is None or spec.get("motion") != "bearing" or not spec.get("bearing") or mass is None:
         return
     bearing = spec["bearing"]
-    g = next((e["g"] for e in run.scene.get("effects", []) if e.get("kind") == "gravity"), 0.0)
     released = run.series(f"bodies/{body}/released")
     gave_way = np.flatnonzero(released > 0.5) if released is not None else np.empty(0, int)
-    held = gave_way[0] + 1 if gave_way.size else run.time.size
+    held = rows_stood(gave_way, run.time.size)
     if held < 2:
         return
-    settled = held_force_mean(run.time[:held], force[:held], bearing.get("release_window", 0.0))
-    horizontal = np.hypot(settled[:, 0], settled[:, 1])
-    capacity = bearing["friction"] * np.maximum(mass * g - settled[:, 2], 0.0) + bearing["shear_capacity"]
-    window = bearing.get("release_window", 0.0)
-    label = f"|F_h|, last {window:g} s mean"
-    ax.plot(run.time[:held], horizontal / 1e3, color="tab:red", lw=1.2, label=label)
+    settled = settled_bearing_force(run.time[:held], force[:held], bearing)
+    weight = mass * scene_gravity(run.scene)
+    capacity = sliding_capacity(weight, settled[:, 2], bearing["friction"], bearing["shear_capacity"])
+    labels = COMPONENT_LABELS if run.dim == 3 else ("x", "z")
+    label = f"|F_h|, last {bearing.get('release_window', 0.0):g} s mean"
+    ax.plot(run.time[:held], horizontal_force(settled, labels) / 1e3, color="tab:red", lw=1.2, label=label)
     ax.plot(run.time[:held], capacity / 1e3, color="tab:red", ls="--", lw=1.2, label="bearing capacity")
 
 

@@ -83,12 +83,18 @@ def init_bodies(scene: Scene, state: ParticleState) -> None:
         )
 
 
+def sliding_capacity(weight, uplift, friction: float, shear_capacity: float):
+    """What bearings hold against a horizontal force, mu max(W - F_up, 0) + S (N, or N/m in
+    2D), for a weight W and uplift F_up given as numbers or arrays (the figures' rows)."""
+    return friction * np.maximum(weight - uplift, 0.0) + shear_capacity
+
+
 def bearing_gives_way(force: np.ndarray, weight: float, bearing) -> bool:
     """Release criterion: |F_h| > mu max(W - F_up, 0) + shear capacity, or F_up - W > uplift
     capacity, for the force F the bearings answer to (settled_force)."""
     horizontal = float(np.linalg.norm(force[:-1]))
     uplift = float(force[-1])
-    holding = bearing.friction * max(weight - uplift, 0.0) + bearing.shear_capacity
+    holding = float(sliding_capacity(weight, uplift, bearing.friction, bearing.shear_capacity))
     return horizontal > holding or uplift - weight > bearing.uplift_capacity
 
 
@@ -191,11 +197,10 @@ class RigidBodies:
     def _hold_or_release(self, state, body: BodyState, bearing, dt: float) -> None:
         """Add this step's force to the bearings' window and release the body when the
         settled force breaks the criterion."""
+        if body.force_window is None:  # from the force the history's first row holds: none
+            body.force_window = np.concatenate([[state.t], np.zeros_like(body.force)])[None, :]
         row = np.concatenate([[state.t + dt], body.force])[None, :]
-        # the window starts from the force the history's first row holds, zero at the start
-        start = np.concatenate([[state.t], np.zeros_like(body.force)])[None, :]
-        rows = np.vstack([start if body.force_window is None else body.force_window, row])
-        body.force_window = trimmed_window(rows, bearing.release_window)
+        body.force_window = trimmed_window(np.vstack([body.force_window, row]), bearing.release_window)
         if bearing_gives_way(
             settled_force(body.force_window, bearing.release_window), body.mass * self.g, bearing
         ):
