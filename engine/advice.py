@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from .geometry import BODY, shape_measure
-from .scene import Scene, shape_bounds
+from .scene import Scene, bounds_overlap, shape_bounds
 from .state import ParticleState
 
 # A body's particles may cover this much more or less than its shape before the run is
@@ -109,11 +109,6 @@ def history_warnings(scene: Scene, dt: float) -> list[str]:
     return warnings
 
 
-def _overlap(lo_a, hi_a, lo_b, hi_b, axes) -> bool:
-    """Whether two axis-aligned bounds (m) share a positive length along every one of `axes`."""
-    return all(min(hi_a[i], hi_b[i]) - max(lo_a[i], lo_b[i]) > 0 for i in axes)
-
-
 def density_warnings(scene: Scene) -> list[str]:
     """A bearing body lighter than the water (it floats: under water its buoyancy exceeds
     its weight), and any density below MIN_PLAUSIBLE_DENSITY kg/m^3 (a unit slip).
@@ -175,7 +170,7 @@ def bearing_warnings(scene: Scene) -> list[str]:
         lo, hi = shape_bounds(body.shape, d)
         bottom, gap = lo[-1], SUPPORT_GAP * dx
         supported = any(
-            _overlap(lo, hi, w_lo, w_hi, horizontal) and w_hi[-1] >= bottom - gap and w_lo[-1] <= bottom
+            bounds_overlap(lo, hi, w_lo, w_hi, horizontal) and w_hi[-1] >= bottom - gap and w_lo[-1] <= bottom
             for w_lo, w_hi in walls
         )
         if not supported:
@@ -201,7 +196,7 @@ def inflow_warnings(scene: Scene) -> list[str]:
         overlapped = [
             (b, block, *shape_bounds(block.shape, d))
             for b, block in enumerate(scene.blocks)
-            if _overlap(zone_lo, zone_hi, *shape_bounds(block.shape, d), range(d))
+            if bounds_overlap(zone_lo, zone_hi, *shape_bounds(block.shape, d), range(d))
         ]
         if effect.water_level is None and overlapped:
             b, block, _, block_hi = max(overlapped, key=lambda item: item[3][-1])

@@ -16,7 +16,7 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from .memory import gigabytes, physical_memory_bytes
-from .scene import Box, Circle, Polygon, Scene, SceneError
+from .scene import Box, Circle, Polygon, Scene, SceneError, polygon_signed_area
 
 FLUID, WALL, BODY = 0, 1, 2
 
@@ -58,8 +58,7 @@ def shape_measure(shape: Box | Polygon | Circle, dim: int) -> float:
     if isinstance(shape, Box):
         return float(np.prod(np.asarray(shape.hi[:dim]) - np.asarray(shape.lo[:dim])))
     if isinstance(shape, Polygon):
-        x, z = np.asarray(shape.vertices, dtype=float).T
-        area = 0.5 * abs(float(np.dot(x, np.roll(z, -1)) - np.dot(z, np.roll(x, -1))))
+        area = abs(polygon_signed_area(shape.vertices))
     else:
         area = math.pi * shape.radius**2
     return area if dim == 2 else area * (shape.span[1] - shape.span[0])
@@ -74,8 +73,7 @@ def grown(shape: Box | Polygon | Circle, margin: float) -> Box | Polygon | Circl
     if isinstance(shape, Circle):
         return shape.model_copy(update={"radius": shape.radius + margin})
     vertices = np.asarray(shape.vertices, dtype=float)
-    x, z = vertices.T
-    turning = 1.0 if float(np.dot(x, np.roll(z, -1)) - np.dot(z, np.roll(x, -1))) > 0 else -1.0
+    turning = 1.0 if polygon_signed_area(vertices) > 0 else -1.0
     edges = np.roll(vertices, -1, axis=0) - vertices  # edge k runs from vertex k to k + 1
     normals = turning * np.stack([edges[:, 1], -edges[:, 0]], axis=1)  # outward for either turning
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
@@ -139,7 +137,7 @@ def push_outside(
         verts = np.asarray(shape.vertices, dtype=float)
         a, b = verts, np.roll(verts, -1, axis=0)
         edge = b - a
-        area = 0.5 * np.sum(a[:, 0] * b[:, 1] - b[:, 0] * a[:, 1])
+        area = polygon_signed_area(verts)
         outward = np.stack([edge[:, 1], -edge[:, 0]], axis=1) * (1.0 if area > 0 else -1.0)
         outward /= np.linalg.norm(outward, axis=1)[:, None]
         rel = plane[:, None, :] - a[None, :, :]  # (k, e, 2)

@@ -72,18 +72,17 @@ class Polygon(_Model):
                 "cross or touch: the polygon must not intersect itself (list its vertices in order "
                 "round its boundary)"
             )
-        if _polygon_area(v) == 0.0:
+        extent = float(np.ptp(np.asarray(v, dtype=float), axis=0).max())
+        if abs(polygon_signed_area(v)) <= 1e-12 * extent**2:
             raise ValueError("the vertices are collinear: the polygon has no area")
         return v
 
 
-def _polygon_area(vertices: list[list[float]]) -> float:
-    """Signed area by the shoelace formula (m^2), positive anticlockwise in (x, z)."""
-    n = len(vertices)
-    return 0.5 * sum(
-        vertices[k][0] * vertices[(k + 1) % n][1] - vertices[(k + 1) % n][0] * vertices[k][1]
-        for k in range(n)
-    )
+def polygon_signed_area(vertices) -> float:
+    """Signed area of a polygon by the shoelace formula (m^2), positive when its vertices
+    run anticlockwise in (x, z)."""
+    x, z = np.asarray(vertices, dtype=float).T
+    return 0.5 * float(np.dot(x, np.roll(z, -1)) - np.dot(z, np.roll(x, -1)))
 
 
 def _crossing_edges(vertices: list[list[float]]) -> tuple[int, int] | None:
@@ -401,6 +400,11 @@ def shape_bounds(shape: Box | Polygon | Circle, dim: int) -> tuple[list[float], 
     return [lo2[0], y0, lo2[1]], [hi2[0], y1, hi2[1]]
 
 
+def bounds_overlap(lo_a, hi_a, lo_b, hi_b, axes, tol: float = 0.0) -> bool:
+    """Whether two axis-aligned bounds (m) share more than `tol` along every one of `axes`."""
+    return all(min(hi_a[i], hi_b[i]) - max(lo_a[i], lo_b[i]) > tol for i in axes)
+
+
 def _strictly_inside(shape: Box | Polygon | Circle, point: list[float], dim: int, tol: float) -> bool:
     """Whether a point (m) lies inside the shape by more than `tol` (m): on its boundary, or
     within tol of it, is outside (geometry.contains, which counts the boundary in, imports
@@ -563,10 +567,7 @@ class Scene(_Model):
             if isinstance(effect, Outflow):
                 for b, body in enumerate(self.bodies):
                     lo, hi = shape_bounds(body.shape, d)
-                    if all(
-                        min(hi[axis], effect.zone.hi[axis]) - max(lo[axis], effect.zone.lo[axis]) > tol
-                        for axis in range(d)
-                    ):
+                    if bounds_overlap(lo, hi, effect.zone.lo, effect.zone.hi, range(d), tol):
                         raise ValueError(
                             f"effects[{k}] (outflow).zone: overlaps the bounds of body {body.name!r} "
                             f"(bodies[{b}]) at the start: the outflow would delete the water at the "
