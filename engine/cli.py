@@ -46,10 +46,7 @@ def _scene_from_args(args):
 
 
 def cmd_presets(args) -> int:
-    try:
-        _print_presets()
-    except BrokenPipeError:  # `isph presets | head`
-        sys.stderr.close()
+    _print_presets()  # `isph presets | head`: main's BrokenPipeError handler
     return 0
 
 

@@ -178,7 +178,7 @@ def written_time(root) -> np.ndarray:
     then writing the block, so a reader of a run still going can find the time array
     longer than what holds values, its last rows the fill value (0) after later times: the
     rows are cut where time stops increasing (or is not finite)."""
-    time = np.asarray(root["time"][: root["time"].shape[0]], dtype=float)
+    time = np.asarray(root["time"][:], dtype=float)
     bad = np.flatnonzero(~np.isfinite(time[1:]) | (np.diff(time) <= 0.0))
     return time[: bad[0] + 1] if bad.size else time
 

@@ -66,7 +66,7 @@ def undo_small_malloc_thresholds(environ: Mapping[str, str]) -> bool:
     dynamic thresholds grow to at most; a process started without the variables keeps its own."""
     if not any(key in environ for key in ("MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_")):
         return False
-    return mallopt((M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES), (M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES))
+    return _fix_malloc_thresholds()
 
 
 def settle_malloc_thresholds(environ: Mapping[str, str]) -> bool:
@@ -81,6 +81,12 @@ def settle_malloc_thresholds(environ: Mapping[str, str]) -> bool:
     thresholds fixed, its pair arrays mapped and their pages faulted in anew at each step."""
     if "MALLOC_MMAP_THRESHOLD_" in environ:
         return False
+    return _fix_malloc_thresholds()
+
+
+def _fix_malloc_thresholds() -> bool:
+    """glibc's mmap threshold at MMAP_THRESHOLD_BYTES and its trim threshold at
+    TRIM_THRESHOLD_BYTES; True if both were set."""
     return mallopt((M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES), (M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES))
 
 
