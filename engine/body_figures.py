@@ -42,6 +42,7 @@ FIGURES = (
     "bearing_utilisation",
     "bearing_utilisation_time",
     "peak_force_x_after_release",
+    "unseated_time",
     "final_speed",
 )
 
@@ -55,8 +56,8 @@ def empty_figures(motion: str | None, labels) -> dict:
 def body_figures(root) -> dict[str, dict]:
     """{name: {peak_force_x, smoothed_peak_force_x, impact_time, impact_end,
     impact_mean_force_x, peak_uplift, release_time, release_force_x, bearing_utilisation,
-    bearing_utilisation_time, peak_force_x_after_release, final_speed, final_displacement}}
-    of every body in the
+    bearing_utilisation_time, peak_force_x_after_release, unseated_time, final_speed,
+    final_displacement}} of every body in the
     store `root` (a zarr group, engine.results.open_store). None for what the store does not
     hold yet.
 
@@ -70,13 +71,15 @@ def body_figures(root) -> dict[str, dict]:
     1 (None while the bearings hold), the force x the bearings answered to then (the mean
     over their release window, engine.forces.held_force_mean), the bearings' largest share
     of their sliding capacity while they held (bearing_utilisation, from the rows recorded,
-    with the same mean) and the time of that row (bearing_utilisation_time), and the body's
+    with the same mean) and the time of that row (bearing_utilisation_time), when a released
+    body fell off its seat (unseated_time, see `unseated_time`), and the body's
     speed (m/s) and displacement (m: x, z in 2D; x, y, z in 3D) at the last row, with the
     body's `motion` (fixed, free, bearing)."""
     scene = stored_scene(root)
     motions = {b["name"]: b["motion"] for b in scene.get("bodies", [])}
     bearings = {b["name"]: b.get("bearing") for b in scene.get("bodies", [])}
     g = scene_gravity(scene)
+    dx = float(scene.get("numerics", {}).get("dx", 0.0))
     masses = {name: attrs.get("mass") for name, attrs in dict(root.attrs.get("bodies", {})).items()}
     time = written_time(root)  # of a run still going, only the rows written whole
     n = time.size
@@ -107,6 +110,8 @@ def body_figures(root) -> dict[str, dict]:
                 if released.size:
                     row["release_force_x"] = _finite(settled[-1, 0])
                     row["peak_force_x_after_release"] = _finite_max(force[stood:, 0])
+                    drop = -np.asarray(root[f"{base}/displacement"][stood:n, COMPONENT_LABELS.index("z")])
+                    row["unseated_time"] = unseated_time(time[stood:n], drop, dx)
             if f"{base}/velocity" in root:
                 row["final_speed"] = _finite(
                     float(np.linalg.norm(np.asarray(root[f"{base}/velocity"][n - 1])))
@@ -124,6 +129,15 @@ def body_figures(root) -> dict[str, dict]:
             )
         figures[name] = row
     return figures
+
+
+def unseated_time(time: np.ndarray, drop: np.ndarray, dx: float) -> float | None:
+    """The first of the rows after a release (times `time`, s) where the body's centre had
+    dropped (`drop`, m, downward positive) more than one particle spacing `dx` (m) below
+    where it stood: it had fallen off its seat (a pier cap, an abutment). Sliding on its seat
+    or rocking moves it far less (the contact band is 2e-3 dx). None if it never did."""
+    fell = np.flatnonzero(drop > dx)
+    return float(time[fell[0]]) if fell.size else None
 
 
 def scene_gravity(scene: dict) -> float:
@@ -233,10 +247,16 @@ def describe(name: str, row: dict, dim: int, t_end: float | None = None, complet
             parts.append(f"bearings gave way at t = {row['release_time']:.3f} s{force}{before}")
             if row.get("peak_force_x_after_release") is not None:
                 parts.append(f"force peak after the release {kilo(row['peak_force_x_after_release'])}")
+            if row.get("unseated_time") is not None:
+                parts.append(f"it fell off its seat at t = {row['unseated_time']:.2f} s")
     moved = ", ".join(f"{c} = {v:+.3f} m" for c, v in row["final_displacement"].items() if v is not None)
     if moved:
         parts.append(f"final displacement {moved}")
     speed = row.get("final_speed")
     if speed is not None and speed > STILL_MOVING:
-        parts.append(f"still moving at {speed:.2f} m/s at the end: not where it comes to rest (run longer)")
+        moving = f"still moving at {speed:.2f} m/s"
+        if complete:
+            parts.append(f"{moving} at the end: not where it comes to rest (run longer)")
+        else:
+            parts.append(f"{moving} when the run ended early")
     return "; ".join(parts)

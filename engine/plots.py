@@ -39,7 +39,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .body_figures import horizontal_force, rows_stood, scene_gravity, settled_bearing_force
+from .body_figures import horizontal_force, rows_stood, scene_gravity, settled_bearing_force, unseated_time
 from .effects.bodies import sliding_capacity
 from .forces import DESIGN_WINDOW, centred_running_mean
 from .results import COMPONENT_LABELS, open_store, read_series
@@ -354,7 +354,16 @@ def _motion_figure(run: _Run, body: str) -> Figure:
     top.set_ylabel("displacement (m)")
     _lines(bottom, run.time, rotation, _shown_components(run.dim, True), r"\theta")
     bottom.set_ylabel(("rotation about y" if run.dim == 2 else "rotation") + " (degrees)")
-    _mark_release([top, bottom], _release_time(run, body))
+    released = _release_time(run, body)
+    _mark_release([top, bottom], released)
+    if released is not None:
+        after = run.time >= released
+        dx = run.scene.get("numerics", {}).get("dx", 0.0)
+        fell = unseated_time(run.time[after], -displacement[after, COMPONENT_LABELS.index("z")], dx)
+        if fell is not None:
+            for k, ax in enumerate([top, bottom]):
+                label = f"fell off its seat, t = {fell:.3g} s" if k == 0 else None
+                ax.axvline(fell, color="tab:red", ls=":", lw=1.2, label=label)
     top.set_title(f"{body}: displacement and rotation")
     _finish([top, bottom])
     fig.tight_layout()

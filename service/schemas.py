@@ -276,6 +276,11 @@ class BodyPeaks(BaseModel):
         description="largest force x after the bearings gave way (the loose body carried, tumbling, "
         "landing), N/m in 2D, N in 3D; null if they held",
     )
+    unseated_time: float | None = Field(
+        None,
+        description="when a body whose bearings gave way fell off its seat: the first time its centre was "
+        "more than one particle spacing below where it had stood, s; null if it stayed on it",
+    )
     final_speed: float | None = Field(
         None,
         description="the body's speed at the last row, m/s: above about 0.1 m/s it has not come to rest "

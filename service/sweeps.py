@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from engine.body_figures import empty_figures
+from engine.body_figures import FIGURES, empty_figures
 
 from . import results
 
@@ -36,27 +36,13 @@ UNITS = {
     "bearing_utilisation": "1",
     "bearing_utilisation_time": "s",
     "peak_force_x_after_release": "N/m in 2D, N in 3D",
+    "unseated_time": "s",
     "final_speed": "m/s",
     "impact_time": "s",
     "impact_end": "s",
     "final_displacement": "m",
     "sim_time": "s",
 }
-# The body figures (engine.body_figures.FIGURES) the CSV has, in the order of its columns.
-_FIGURES = (
-    "peak_force_x",
-    "smoothed_peak_force_x",
-    "impact_mean_force_x",
-    "peak_uplift",
-    "release_time",
-    "release_force_x",
-    "bearing_utilisation",
-    "bearing_utilisation_time",
-    "peak_force_x_after_release",
-    "impact_time",
-    "impact_end",
-    "final_speed",
-)
 _NAME_CHARACTERS = re.compile(r"[^A-Za-z0-9._=+-]")
 
 
@@ -167,17 +153,15 @@ def _body_columns(rows: list[dict]) -> list[tuple[str, str, str | None]]:
         components = {
             c for row in rows for b in row["bodies"] if b["body"] == name for c in b["final_displacement"]
         }
-        columns += [(name, figure, None) for figure in _FIGURES]
+        columns += [(name, figure, None) for figure in FIGURES]
         columns += [(name, "final_displacement", c) for c in ("x", "y", "z") if c in components]
     return columns
 
 
 def columns(rows: list[dict]) -> list[str]:
     """The header of the CSV form: case, name, the cases' own parameters, status,
-    sim_time, then per body <body>_peak_force_x, _smoothed_peak_force_x,
-    _impact_mean_force_x, _peak_uplift, _release_time, _release_force_x,
-    _bearing_utilisation and
-    _final_displacement_x (_y in 3D) and _z."""
+    sim_time, then per body <body>_<figure> for each of engine.body_figures.FIGURES, in
+    its order, and <body>_final_displacement_x (_y in 3D) and _z."""
     body = ["_".join(p for p in column if p) for column in _body_columns(rows)]
     return ["case", "name", *_parameter_keys(rows), "status", "sim_time", *body]
 

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from engine import build_preset, run
+from engine.body_figures import describe
 from engine.geometry import contains
 
 
@@ -73,17 +74,27 @@ def _coulomb_slide(history, friction, mass) -> float:
     return x
 
 
-def test_a_girder_on_lower_friction_bearings_gives_way_sooner_and_slides_further(bearing):
+def test_a_girder_on_lower_friction_bearings_gives_way_sooner_slides_further_and_falls_off(bearing):
     """The released girder slides on its cap against the bearings' friction (Coulomb,
     engine/effects/bodies.py), so with friction 0.3 instead of 0.6 it gives way sooner and
-    ends further downstream."""
-    _scene, grippy = bearing
-    slippery = run(build_preset("bridge_washout", dx=0.5, girder="bearing", friction=0.3))
+    ends further downstream; by t = 3.5 s it has slid past its cap's edge and fallen, which
+    the figures call its unseating (measured: 3.26 s, the girder then 0.6 m lower), while
+    the girder on friction 0.6 stays on its seat."""
+    scene, grippy = bearing
+    slippery = run(build_preset("bridge_washout", dx=0.5, girder="bearing", friction=0.3, t_end=3.5))
     assert slippery.status == "complete", slippery.error
     assert slippery.release_times["girder"] < grippy.release_times["girder"]
     far = slippery.history["bodies/girder/displacement"][-1, 0]
     near = grippy.history["bodies/girder/displacement"][-1, 0]
     assert far > near + 0.5, (far, near)
+
+    dx = scene.numerics.dx
+    assert grippy.bodies["girder"]["unseated_time"] is None
+    fell = slippery.bodies["girder"]["unseated_time"]
+    assert fell is not None and slippery.release_times["girder"] < fell < 3.5
+    t, drop = slippery.history["time"], -slippery.history["bodies/girder/displacement"][:, 2]
+    assert drop[t < fell].max() <= dx < drop[t == fell][0]
+    assert "it fell off its seat at t = " in describe("girder", slippery.bodies["girder"], 2, t_end=3.5)
 
 
 def test_water_entry_is_stable_and_the_cylinder_slows():

@@ -172,6 +172,7 @@ def test_an_explicit_list_of_cases_and_the_list_of_sweeps(make_settings):
                 "bearing_utilisation": None,
                 "bearing_utilisation_time": None,
                 "peak_force_x_after_release": None,
+                "unseated_time": None,
                 "final_speed": None,
                 "final_displacement": {"x": None, "z": None},
             }
@@ -179,7 +180,7 @@ def test_an_explicit_list_of_cases_and_the_list_of_sweeps(make_settings):
         text = client.get(f"/sweeps/{sweep['id']}", params={"format": "csv"}).text
         header, first, _ = text.strip().splitlines()
         assert header.startswith("case,name,inflow_velocity,friction,status,sim_time,girder_peak_force_x")
-        assert first == "0,case00-inflow_velocity=8,8.0,,accepted,0.0,,,,,,,,,,,,,,"
+        assert first == "0,case00-inflow_velocity=8,8.0,,accepted,0.0,,,,,,,,,,,,,,,"
 
         ids = [sweep["id"]] + [client.post("/sweeps", json=LISTED).json()["id"] for _ in range(2)]
         page = client.get("/sweeps", params={"limit": 2}).json()
@@ -404,6 +405,8 @@ def test_isph_sweep_runs_every_case_and_writes_the_summary(tmp_path):
         "sim_time",
         "girder_peak_force_x",
         "girder_smoothed_peak_force_x",
+        "girder_impact_time",
+        "girder_impact_end",
         "girder_impact_mean_force_x",
         "girder_peak_uplift",
         "girder_release_time",
@@ -411,8 +414,7 @@ def test_isph_sweep_runs_every_case_and_writes_the_summary(tmp_path):
         "girder_bearing_utilisation",
         "girder_bearing_utilisation_time",
         "girder_peak_force_x_after_release",
-        "girder_impact_time",
-        "girder_impact_end",
+        "girder_unseated_time",
         "girder_final_speed",
         "girder_final_displacement_x",
         "girder_final_displacement_z",

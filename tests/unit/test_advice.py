@@ -333,3 +333,31 @@ def test_bearings_that_held_while_their_load_still_rose_are_said_to_need_a_longe
     assert "still rising at the end of the run" in rising
     settled = describe("girder", row | {"bearing_utilisation_time": 2.3}, 2, t_end=3.0)
     assert "still rising" not in settled and "bearings held through 1.00 s of impact" in settled
+
+
+def test_a_body_still_moving_is_told_to_run_longer_only_when_the_run_completed():
+    from engine.body_figures import describe, empty_figures
+
+    row = empty_figures("bearing", ("x", "z")) | {
+        "peak_force_x": 9e4,
+        "release_time": 1.6,
+        "unseated_time": 3.26,
+        "final_displacement": {"x": 23.2, "z": -4.9},
+        "final_speed": 9.0,
+    }
+    complete = describe("girder", row, 2, t_end=6.0)
+    assert "it fell off its seat at t = 3.26 s" in complete and "(run longer)" in complete
+    # a run that failed (the girder carried to the domain's edge): its error says what to change
+    failed = describe("girder", row, 2, t_end=6.0, complete=False)
+    assert "still moving at 9.00 m/s when the run ended early" in failed and "run longer" not in failed
+
+
+def test_the_girder_is_unseated_when_its_centre_drops_more_than_a_spacing():
+    import numpy as np
+
+    from engine.body_figures import unseated_time
+
+    time = np.array([1.0, 1.1, 1.2, 1.3])
+    assert unseated_time(time, np.array([0.0, 0.002, -0.001, 0.3]), dx=0.5) is None  # slid, rocked
+    assert unseated_time(time, np.array([0.0, 0.2, 0.6, 1.5]), dx=0.5) == 1.2
+    assert unseated_time(time[:0], np.zeros(0), dx=0.5) is None
