@@ -104,6 +104,46 @@ def diagnostics(job_dir: Path, t_start: float | None = None, t_end: float | None
     return {"status": root.attrs.get("status"), "time": _clean(time[keep]), "series": series}
 
 
+# The fixed measuring stations of a scene: {kind: (group, quantity)} in the store.
+STATIONS = {"gauges": ("gauges", "level"), "probes": ("probes", "pressure")}
+
+
+def station_history(
+    job_dir: Path, kind: str, t_start: float | None = None, t_end: float | None = None
+) -> dict:
+    """{quantity, units, names, positions, status, time, values} of the scene's `kind` of
+    station (`gauges`: water level, m, at each gauge's horizontal position; `probes`:
+    pressure, Pa, at each probe point); `values` has a row per time and a column per
+    station, in the order of `names`."""
+    group, quantity = STATIONS[kind]
+    root = _open(job_dir)
+    labels = root[f"{group}/{kind[:-1]}"].attrs if f"{group}/{kind[:-1]}" in root else {}
+    if not labels.get("names"):
+        raise ResultsNotFound(f"{kind}: this job's scene has no {kind}")
+    time = written_time(root)
+    n = time.size
+    keep = _window(time, t_start, t_end)
+    array = root[f"{group}/{quantity}"]
+    return {
+        "quantity": quantity,
+        "units": array.attrs.get("units", ""),
+        "time_units": "s",
+        "names": list(labels.get("names", [])),
+        "positions": [list(p) for p in labels.get("positions", [])],
+        "status": root.attrs.get("status"),
+        "time": _clean(time[keep]),
+        "values": _clean(np.asarray(array[:n])[keep]),
+    }
+
+
+def station_csv(history: dict) -> str:
+    """time, then <quantity>_<station name> per station."""
+    names = history["names"]
+    columns = [[row[k] for row in history["values"]] for k in range(len(names))]
+    header = ["time"] + [f"{history['quantity']}_{name}" for name in names]
+    return to_csv(header, [history["time"]] + columns)
+
+
 def to_csv(header: list[str], columns: list[list]) -> str:
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")

@@ -33,6 +33,7 @@ from .schemas import (
     PresetInfo,
     PresetList,
     PresetSummary,
+    StationHistory,
     Status,
     SweepCase,
     SweepInfo,
@@ -107,6 +108,10 @@ def job_info(job: Job, base: str = "") -> JobInfo:
                 title=f"force on {body['name']}",
             )
         )
+    scene = job.scene or {}
+    for kind, title in (("gauges", "water level at the gauges"), ("probes", "pressure at the probes")):
+        if scene.get(kind):
+            links.append(Link(href=f"{href}/results/{kind}", rel="results", title=title))
     if job.sweep_id is not None:
         links.append(Link(href=f"{base}/sweeps/{job.sweep_id}", rel="up", title="the sweep of this job"))
     return JobInfo(
@@ -142,7 +147,8 @@ def find_job(svc: Services, job_id: str, who: str) -> Job:
 
 def _results_error(exc: results.ResultsNotFound) -> ApiError:
     text = str(exc)
-    return ApiError(404, text, field="body" if text.startswith("body:") else None)
+    field = next((name for name in ("body", "gauges", "probes") if text.startswith(f"{name}:")), None)
+    return ApiError(404, text, field=field)
 
 
 def _window(t_start: float | None, t_end: float | None) -> None:
@@ -394,6 +400,51 @@ def get_diagnostics(
         return results.diagnostics_csv(data).encode() if format == "csv" else results.encode_json(data)
 
     return _cached(svc, job_dir, ("diagnostics", format, t_start, t_end), make, format)
+
+
+def _station_history(kind: str, job_id: str, svc: Services, who, format: str, t_start, t_end) -> Response:
+    _window(t_start, t_end)
+    job_dir = _job_dir(svc, job_id, who)
+
+    def make() -> bytes:
+        history = results.station_history(job_dir, kind, t_start, t_end)
+        return results.station_csv(history).encode() if format == "csv" else results.encode_json(history)
+
+    return _cached(svc, job_dir, (kind, format, t_start, t_end), make, format)
+
+
+@router.get(
+    "/jobs/{job_id}/results/gauges",
+    response_model=StationHistory,
+    responses={200: CSV} | error_responses(404, 422, *AUTH),
+    summary="The water level at the scene's gauges (m), also while the job runs",
+)
+def gauge_history(
+    job_id: str,
+    svc: Svc,
+    who: Owner,
+    format: Format = "json",
+    t_start: TimeStart = None,
+    t_end: TimeEnd = None,
+):
+    return _station_history("gauges", job_id, svc, who, format, t_start, t_end)
+
+
+@router.get(
+    "/jobs/{job_id}/results/probes",
+    response_model=StationHistory,
+    responses={200: CSV} | error_responses(404, 422, *AUTH),
+    summary="The pressure at the scene's probes (Pa), also while the job runs",
+)
+def probe_history(
+    job_id: str,
+    svc: Svc,
+    who: Owner,
+    format: Format = "json",
+    t_start: TimeStart = None,
+    t_end: TimeEnd = None,
+):
+    return _station_history("probes", job_id, svc, who, format, t_start, t_end)
 
 
 @router.get(

@@ -118,6 +118,21 @@ class BodyHistory(BaseModel):
     values: list[list[float | None]] | list[float | None]
 
 
+class StationHistory(BaseModel):
+    """A scene's gauges (water level) or probes (pressure), one column per station."""
+
+    quantity: str = Field(description="level (gauges) or pressure (probes)")
+    units: str
+    time_units: str
+    names: list[str] = Field(description="the stations, in the order of the values' columns")
+    positions: list[list[float]] = Field(
+        description="gauges: the horizontal position of each (x in 2D, x, y in 3D), m; probes: its point, m"
+    )
+    status: str | None = Field(None, description="the store's status: running, complete or failed")
+    time: list[float | None]
+    values: list[list[float | None]] = Field(description="a row per time, a column per station")
+
+
 class SeriesValues(BaseModel):
     units: str
     values: list[float | None]

@@ -34,6 +34,8 @@ def test_tokens_are_required_and_jobs_are_private(make_settings):
             ("GET", f"/jobs/{job_id}"),
             ("DELETE", f"/jobs/{job_id}"),
             ("GET", f"/jobs/{job_id}/results/diagnostics"),
+            ("GET", f"/jobs/{job_id}/results/gauges"),
+            ("GET", f"/jobs/{job_id}/results/probes"),
             ("GET", f"/jobs/{job_id}/events"),
         ):
             answer = bob.request(method, path)
@@ -202,6 +204,19 @@ def test_unknown_body_in_a_finished_job(make_settings):
         assert answer.status_code == 404 and answer.json()["field"] == "body"
         assert "girder" in answer.json()["detail"]
         assert client.get(f"/jobs/{job_id}/results/bodies").json() == {"bodies": ["girder"]}
+
+
+def test_gauges_and_probes_of_a_scene_without_them_are_a_404_naming_them(make_settings):
+    from service_helpers import finished, wait_for
+
+    with client_for(make_settings()) as client:
+        job = {"preset": "taylor_green", "parameters": {"dx": 0.05, "t_end": 0.01}}
+        job_id = client.post("/jobs", json=job).json()["id"]
+        assert wait_for(client, job_id, finished)["status"] == "successful"
+        for kind in ("gauges", "probes"):
+            answer = client.get(f"/jobs/{job_id}/results/{kind}")
+            assert answer.status_code == 404 and answer.json()["field"] == kind, answer.text
+            assert f"this job's scene has no {kind}" in answer.json()["detail"]
 
 
 def test_presets_and_estimate(make_settings):

@@ -114,8 +114,9 @@ def test_a_job_whose_row_has_ended_does_not_hold_cores_while_its_process_exits(m
         exiting.join()
 
 
-def test_csv_time_window_and_store_zip(make_settings):
-    with client_for(make_settings()) as client:
+def test_csv_time_window_store_zip_gauges_and_probes(make_settings):
+    settings = make_settings()
+    with client_for(settings) as client:
         job_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
         assert wait_for(client, job_id, finished)["status"] == "successful"
         base = f"/jobs/{job_id}/results/bodies/girder"
@@ -135,6 +136,26 @@ def test_csv_time_window_and_store_zip(make_settings):
         assert archive.status_code == 200 and archive.headers["content-type"] == "application/zip"
         names = zipfile.ZipFile(io.BytesIO(archive.content)).namelist()
         assert "results.zarr/zarr.json" in names and "results.zarr/bodies/girder/force/zarr.json" in names
+
+        # the water level at the gauges and the pressure at the probes, as the store holds them
+        links = {link["href"] for link in client.get(f"/jobs/{job_id}").json()["links"]}
+        assert {f"/jobs/{job_id}/results/gauges", f"/jobs/{job_id}/results/probes"} <= links
+        store = zarr.open_group(str(settings.job_dir(job_id) / "results.zarr"), mode="r")
+        for kind, group, quantity, units in (
+            ("gauges", "gauges", "level", "m"),
+            ("probes", "probes", "pressure", "Pa"),
+        ):
+            stations = client.get(f"/jobs/{job_id}/results/{kind}").json()
+            assert stations["quantity"] == quantity and stations["units"] == units
+            assert stations["names"] == store[group][kind[:-1]].attrs["names"]
+            np.testing.assert_array_equal(
+                np.array(stations["values"], dtype=float), store[f"{group}/{quantity}"][:]
+            )
+            assert len(stations["time"]) == len(full["time"])
+            lines = client.get(f"/jobs/{job_id}/results/{kind}", params={"format": "csv", "t_end": 0.1}).text
+            lines = lines.strip().splitlines()
+            assert lines[0] == ",".join(["time"] + [f"{quantity}_{name}" for name in stations["names"]])
+            assert len(lines) - 1 == sum(t <= 0.1 for t in full["time"])
 
 
 def test_histories_read_while_running_then_cancel(make_settings):
