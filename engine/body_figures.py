@@ -47,6 +47,25 @@ FIGURES = (
 )
 
 
+# The unit of each figure, and of final_displacement's components.
+FIGURE_UNITS = {
+    "peak_force_x": "N/m in 2D, N in 3D",
+    "smoothed_peak_force_x": "N/m in 2D, N in 3D",
+    "impact_time": "s",
+    "impact_end": "s",
+    "impact_mean_force_x": "N/m in 2D, N in 3D",
+    "peak_uplift": "N/m in 2D, N in 3D",
+    "release_time": "s",
+    "release_force_x": "N/m in 2D, N in 3D",
+    "bearing_utilisation": "1",
+    "bearing_utilisation_time": "s",
+    "peak_force_x_after_release": "N/m in 2D, N in 3D",
+    "unseated_time": "s",
+    "final_speed": "m/s",
+    "final_displacement": "m",
+}
+
+
 def empty_figures(motion: str | None, labels) -> dict:
     """A body's figures before its store holds any row: all None (`labels`: the
     displacement's components, x and z in 2D)."""

@@ -246,6 +246,17 @@ def cmd_plot(args) -> int:
     return 0
 
 
+def cmd_report(args) -> int:
+    from .report import write_report
+
+    try:
+        path = write_report(Path(args.directory))
+    except FileNotFoundError as exc:
+        raise SceneError(f"directory: {exc}") from None
+    print(f"report: {path}")
+    return 0
+
+
 def cmd_serve(args) -> int:
     try:
         from service.app import serve
@@ -385,6 +396,12 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("directory", help="the run's output directory (holding results.zarr)")
     plot.add_argument("--name", action="append", help="only this plot (repeatable), e.g. girder_force")
     plot.set_defaults(func=cmd_plot)
+    report = sub.add_parser(
+        "report",
+        help="write DIR/report.html: the run's figures, verdicts, quality, cost and plots on one page",
+    )
+    report.add_argument("directory", help="the run's output directory (holding results.zarr)")
+    report.set_defaults(func=cmd_report)
     serve = sub.add_parser("serve", help="start the HTTP job service (settings also from ISPH_* variables)")
     serve.add_argument("--host", help="address to listen on (default 127.0.0.1)")
     serve.add_argument("--port", type=int, help="port (default 8000)")

@@ -161,6 +161,9 @@ def main(argv: list[str] | None = None) -> int:
             figure = out / "washout_histories.png"
             plot(force, disp, release_time, figure)
             print(f"histories plotted in {figure}")
+            report = out / "report.html"
+            report.write_bytes(client.get(f"/jobs/{job_id}/results/report.html").raise_for_status().content)
+            print(f"the job's report (figures, quality, cost, every plot): {report}")
     finally:
         proc.send_signal(signal.SIGINT)
         try:

@@ -99,6 +99,12 @@ def job_info(job: Job, base: str = "") -> JobInfo:
         Link(href=f"{href}/events", rel="monitor", type="text/event-stream", title="progress events"),
         Link(href=f"{href}/results/diagnostics", rel="results", title="diagnostics"),
         Link(href=f"{href}/results/store.zip", rel="results", type="application/zip", title="results store"),
+        Link(
+            href=f"{href}/results/report.html",
+            rel="results",
+            type="text/html",
+            title="report: one page of the job",
+        ),
     ]
     for body in (job.scene or {}).get("bodies", []):
         links.append(
@@ -492,6 +498,31 @@ def get_plot(job_id: str, name: str, svc: Svc, who: Owner) -> Response:
     except results.ResultsNotFound as exc:
         raise _results_error(exc) from None
     return Response(payload, media_type="image/png")
+
+
+@router.get(
+    "/jobs/{job_id}/results/report.html",
+    response_class=Response,
+    responses={200: {"content": {"text/html": {"schema": {"type": "string"}}}}} | error_responses(404, *AUTH),
+    summary="One page of the job: its figures and verdicts, run quality, cost against the estimate, "
+    "stages and plots (engine/report.py; also while it runs)",
+)
+def get_report(job_id: str, svc: Svc, who: Owner) -> Response:
+    from engine.report import render_report
+
+    job_dir = _job_dir(svc, job_id, who)
+
+    def make() -> bytes:
+        try:
+            return render_report(job_dir).encode()
+        except FileNotFoundError:
+            raise results.ResultsNotFound("this job has no results yet") from None
+
+    try:
+        payload = svc.responses.get(job_dir, ("report",), make)
+    except results.ResultsNotFound as exc:
+        raise _results_error(exc) from None
+    return Response(payload, media_type="text/html; charset=utf-8")
 
 
 @router.get(

@@ -21,28 +21,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from engine.body_figures import FIGURES, empty_figures
+from engine.body_figures import FIGURE_UNITS, FIGURES, empty_figures
 
 from . import results
 
 # The summary's figures, per body, and their units.
-UNITS = {
-    "peak_force_x": "N/m in 2D, N in 3D",
-    "smoothed_peak_force_x": "N/m in 2D, N in 3D",
-    "impact_mean_force_x": "N/m in 2D, N in 3D",
-    "peak_uplift": "N/m in 2D, N in 3D",
-    "release_time": "s",
-    "release_force_x": "N/m in 2D, N in 3D",
-    "bearing_utilisation": "1",
-    "bearing_utilisation_time": "s",
-    "peak_force_x_after_release": "N/m in 2D, N in 3D",
-    "unseated_time": "s",
-    "final_speed": "m/s",
-    "impact_time": "s",
-    "impact_end": "s",
-    "final_displacement": "m",
-    "sim_time": "s",
-}
+UNITS = FIGURE_UNITS | {"sim_time": "s"}
 _NAME_CHARACTERS = re.compile(r"[^A-Za-z0-9._=+-]")
 
 

@@ -36,6 +36,7 @@ def test_tokens_are_required_and_jobs_are_private(make_settings):
             ("GET", f"/jobs/{job_id}/results/diagnostics"),
             ("GET", f"/jobs/{job_id}/results/gauges"),
             ("GET", f"/jobs/{job_id}/results/probes"),
+            ("GET", f"/jobs/{job_id}/results/report.html"),
             ("GET", f"/jobs/{job_id}/events"),
         ):
             answer = bob.request(method, path)

@@ -137,6 +137,13 @@ def test_csv_time_window_store_zip_gauges_and_probes(make_settings):
         names = zipfile.ZipFile(io.BytesIO(archive.content)).namelist()
         assert "results.zarr/zarr.json" in names and "results.zarr/bodies/girder/force/zarr.json" in names
 
+        # the report: one page with the job's verdict and its plots
+        report = client.get(f"/jobs/{job_id}/results/report.html")
+        assert report.status_code == 200 and report.headers["content-type"].startswith("text/html")
+        assert (
+            "<h1>bridge_washout (2D): complete</h1>" in report.text
+            and "data:image/png;base64," in report.text
+        )
         # the water level at the gauges and the pressure at the probes, as the store holds them
         links = {link["href"] for link in client.get(f"/jobs/{job_id}").json()["links"]}
         assert {f"/jobs/{job_id}/results/gauges", f"/jobs/{job_id}/results/probes"} <= links
