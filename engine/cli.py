@@ -219,12 +219,25 @@ def cmd_run(args) -> int:
         print(line, file=sys.stderr)
     if quality:
         print(describe_quality(quality), file=sys.stderr)
+    print(_cost_line(summary, cost), file=sys.stderr)
     if summary.status != "complete":
         print(f"error: {summary.error}", file=sys.stderr)
         if summary.status == "stopped" and scene.output.checkpoint_interval is not None:
             print(f"resume with: isph run --resume --out {out}", file=sys.stderr)
         return 1
     return 0
+
+
+def _cost_line(summary, cost) -> str:
+    """What the run took against its estimate: wall time, then peak memory."""
+    line = f"cost: {summary.wall_seconds:.3g} s (estimate {cost.wall_seconds:.3g} s"
+    if summary.status == "complete" and cost.wall_seconds > 0:
+        line += f", {summary.wall_seconds / cost.wall_seconds:.2f} times it"
+    line += ")"
+    if summary.peak_memory_bytes:
+        peak, estimated = summary.peak_memory_bytes / 1e6, cost.memory_bytes / 1e6
+        line += f", peak memory {peak:.0f} MB (estimate {estimated:.0f} MB)"
+    return line
 
 
 def cmd_plot(args) -> int:

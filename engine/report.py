@@ -141,7 +141,7 @@ def _cost_section(scene: dict, attrs: dict) -> str:
         cost = estimate(load_scene(scene))
     except (ValueError, KeyError) as exc:  # a store from another engine version
         return f"<h2>Cost</h2><p>No estimate for this scene with this engine: {_text(exc)}</p>"
-    took = attrs.get("wall_seconds")
+    took, peak = attrs.get("wall_seconds"), attrs.get("peak_memory_bytes")
     rows = [
         ["particles at the start", f"{cost.n_particles:,}", f"{cost.n_particles:,}"],
         [
@@ -151,7 +151,11 @@ def _cost_section(scene: dict, attrs: dict) -> str:
         ],
         ["steps", f"{cost.steps:,}", _text(f"{attrs['steps']:,}" if "steps" in attrs else "n/a")],
         ["wall time, s", _number(cost.wall_seconds, 3), _number(took, 3)],
-        ["peak memory, MB", _number(cost.memory_bytes / 1e6, 3), "not recorded"],
+        [
+            "peak memory, MB",
+            _number(cost.memory_bytes / 1e6, 3),
+            _number(peak / 1e6, 3) if peak else "not recorded",
+        ],
     ]
     parts = [
         "<h2>Cost: estimated before the run, and taken</h2>",

@@ -21,6 +21,7 @@ from .errors import ResumeError, RunDirectoryError, RunStopped, SimulationError
 from .estimate import counts_over_the_run
 from .geometry import FLUID, WALL, build_particles, lattice
 from .kernels import Kernel
+from .memory import peak_resident_bytes
 from .results import ResultsWriter, Series, open_store
 from .rigid import moment_to_xyz, rotation_vector, to_xyz
 from .run_directory import RESULTS_NAME, SNAPSHOTS_DIR, clear_run, run_entries
@@ -52,6 +53,11 @@ class RunSummary:
     history: dict[str, np.ndarray] = field(default_factory=dict)
     state: ParticleState | None = None
     resumed_from: float | None = None  # the checkpoint's time, for a resumed run
+    # the process's peak resident memory at the run's end (VmHWM, bytes): the run's own in
+    # `isph run` and in a service job, each a process of its own; in a process that did
+    # more before (several runs from one script, a resumed run's later process), that
+    # process's
+    peak_memory_bytes: int | None = None
 
     @property
     def particle_steps_per_second(self) -> float:
@@ -73,6 +79,7 @@ class RunSummary:
             "bodies": self.bodies,
             "quality": self.quality,
             "particle_steps_per_second": round(self.particle_steps_per_second, 1),
+            "peak_memory_bytes": self.peak_memory_bytes,
             "out": str(self.out) if self.out else None,
             "resumed_from": self.resumed_from,
         }
@@ -445,11 +452,13 @@ def _run(
     threads = stepper.workers.threads  # the last count, where a thread source changed it
     stepper.workers.close()
     stage_seconds = dict(stepper.stage_seconds)
+    peak_memory = peak_resident_bytes()
     writer.close(
         "failed" if status == "stopped" else status,
         error,
         stage_seconds=stage_seconds,
         wall_seconds=wall,
+        peak_memory_bytes=peak_memory,
         steps=state.step,
         n_particles=state.n,
         threads=threads,
@@ -475,4 +484,5 @@ def _run(
         history=writer.history() if memory else {},
         state=state,
         resumed_from=resumed_from,
+        peak_memory_bytes=peak_memory,
     )

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 
@@ -101,10 +102,18 @@ def test_isph_run_prints_each_bodys_figures_and_the_store_keeps_its_mass(tmp_pat
     assert "warning: bodies[0] (girder)" in proc.stderr
     assert "girder: streamwise force peak" in proc.stderr and "bearings" in proc.stderr
     assert "run quality: bulk density error" in proc.stderr
+    # what it took against the estimate printed before it, in time and memory
+    took = re.search(r"cost: (\S+) s \(estimate (\S+) s, (\S+) times it\), peak memory (\d+) MB", proc.stderr)
+    estimated = re.search(r"estimate: .* about (\S+) s and (\d+) MB", proc.stderr)
+    assert took and estimated, proc.stderr
+    assert float(took[1]) == pytest.approx(report["wall_seconds"], rel=6e-3, abs=2e-3)  # to 3 digits
+    assert float(took[3]) == pytest.approx(float(took[1]) / float(took[2]), rel=0.02)
+    assert int(took[4]) == round(report["peak_memory_bytes"] / 1e6) > 50
 
     from engine.results import open_store
 
     root = open_store(out)
+    assert root.attrs["peak_memory_bytes"] == report["peak_memory_bytes"]
     density = root["diagnostics/density_error"][1:]
     assert report["quality"]["density_error_max"] == density.max() and report["quality"]["rows"] > 10
     masses = root.attrs["bodies"]["girder"]
