@@ -18,9 +18,12 @@ from pathlib import Path
 
 from . import __version__
 from .body_figures import FIGURE_UNITS, body_figures, describe
+from .estimate import estimate
+from .plots import plot_run
 from .results import open_store, stored_scene, written_time
 from .run_quality import describe as describe_quality
 from .run_quality import run_quality
+from .scene import load_scene
 
 REPORT_NAME = "report.html"
 
@@ -53,8 +56,6 @@ def write_report(directory: str | Path) -> Path:
 
 def render_report(directory: str | Path) -> str:
     """The report of the run in `directory` as one HTML string (see the module doc)."""
-    from .plots import plot_run
-
     directory = Path(directory)
     root = open_store(directory / "results.zarr")
     scene = stored_scene(root)
@@ -134,9 +135,6 @@ def _heading(scene: dict, attrs: dict, status: str, t_reached: float | None) -> 
 def _cost_section(scene: dict, attrs: dict) -> str:
     """The estimate made before a run (engine.estimate) against what this one took, and the
     warnings about what the settings weaken in the answer."""
-    from .estimate import estimate
-    from .scene import load_scene
-
     try:
         cost = estimate(load_scene(scene))
     except (ValueError, KeyError) as exc:  # a store from another engine version
