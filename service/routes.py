@@ -44,6 +44,7 @@ from .schemas import (
 )
 from .store import STATUSES, IdempotencyConflict, Job, JobStore, QueueFull, Sweep
 from .submit import Resolved, assess, build_scene, request_digest, resolve
+from .sweep_convergence import convergence_studies, describe_studies
 
 
 @dataclass
@@ -614,7 +615,16 @@ def sweep_info(svc: Services, sweep: Sweep, jobs: dict[str, Job], summary: bool 
         estimated_wall_seconds=sum((job.estimate or {}).get("wall_seconds", 0.0) for job in own),
         cases=cases,
         summary=(
-            SweepSummary(columns=sweeps.columns(rows), units=sweeps.UNITS, rows=rows)
+            SweepSummary(
+                columns=sweeps.columns(rows),
+                units=sweeps.UNITS,
+                rows=rows,
+                convergence=describe_studies(
+                    convergence_studies(
+                        rows, [((job.scene or {}).get("numerics") or {}).get("dx", 0.0) for job in own]
+                    )
+                ),
+            )
             if rows is not None
             else None
         ),

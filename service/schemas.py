@@ -322,6 +322,12 @@ class SweepSummary(BaseModel):
     columns: list[str]
     units: dict[str, str]
     rows: list[SummaryRow]
+    convergence: list[str] = Field(
+        default_factory=list,
+        description="for cases that differ in dx alone at three or more spacings (once they have "
+        "succeeded): each figure's observed order, Richardson extrapolation and GCI over the three "
+        "finest (Celik et al. 2008), and whether the bearings' verdict is the same at every spacing",
+    )
 
 
 class SweepInfo(BaseModel):

@@ -24,7 +24,9 @@ from typing import Callable
 from engine.body_figures import FIGURE_UNITS, FIGURES, empty_figures
 
 from . import results
+from .sweep_convergence import convergence_studies, describe_studies, studies_csv
 
+CONVERGENCE_NAME = "convergence.csv"  # a sweep over three or more dx: engine.convergence's study
 # The summary's figures, per body, and their units.
 UNITS = FIGURE_UNITS | {"sim_time": "s"}
 _NAME_CHARACTERS = re.compile(r"[^A-Za-z0-9._=+-]")
@@ -264,7 +266,7 @@ def clear_sweep(out: Path) -> list[str]:
             if not any(folder.iterdir()):
                 folder.rmdir()
             removed.append(name)
-    for name in ("sweep.json", "summary.csv"):
+    for name in ("sweep.json", "summary.csv", CONVERGENCE_NAME):
         if (out / name).exists():
             (out / name).unlink()
             removed.append(name)
@@ -282,7 +284,9 @@ def run_local(
     threads: int | None = None,
 ) -> list[dict]:
     """Run every case of a grid, at most `workers` at once, each in its own process into
-    out/<case name>/results.zarr; write out/sweep.json (the cases) and out/summary.csv.
+    out/<case name>/results.zarr; write out/sweep.json (the cases) and out/summary.csv, and
+    for cases that differ in dx alone at three or more spacings, out/convergence.csv
+    (service.sweep_convergence) with its lines echoed.
     Each case runs on `threads` threads (default: its share of the cores among the cases
     run at once, engine.workers.share_of_cores). Returns the summary rows, in case order."""
     import multiprocessing
@@ -351,4 +355,10 @@ def run_local(
         for case, scene in built
     ]
     (out / "summary.csv").write_text(summary_csv(rows))
+    studies = convergence_studies(rows, [scene.numerics.dx for _, scene in built])
+    if studies:
+        (out / CONVERGENCE_NAME).write_text(studies_csv(studies))
+        for line in describe_studies(studies):
+            echo(line)
+        echo(f"convergence: {out / CONVERGENCE_NAME}")
     return rows

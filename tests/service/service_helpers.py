@@ -54,3 +54,15 @@ def running_with_rows(client, job_id: str) -> dict:
         return answer.status_code == 200 and len(answer.json()["time"]) > 1
 
     return wait_for(client, job_id, ready, what="running with rows")
+
+
+def wait_for_sweep(client, sweep_id: str, timeout: float = 150.0) -> dict:
+    """Poll GET /sweeps/{id} until the sweep has ended; fail with its counts otherwise."""
+    deadline = time.monotonic() + timeout
+    sweep = {}
+    while time.monotonic() < deadline:
+        sweep = client.get(f"/sweeps/{sweep_id}").json()
+        if sweep["status"] not in ("accepted", "running"):
+            return sweep
+        time.sleep(0.2)
+    pytest.fail(f"sweep {sweep_id} did not end in {timeout} s; last: {sweep['counts']}")

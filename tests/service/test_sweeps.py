@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 import zarr
-from service_helpers import ALICE, BOB, client_for, wait_for
+from service_helpers import ALICE, BOB, client_for, wait_for, wait_for_sweep
 
 from engine.forces import held_force_mean, running_mean_peak
 from engine.workers import share_of_cores
@@ -37,17 +37,6 @@ LISTED = {
 
 def _tokens() -> str:
     return f"alice:{ALICE},bob:sha256:{digest(BOB)}"
-
-
-def wait_for_sweep(client, sweep_id: str, timeout: float = 150.0) -> dict:
-    deadline = time.monotonic() + timeout
-    sweep = {}
-    while time.monotonic() < deadline:
-        sweep = client.get(f"/sweeps/{sweep_id}").json()
-        if sweep["status"] not in ("accepted", "running"):
-            return sweep
-        time.sleep(0.2)
-    pytest.fail(f"sweep {sweep_id} did not end in {timeout} s; last: {sweep['counts']}")
 
 
 def _history(client, job_id: str, quantity: str) -> tuple[np.ndarray, np.ndarray]:
