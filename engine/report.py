@@ -54,8 +54,10 @@ def write_report(directory: str | Path) -> Path:
     return path
 
 
-def render_report(directory: str | Path) -> str:
-    """The report of the run in `directory` as one HTML string (see the module doc)."""
+def render_report(directory: str | Path, source: str | None = None) -> str:
+    """The report of the run in `directory` as one HTML string (see the module doc);
+    `source` names where it came from in the page's last line (default: the store's path;
+    the service gives the job, not its server's folders)."""
     directory = Path(directory)
     root = open_store(directory / "results.zarr")
     scene = stored_scene(root)
@@ -83,8 +85,8 @@ def render_report(directory: str | Path) -> str:
         "<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
         f"<title>{title}</title><style>{_STYLE}</style></head><body>\n"
         + "\n".join(s for s in sections if s)
-        + f"\n<p><small>isph-washout {html.escape(__version__)}; the store: "
-        f"{html.escape(str(directory / 'results.zarr'))}</small></p>\n</body></html>\n"
+        + f"\n<p><small>isph-washout {html.escape(__version__)}; from "
+        f"{html.escape(source or str(directory / 'results.zarr'))}</small></p>\n</body></html>\n"
     )
 
 

@@ -515,7 +515,7 @@ def get_report(job_id: str, svc: Svc, who: Owner) -> Response:
 
     def make() -> bytes:
         try:
-            return render_report(job_dir).encode()
+            return render_report(job_dir, source=f"job {job_id}").encode()
         except FileNotFoundError:
             raise results.ResultsNotFound("this job has no results yet") from None
 

@@ -144,6 +144,7 @@ def test_csv_time_window_store_zip_gauges_and_probes(make_settings):
             "<h1>bridge_washout (2D): complete</h1>" in report.text
             and "data:image/png;base64," in report.text
         )
+        assert f"from job {job_id}" in report.text and str(settings.data_dir) not in report.text
         # the water level at the gauges and the pressure at the probes, as the store holds them
         links = {link["href"] for link in client.get(f"/jobs/{job_id}").json()["links"]}
         assert {f"/jobs/{job_id}/results/gauges", f"/jobs/{job_id}/results/probes"} <= links
