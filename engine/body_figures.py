@@ -126,6 +126,49 @@ def body_figures(root) -> dict[str, dict]:
     return figures
 
 
+def shape_weight_checks(root) -> dict[str, dict]:
+    """{name: {weight_ratio, utilisation, crossing_time}} for each body on bearings whose
+    particles' mass differs from its shape's (the root attribute `bodies`) by more than
+    engine.advice.BODY_MEASURE_TOLERANCE: the run's mass over the shape's, and the bearings'
+    verdict had the body its shape's weight, on the same settled force over the rows where it
+    stood (up to and with the release): their largest share of that capacity (utilisation)
+    and the first time it reached 1 (crossing_time, s; None if it never did). The run's
+    release criterion and its bearing_utilisation use the particles' mass, so at a coarse dx
+    (1.9 times the washout girder's weight at dx 1 m) its verdict is against a capacity off by
+    as much; this says what the shape's weight would have given up to the run's release
+    (after it the histories part). Bodies within the tolerance are left out."""
+    from .advice import BODY_MEASURE_TOLERANCE
+
+    scene = stored_scene(root)
+    attrs = dict(root.attrs.get("bodies", {}))
+    g = scene_gravity(scene)
+    time = written_time(root)
+    n = time.size
+    labels = ("x", "z") if int(root.attrs.get("dimension", 2)) == 2 else ("x", "y", "z")
+    checks = {}
+    for body in scene.get("bodies", []):
+        name, bearing = body["name"], body.get("bearing")
+        mass, shape_mass = (attrs.get(name) or {}).get("mass"), (attrs.get(name) or {}).get("shape_mass")
+        base = f"bodies/{name}"
+        if body.get("motion") != "bearing" or bearing is None or not mass or not shape_mass or n < 2:
+            continue
+        ratio = mass / shape_mass
+        if abs(ratio - 1.0) <= BODY_MEASURE_TOLERANCE or f"{base}/force" not in root:
+            continue
+        force = np.asarray(root[f"{base}/force"][:n])
+        released = np.flatnonzero(np.asarray(root[f"{base}/released"][:n]) == 1.0)
+        stood = rows_stood(released, n)
+        settled = settled_bearing_force(time[:stood], force[:stood], bearing)
+        shares = bearing_shares(settled[1:stood], shape_mass * g, bearing, labels)
+        over = np.flatnonzero(shares >= 1.0)
+        checks[name] = {
+            "weight_ratio": float(ratio),
+            "utilisation": _finite(float(np.nanmax(shares))) if shares.size else None,
+            "crossing_time": float(time[1:stood][over[0]]) if over.size else None,
+        }
+    return checks
+
+
 def scene_gravity(scene: dict) -> float:
     """The |g| of a stored scene's gravity effect (m/s^2), 0 without one."""
     return next((e["g"] for e in scene.get("effects", []) if e.get("kind") == "gravity"), 0.0)
@@ -178,10 +221,20 @@ STILL_MOVING = 0.1  # m/s: a body faster than this at the end has not come to re
 MARGINAL = 0.1
 
 
-def describe(name: str, row: dict, dim: int, t_end: float | None = None, complete: bool = True) -> str:
+def describe(
+    name: str,
+    row: dict,
+    dim: int,
+    t_end: float | None = None,
+    complete: bool = True,
+    weight_check: dict | None = None,
+) -> str:
     """One line of a body's figures for a person (kN/m in 2D, kN in 3D); `t_end` (s), the
     run's last time, tells how long the impact had lasted; a run that did not complete
-    (`complete` False: stopped or failed) gives no verdict on bearings that had held."""
+    (`complete` False: stopped or failed) gives no verdict on bearings that had held.
+    `weight_check` (shape_weight_checks' entry for the body: its particles weigh more than
+    5% off its shape) adds what the bearings' verdict would have been with the shape's
+    weight, since the run's verdict is against a friction capacity off by as much."""
     unit = "kN/m" if dim == 2 else "kN"
 
     def kilo(value: float | None) -> str:
@@ -208,8 +261,10 @@ def describe(name: str, row: dict, dim: int, t_end: float | None = None, complet
             if used is not None and used >= 1.0 - MARGINAL:
                 share += (
                     f" (a marginal verdict: within {MARGINAL:.0%} of it, about what the solver's "
-                    "settings move the settled force by)"
+                    "settings move the settled force by; a change of dx moves it by more: "
+                    "docs/accuracy-cost.md)"
                 )
+            share += _shape_weight_text(weight_check, gave_way=False)
             lasted = (
                 f" through {t_end - row['impact_time']:.2f} s of impact (to the end of the run)"
                 if t_end is not None and row["impact_time"] is not None
@@ -230,6 +285,7 @@ def describe(name: str, row: dict, dim: int, t_end: float | None = None, complet
             under, used = row["release_force_x"], row["bearing_utilisation"]
             force = f" under a settled streamwise force of {kilo(under)}" if under is not None else ""
             before = f" (before it: at most {used:.0%} of their sliding capacity)" if used is not None else ""
+            before += _shape_weight_text(weight_check, gave_way=True)
             parts.append(f"bearings gave way at t = {row['release_time']:.3f} s{force}{before}")
             if row.get("peak_force_x_after_release") is not None:
                 parts.append(f"force peak after the release {kilo(row['peak_force_x_after_release'])}")
@@ -240,3 +296,18 @@ def describe(name: str, row: dict, dim: int, t_end: float | None = None, complet
     if speed is not None and speed > STILL_MOVING:
         parts.append(f"still moving at {speed:.2f} m/s at the end: not where it comes to rest (run longer)")
     return "; ".join(parts)
+
+
+def _shape_weight_text(check: dict | None, gave_way: bool) -> str:
+    """The clause of a bearing verdict that says what the shape's weight would have given
+    (describe's `weight_check`); empty without a check."""
+    if not check:
+        return ""
+    ratio, used, crossed = check["weight_ratio"], check["utilisation"], check["crossing_time"]
+    against = f"; against the shape's weight (the run's is {ratio:.2f} times it)"
+    if crossed is not None:
+        return f"{against} they would have given way at t = {crossed:.3f} s"
+    share = f"at most {used:.0%} of their capacity" if used is not None else "below their capacity"
+    if gave_way:
+        return f"{against} they would still have held up to the release ({share}): no verdict"
+    return f"{against}, {share}"

@@ -100,6 +100,8 @@ def test_isph_run_prints_each_bodys_figures_and_the_store_keeps_its_mass(tmp_pat
     assert girder["impact_time"] < girder["impact_end"] <= 1.6 + 1e-9
     assert "warning: bodies[0] (girder)" in proc.stderr
     assert "girder: streamwise force peak" in proc.stderr and "bearings" in proc.stderr
+    # the girder's 14 particles weigh 1.90 times its shape: the verdict says what the shape's weight gives
+    assert "against the shape's weight (the run's is 1.90 times it)" in proc.stderr
     assert "run quality: bulk density error" in proc.stderr
 
     from engine.results import open_store
@@ -333,3 +335,89 @@ def test_bearings_that_held_while_their_load_still_rose_are_said_to_need_a_longe
     assert "still rising at the end of the run" in rising
     settled = describe("girder", row | {"bearing_utilisation_time": 2.3}, 2, t_end=3.0)
     assert "still rising" not in settled and "bearings held through 1.00 s of impact" in settled
+
+
+def _bearing_row(**figures):
+    from engine.body_figures import empty_figures
+
+    return (
+        empty_figures("bearing", ("x", "z"))
+        | {
+            "peak_force_x": 2e5,
+            "smoothed_peak_force_x": 9e4,
+            "impact_time": 1.47,
+            "impact_end": 3.0,
+            "impact_mean_force_x": 5e4,
+            "bearing_utilisation": 0.43,
+            "bearing_utilisation_time": 2.0,
+            "final_displacement": {"x": 0.0, "z": 0.0},
+            "final_speed": 0.0,
+        }
+        | figures
+    )
+
+
+def test_a_bearing_verdict_on_a_body_whose_weight_is_off_says_what_its_shapes_weight_gives():
+    from engine.body_figures import describe
+
+    held = _bearing_row()
+    check = {"weight_ratio": 1.9, "utilisation": 0.84, "crossing_time": None}
+    line = describe("girder", held, 2, t_end=3.0, weight_check=check)
+    assert (
+        "at most 43% of their sliding capacity; against the shape's weight (the run's is 1.90 times it), "
+        "at most 84% of their capacity" in line
+    )
+    crossed = describe(
+        "girder", held, 2, t_end=3.0, weight_check=check | {"utilisation": 1.2, "crossing_time": 1.6}
+    )
+    assert "bearings held" in crossed and "they would have given way at t = 1.600 s" in crossed
+    gave_way = held | {"release_time": 1.667, "release_force_x": 1.23e5, "bearing_utilisation": 0.99}
+    lighter = {"weight_ratio": 0.94, "utilisation": 0.95, "crossing_time": None}
+    line = describe("girder", gave_way, 2, t_end=3.0, weight_check=lighter)
+    assert "bearings gave way at t = 1.667 s" in line
+    assert "they would still have held up to the release (at most 95% of their capacity): no verdict" in line
+    # a body within 5% of its shape's weight has no check, and the line is as before
+    assert "shape's weight" not in describe("girder", held, 2, t_end=3.0)
+
+
+def test_a_marginal_held_verdict_says_that_dx_moves_the_settled_force_more():
+    from engine.body_figures import describe
+
+    line = describe("girder", _bearing_row(bearing_utilisation=0.95), 2, t_end=3.0)
+    assert "a marginal verdict" in line and "a change of dx moves it by more" in line
+
+
+def test_shape_weight_checks_recompute_the_bearings_shares_with_the_shapes_weight(tmp_path):
+    import numpy as np
+
+    from engine import run
+    from engine.body_figures import (
+        bearing_shares,
+        body_figures,
+        rows_stood,
+        settled_bearing_force,
+        shape_weight_checks,
+    )
+    from engine.results import open_store, written_time
+
+    # at dx 1 m the washout's girder weighs 1.90 times its shape's; the bore reaches it at 1.47 s
+    scene = build_preset("bridge_washout", dx=1.0, girder="bearing", t_end=2.0)
+    run(scene, out=tmp_path / "run", threads=1)
+    root = open_store(tmp_path / "run")
+    attrs = root.attrs["bodies"]["girder"]
+    check = shape_weight_checks(root)["girder"]
+    assert check["weight_ratio"] == pytest.approx(attrs["mass"] / attrs["shape_mass"])
+    assert check["weight_ratio"] == pytest.approx(1.90, abs=0.01)
+    t = written_time(root)
+    force = np.asarray(root["bodies/girder/force"][: t.size])
+    released = np.flatnonzero(np.asarray(root["bodies/girder/released"][: t.size]) == 1.0)
+    stood = rows_stood(released, t.size)
+    bearing = json.loads(root.attrs["scene"])["bodies"][0]["bearing"]
+    settled = settled_bearing_force(t[:stood], force[:stood], bearing)
+    shares = bearing_shares(settled[1:stood], attrs["shape_mass"] * 9.81, bearing, ("x", "z"))
+    assert check["utilisation"] == pytest.approx(float(shares.max()))
+    # a lighter girder's bearings carry a larger share of their capacity than the run's
+    assert check["utilisation"] > body_figures(root)["girder"]["bearing_utilisation"]
+    fixed = build_preset("bridge_washout", dx=1.0, girder="fixed", t_end=0.1)
+    run(fixed, out=tmp_path / "fixed", threads=1)
+    assert shape_weight_checks(open_store(tmp_path / "fixed")) == {}
