@@ -165,7 +165,12 @@ CASES = {
             "to run; the table also gives the peak of the 0.1 s running mean (peak_force_error_smoothed). "
             "The forces of the tolerance, alpha and kernel runs at 0.5 m scatter without order in the "
             "setting, so a Pareto point picked among them (a single run close to the reference) is partly "
-            "chance; the dx levels are the trustworthy guide.",
+            "chance; the dx levels are the trustworthy guide."
+            " These errors are differences from the finest run, dx = 0.125 m, which has not settled either "
+            "(its smoothed peak is 15% and its impact mean 14% below the 0.25 m run's), so they are not "
+            "error bounds; and the one-step peak that heads the summary table is the figure that moves most "
+            "with the settings: read the smoothed peak (peak_force_error_smoothed) and the mean. The study "
+            "does not vary cfl, which moves the smoothed peak more than any setting here (engine/forces.py).",
         },
     },
 }

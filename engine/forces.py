@@ -17,7 +17,18 @@ runs that differ only in the PPE tolerance, alpha and kernel, the one-step peak 
 135, 116 kN/m and the smoothed peak 86, 191, 158, 135 kN/m, neither settling at every
 refinement. The impact mean is the steadiest of the three, the one-step peak the least;
 at 0.25 m the smoothed peak is still 17% above the 0.125 m run's. (The study of 2026-12-13
-had given 237-895, 158-430 and 112-144 kN/m at 0.5 m.)
+had given 237-895, 158-430 and 112-144 kN/m at 0.5 m.) The study's impact means start at
+the first |f| above 1 kN/m (benchmarks/accuracy_cost.py); force_figures' default threshold,
+5% of the peak, which `isph run` and the sweeps report, gives 55, 135, 135 and 116 kN/m.
+
+The study does not vary the CFL number. Measured over cfl 0.2, 0.225, 0.25, 0.275 and 0.3
+(review of 2026-12-25, same engine, every other setting the default): at dx 0.5 m the
+smoothed peak was 191, 175, 191, 612 and 210 kN/m, the 612 a sustained 0.08 s burst of
+540-1112 kN/m at the impact in a run whose quality line was clean (bulk density error
+1.7%, every solve within tolerance); at 0.25 m it was 167, 168, 158, 176 and 151 kN/m and
+the impact mean 128-135 kN/m (ppe_rtol 1e-6 and 1e-8: 167 and 154, 130 and 128). Both lie
+above the 0.125 m run's 135 and 116 kN/m: the spread over the settings at one dx is smaller
+than the change with dx, so it is no error bar.
 """
 
 from __future__ import annotations
