@@ -341,6 +341,20 @@ def _bearing_lines(ax, run: _Run, body: str, force: np.ndarray) -> None:
     label = f"|F_h|, last {bearing.get('release_window', 0.0):g} s mean"
     ax.plot(run.time[:held], horizontal_force(settled, labels) / 1e3, color="tab:red", lw=1.2, label=label)
     ax.plot(run.time[:held], capacity / 1e3, color="tab:red", ls="--", lw=1.2, label="bearing capacity")
+    # The run's capacity is that of its particles' weight; where that is more than 5% off the
+    # shape's (the estimate's warning), the shape's capacity on the same force is drawn too.
+    from .advice import BODY_MEASURE_TOLERANCE
+
+    shape_mass = dict(run.root.attrs.get("bodies", {})).get(body, {}).get("shape_mass")
+    if shape_mass and abs(mass / shape_mass - 1.0) > BODY_MEASURE_TOLERANCE:
+        shape_capacity = sliding_capacity(
+            shape_mass * scene_gravity(run.scene),
+            settled[:, 2],
+            bearing["friction"],
+            bearing["shear_capacity"],
+        )
+        label = f"capacity with the shape's weight (the run's is {mass / shape_mass:.2f} times it)"
+        ax.plot(run.time[:held], shape_capacity / 1e3, color="tab:red", ls=":", lw=1.2, label=label)
 
 
 def _motion_figure(run: _Run, body: str) -> Figure:

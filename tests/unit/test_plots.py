@@ -171,3 +171,14 @@ def test_station_plots_have_a_line_per_gauge_and_probe_named_as_in_the_scene(was
         names = [station["name"] for station in run_.scene[key]]
         assert labels[: len(names)] == names, (key, labels)
         assert any(label.startswith("bearing release") for label in labels)  # the washout's girder gave way
+
+
+def test_the_bearing_plot_draws_the_shapes_capacity_where_the_particles_weigh_more_than_5_percent_off(
+    washout,
+):
+    from engine.plots import _makers
+
+    # at dx 0.5 m the washout's girder weighs 1.22 times its section
+    labels = [line.get_label() for line in _makers(_open(washout))["girder_force"]().axes[0].get_lines()]
+    assert "bearing capacity" in labels
+    assert "capacity with the shape's weight (the run's is 1.22 times it)" in labels
