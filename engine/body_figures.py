@@ -218,6 +218,9 @@ STILL_MOVING = 0.1  # m/s: a body faster than this at the end has not come to re
 # Bearings that held within this share of their capacity could as well have given way: over
 # cfl 0.2-0.3, ppe_rtol 1e-6-1e-7 and alpha 0.01-0.1 the 2D washout's settled force at dx 0.5
 # m moved by about 6% either way, and bearings at 93-99% of it held in some runs, not others.
+# Again at dx 0.25 m with a shear capacity of 50 kN/m (2026-12-25): over cfl 0.2, 0.25, 0.275
+# and 0.3 they gave way, held at 98%, gave way, held at 96%. It covers the settings, not dx:
+# from dx 0.25 to 0.125 m the fixed girder's smoothed peak fell 15% (engine/forces.py).
 MARGINAL = 0.1
 
 
