@@ -312,5 +312,6 @@ def _shape_weight_text(check: dict | None, gave_way: bool) -> str:
         return f"{against} they would have given way at t = {crossed:.3f} s"
     share = f"at most {used:.0%} of their capacity" if used is not None else "below their capacity"
     if gave_way:
-        return f"{against} they would still have held up to the release ({share}): no verdict"
+        held = f"{against} they would still have held up to the release ({share})"
+        return f"{held}; this run cannot say for how long"
     return f"{against}, {share}"

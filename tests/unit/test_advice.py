@@ -375,7 +375,10 @@ def test_a_bearing_verdict_on_a_body_whose_weight_is_off_says_what_its_shapes_we
     lighter = {"weight_ratio": 0.94, "utilisation": 0.95, "crossing_time": None}
     line = describe("girder", gave_way, 2, t_end=3.0, weight_check=lighter)
     assert "bearings gave way at t = 1.667 s" in line
-    assert "they would still have held up to the release (at most 95% of their capacity): no verdict" in line
+    assert (
+        "they would still have held up to the release (at most 95% of their capacity); this run cannot say"
+        in line
+    )
     # a body within 5% of its shape's weight has no check, and the line is as before
     assert "shape's weight" not in describe("girder", held, 2, t_end=3.0)
 
