@@ -290,6 +290,12 @@ def describe(
             before = f" (before it: at most {used:.0%} of their sliding capacity)" if used is not None else ""
             before += _shape_weight_text(weight_check, gave_way=True)
             parts.append(f"bearings gave way at t = {row['release_time']:.3f} s{force}{before}")
+            # Up to the release the figures are bounded by the bearings' capacity, not by the water.
+            parts.append(
+                "the force figures above stop at the release, where the settled force has just reached the "
+                "bearings' capacity: the water's load on a girder that stays put is at least that (a run "
+                "with it fixed gives it)"
+            )
             if row.get("peak_force_x_after_release") is not None:
                 parts.append(f"force peak after the release {kilo(row['peak_force_x_after_release'])}")
     moved = ", ".join(f"{c} = {v:+.3f} m" for c, v in row["final_displacement"].items() if v is not None)

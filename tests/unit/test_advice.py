@@ -376,6 +376,9 @@ def test_a_bearing_verdict_on_a_body_whose_weight_is_off_says_what_its_shapes_we
     line = describe("girder", gave_way, 2, t_end=3.0, weight_check=lighter)
     assert "bearings gave way at t = 1.667 s" in line
     assert (
+        "the water's load on a girder that stays put is at least that (a run with it fixed gives it)" in line
+    )
+    assert (
         "they would still have held up to the release (at most 95% of their capacity); this run cannot say"
         in line
     )
