@@ -53,4 +53,11 @@ def describe(quality: dict) -> str:
     )
     parts.append(f"{quality['escaped']} particle(s) left as spray")
     parts.append(f"{quality['retries']} step(s) retried with a smaller dt")
-    return "run quality: " + "; ".join(parts) + " (what the spacing buys: docs/accuracy-cost.md)"
+    # A clean line says the numerics held, not how close the figures are: a 2D washout at dx
+    # 0.5 m and cfl 0.275 had a clean line and a smoothed force peak 3 times its neighbours'.
+    return (
+        "run quality: "
+        + "; ".join(parts)
+        + " (how well the numerics held, not an error bar on the figures, which move with dx and cfl: "
+        "docs/accuracy-cost.md)"
+    )
