@@ -21,14 +21,18 @@ had given 237-895, 158-430 and 112-144 kN/m at 0.5 m.) The study's impact means 
 the first |f| above 1 kN/m (benchmarks/accuracy_cost.py); force_figures' default threshold,
 5% of the peak, which `isph run` and the sweeps report, gives 55, 135, 135 and 116 kN/m.
 
-The study does not vary the CFL number. Measured over cfl 0.2, 0.225, 0.25, 0.275 and 0.3
-(review of 2026-12-25, same engine, every other setting the default): at dx 0.5 m the
-smoothed peak was 191, 175, 191, 612 and 210 kN/m, the 612 a sustained 0.08 s burst of
-540-1112 kN/m at the impact in a run whose quality line was clean (bulk density error
-1.7%, every solve within tolerance); at 0.25 m it was 167, 168, 158, 176 and 151 kN/m and
-the impact mean 128-135 kN/m (ppe_rtol 1e-6 and 1e-8: 167 and 154, 130 and 128). Both lie
-above the 0.125 m run's 135 and 116 kN/m: the spread over the settings at one dx is smaller
-than the change with dx, so it is no error bar.
+The study does not vary the CFL number. Measured over it (review of 2026-12-25, same engine,
+every other setting the default): at dx 0.5 m, over cfl 0.2, 0.225, 0.24, 0.25, 0.26, 0.27,
+0.275, 0.28, 0.29 and 0.3, the smoothed peak was 191, 175, 161, 191, 171, 351, 612, 165, 160
+and 210 kN/m, the 351 and 612 sustained bursts at the impact (540-1112 kN/m over 0.08 s at
+0.275) in runs whose quality line was clean (bulk density error 1.7%, every solve within
+tolerance); at 0.25 m, over the same cfl but 0.29 and ppe_rtol 1e-6 and 1e-8, it was
+151-176 kN/m and the impact mean 128-136; at 0.125 m, over cfl 0.2, 0.25 and 0.3, 132-139
+and 115-118 kN/m. The spread over the settings at one dx is smaller than the change with dx,
+so it is no error bar; nor is a Richardson estimate on these levels: on the smoothed peak
+(191, 158, 135 at 0.5, 0.25, 0.125 m) it gives an order of 0.5 and a fine-grid GCI of 51%,
+on the impact mean (135, 135, 116) none, and on the one-step peak (296, 246, 227) a
+tempting 6% that its own spread over cfl at 0.25 m (246-342) belies.
 """
 
 from __future__ import annotations
