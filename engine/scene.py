@@ -41,12 +41,27 @@ class Box(_Model):
         return self
 
 
+def _check_span(span: tuple[float, float] | None) -> tuple[float, float] | None:
+    """A 3D extrusion's [y0, y1] with y1 above y0: a reversed or empty span would lay no
+    particle (a wall so given vanished from the run without a word)."""
+    if span is not None and not span[1] > span[0]:
+        raise ValueError(
+            f"[y0, y1] = [{span[0]:g}, {span[1]:g}]: y1 must exceed y0 (give the y extent low to high)"
+        )
+    return span
+
+
 class Polygon(_Model):
     """Simple polygon in the x-z plane (m); in 3D extruded over y in `span`."""
 
     kind: Literal["polygon"] = "polygon"
     vertices: list[list[float]] = Field(min_length=3)
     span: tuple[float, float] | None = None
+
+    @field_validator("span")
+    @classmethod
+    def _span_low_to_high(cls, v: tuple[float, float] | None) -> tuple[float, float] | None:
+        return _check_span(v)
 
     @field_validator("vertices")
     @classmethod
@@ -134,6 +149,11 @@ class Circle(_Model):
     centre: list[float] = Field(min_length=2, max_length=2)
     radius: float = Field(gt=0)
     span: tuple[float, float] | None = None
+
+    @field_validator("span")
+    @classmethod
+    def _span_low_to_high(cls, v: tuple[float, float] | None) -> tuple[float, float] | None:
+        return _check_span(v)
 
 
 Shape = Annotated[Union[Box, Polygon, Circle], Field(discriminator="kind")]

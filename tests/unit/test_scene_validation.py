@@ -539,3 +539,20 @@ def test_a_washout_parameter_that_breaks_its_layout_is_refused_by_name(parameter
         build_preset("bridge_washout", **{parameter: value})
     message = str(info.value)
     assert message.startswith(f"parameters.{parameter}: ") and reason in message, message
+
+
+@pytest.mark.parametrize("kind", ["polygon", "circle"])
+@pytest.mark.parametrize("span", [[12.2, 0.0], [4.0, 4.0]])
+def test_a_3d_span_that_is_not_low_to_high_is_refused(kind, span):
+    """A reversed or empty span laid no particle: a wall so given vanished from the run
+    without a word, and a body was refused as too small for dx."""
+    data = build_preset("bridge_washout", dim=3, dx=1.0).model_dump(mode="json")
+    shape = (
+        {"kind": "polygon", "vertices": [[20.0, 0.0], [24.0, 0.0], [24.0, 1.0]], "span": span}
+        if kind == "polygon"
+        else {"kind": "circle", "centre": [22.0, 0.0], "radius": 1.0, "span": span}
+    )
+    data["walls"].append({"name": "ramp", "shape": shape})
+    msg = _refused(data)
+    assert msg.startswith(f"walls.{len(data['walls']) - 1}.shape.{kind}.span:"), msg
+    assert "y1 must exceed y0" in msg, msg
