@@ -222,15 +222,20 @@ def _advance(at: float, interval: float, t: float) -> float:
 
 def _body_attributes(scene: Scene, state: ParticleState) -> dict:
     """Root attribute `bodies`: each body's mass as the run has it (its particles') beside
-    its shape's, and the area (2D) or volume (3D) of both (engine/advice.py)."""
+    its shape's, and the area (2D) or volume (3D) of both (engine/advice.py), and its
+    centre of mass at t = 0 (x, y, z; y = 0 in 2D): its `moment` is about that centre as the
+    body carries it (`centre` + `displacement`), so a moment about a bearing or a pier's
+    top is found from it."""
     mass_units, measure_units = ("kg/m", "m^2") if scene.dim == 2 else ("kg", "m^3")
+    centres = {body.name: to_xyz(body.centre0, scene.dim).tolist() for body in state.bodies}
     return {
         name: {
             "mass": mass,
             "shape_mass": mass * exact / covered if covered > 0 else None,
             "particle_measure": covered,
             "shape_measure": exact,
-            "units": {"mass": mass_units, "measure": measure_units},
+            "centre": centres[name],
+            "units": {"mass": mass_units, "measure": measure_units, "centre": "m"},
         }
         for name, covered, exact, mass in body_measures(scene, state)
     }

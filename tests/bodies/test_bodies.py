@@ -320,3 +320,23 @@ def test_a_box_sliding_on_the_floor_stops_as_coulomb_friction_says(friction):
         assert abs(slid - v0**2 / (2 * friction * G)) < 0.05 * v0**2 / (2 * friction * G), slid
         assert speed == 0.0
     assert np.abs(h["bodies/box/displacement"][:, 2]).max() < 0.25 * 0.02  # it stays on the floor
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_the_store_gives_the_centre_the_moment_is_taken_about(tmp_path, dim):
+    """The moment is about the body's centre of mass as it moves; the store's root attribute
+    `bodies` gives that centre at t = 0 (x, y, z), so that a user can move the moment to a
+    bearing line: here a brick whose particles' centroid is its box's centre."""
+    import zarr
+
+    span = (
+        {"lo": [0.2, 1.4], "hi": [0.4, 1.46]}
+        if dim == 2
+        else {"lo": [0.2, 0.24, 1.4], "hi": [0.4, 0.36, 1.46]}
+    )
+    body = {"name": "brick", "shape": {"kind": "box", **span}, "density": 700.0}
+    run(_air_scene(dim, body, t_end=0.004), out=tmp_path)
+    attrs = zarr.open_group(tmp_path / "results.zarr", mode="r").attrs["bodies"]["brick"]
+    expected = [0.3, 0.0, 1.43] if dim == 2 else [0.3, 0.3, 1.43]
+    np.testing.assert_allclose(attrs["centre"], expected, atol=1e-9)
+    assert attrs["units"]["centre"] == "m"
