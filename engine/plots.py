@@ -42,7 +42,7 @@ from matplotlib.figure import Figure
 from .body_figures import horizontal_force, rows_stood, scene_gravity, settled_bearing_force
 from .effects.bodies import sliding_capacity
 from .forces import DESIGN_WINDOW, centred_running_mean
-from .results import COMPONENT_LABELS, open_store, read_series
+from .results import COMPONENT_LABELS, open_store, read_series, units_for
 from .run_directory import PLOTS_DIR
 
 PLOT_NAMES = ("<body>_force", "<body>_motion", "diagnostics", "snapshot")
@@ -361,18 +361,6 @@ def _motion_figure(run: _Run, body: str) -> Figure:
     return fig
 
 
-def _units_for(units: str, dim: int) -> str:
-    """The units for this dimension from a store attribute such as "J (J/m in 2D)"
-    or "N/m in 2D, N in 3D"; other strings unchanged."""
-    both = re.fullmatch(r"\s*(.+?) in 2D,\s*(.+?) in 3D\s*", units)
-    if both:
-        return both.group(1) if dim == 2 else both.group(2)
-    aside = re.fullmatch(r"\s*(.+?)\s*\((.+?) in 2D\)\s*", units)
-    if aside:
-        return aside.group(2) if dim == 2 else aside.group(1)
-    return units
-
-
 def _diagnostics_panel(ax, run: _Run, key: str, label: str, log: bool) -> None:
     """One diagnostics history against time; log y if asked and some values are > 0."""
     path = f"diagnostics/{key}"
@@ -384,7 +372,7 @@ def _diagnostics_panel(ax, run: _Run, key: str, label: str, log: bool) -> None:
         values = np.where(positive, values, np.nan)
         ax.set_yscale("log")
     ax.plot(run.time, values, marker="o" if run.time.size < 3 else None, ms=4, lw=1.0)
-    units = _units_for(run.units(path), run.dim)
+    units = units_for(run.units(path), run.dim)
     ax.set_ylabel(f"{label} ({units})" if units else label)
     ax.grid(True, alpha=0.4)
 

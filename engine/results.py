@@ -8,6 +8,7 @@ every history to the length of `time`.
 from __future__ import annotations
 
 import json
+import re
 import time as _time
 import warnings
 from dataclasses import dataclass
@@ -19,6 +20,18 @@ import zarr
 from . import __version__
 
 COMPONENT_LABELS = ["x", "y", "z"]
+
+
+def units_for(units: str, dim: int) -> str:
+    """The units for this dimension from a store attribute such as "J (J/m in 2D)"
+    or "N/m in 2D, N in 3D"; other strings unchanged."""
+    both = re.fullmatch(r"\s*(.+?) in 2D,\s*(.+?) in 3D\s*", units)
+    if both:
+        return both.group(1) if dim == 2 else both.group(2)
+    aside = re.fullmatch(r"\s*(.+?)\s*\((.+?) in 2D\)\s*", units)
+    if aside:
+        return aside.group(2) if dim == 2 else aside.group(1)
+    return units
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ import numpy as np
 
 from engine.body_figures import body_figures
 from engine.body_figures import body_names as _body_names
-from engine.results import COMPONENT_LABELS, open_store, written_time
+from engine.results import COMPONENT_LABELS, open_store, units_for, written_time
 
 QUANTITIES = ("displacement", "rotation", "velocity", "force", "force_surface", "moment", "released")
 
@@ -54,6 +54,12 @@ def _clean(values: np.ndarray) -> list:
     ]
 
 
+def _dimension(root) -> int:
+    """The store's dimension (2 or 3): its histories' units are given for it ("N", not
+    "N/m in 2D, N in 3D")."""
+    return int(root.attrs.get("dimension", 2))
+
+
 def body_names(job_dir: Path) -> list[str]:
     return _body_names(_open(job_dir))
 
@@ -75,7 +81,7 @@ def body_history(
     out = {
         "body": body,
         "quantity": quantity,
-        "units": array.attrs.get("units", ""),
+        "units": units_for(array.attrs.get("units", ""), _dimension(root)),
         "time_units": "s",
         "status": root.attrs.get("status"),
         "time": _clean(time[keep]),
@@ -100,7 +106,8 @@ def diagnostics(job_dir: Path, t_start: float | None = None, t_end: float | None
     group = root["diagnostics"]
     series = {}
     for name, array in sorted(group.arrays()):
-        series[name] = {"units": array.attrs.get("units", ""), "values": _clean(np.asarray(array[:n])[keep])}
+        units = units_for(array.attrs.get("units", ""), _dimension(root))
+        series[name] = {"units": units, "values": _clean(np.asarray(array[:n])[keep])}
     return {"status": root.attrs.get("status"), "time": _clean(time[keep]), "series": series}
 
 

@@ -40,7 +40,7 @@ def test_submit_run_succeed_histories_match_the_engine(make_settings):
         assert [w for w in job["estimate"]["warnings"] if w.startswith("bodies[0] (girder)")]
 
         force = client.get(f"/jobs/{job['id']}/results/bodies/girder", params={"quantity": "force"}).json()
-        assert force["units"] == "N/m in 2D, N in 3D" and force["components"] == ["x", "y", "z"]
+        assert force["units"] == "N/m" and force["components"] == ["x", "y", "z"]  # a 2D job: per metre
         assert force["status"] == "complete"
         diag = client.get(f"/jobs/{job['id']}/results/diagnostics").json()
         assert set(diag["series"]) >= {"dt", "ppe_iterations", "density_error", "kinetic_energy"}

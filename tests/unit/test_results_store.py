@@ -14,7 +14,7 @@ import zarr
 import engine
 from engine.errors import SimulationError
 from engine.presets import build_preset
-from engine.results import ResultsWriter, Series, open_store, read_series, stored_scene
+from engine.results import ResultsWriter, Series, open_store, read_series, stored_scene, units_for
 from engine.run import run
 from engine.scene import load_scene
 from engine.step import Stepper
@@ -238,3 +238,19 @@ def test_a_reader_of_a_running_store_sees_only_the_rows_written_whole(tmp_path):
     force[:5] = [0.0, 1.0, 2.0, 3.0, 4.0]
     np.testing.assert_array_equal(written_time(root), [0.0, 0.1, 0.2])
     np.testing.assert_array_equal(read_series(root, "force"), [0.0, 1.0, 2.0])
+
+
+@pytest.mark.parametrize(
+    ("units", "dim", "expected"),
+    [
+        ("N/m in 2D, N in 3D", 2, "N/m"),
+        ("N/m in 2D, N in 3D", 3, "N"),
+        ("N m/m in 2D, N m in 3D", 3, "N m"),
+        ("J (J/m in 2D)", 2, "J/m"),
+        ("J (J/m in 2D)", 3, "J"),
+        ("m/s", 3, "m/s"),
+    ],
+)
+def test_units_for_gives_a_histories_units_in_the_stores_dimension(units, dim, expected):
+    """What the plots label and the service's histories report: a 3D job's force is in N."""
+    assert units_for(units, dim) == expected
