@@ -369,6 +369,39 @@ def _check_washout_layout(params: dict, dim: int) -> None:
         )
 
 
+def _on_a_row(face: float, lo: float, dx: float) -> bool:
+    """Whether a face at `face` (m) holds a row of the lattice lo + (k + 1/2) dx, computed as
+    engine.geometry.lattice lays it (a point on a face counts as inside both shapes)."""
+    k = round((face - lo) / dx - 0.5)
+    return any(lo + (j + 0.5) * dx == face for j in (k - 1, k, k + 1))
+
+
+def _check_washout_faces_off_rows(dx: float, faces: dict[str, float]) -> None:
+    """The washout's touching faces (the girder on its pier top at `soffit`; in 3D also the
+    water and the girder against the side walls at 0 and `span`) must not fall on a row of
+    particle centres, where both solids would claim the row: refused naming parameters.dx
+    and the face, with spacings near dx that clear them all, instead of the lattice's
+    'girder overlaps wall pier' that names no parameter. The lattice starts 3 dx below 0."""
+    lo = -wall_layers() * dx
+
+    def clear(step: float) -> bool:
+        return not any(_on_a_row(f, -wall_layers() * step, step) for f in faces.values())
+
+    hit = [f"{name} = {face:g} m" for name, face in faces.items() if _on_a_row(face, lo, dx)]
+    if not hit:
+        return
+    nearby = sorted({round(dx * (1 + k / 20), 6) for k in range(-8, 9)} - {dx}, key=lambda c: abs(c - dx))
+    advice = [f"{c:g}" for c in nearby if clear(c)][:3]
+    raise SceneError(
+        f"parameters.dx: at dx = {dx:g} m the {'faces' if len(hit) > 1 else 'face'} at {' and '.join(hit)} "
+        f"{'fall' if len(hit) > 1 else 'falls'} on a row of particle centres (the lattice's rows lie at "
+        "(k + 1/2) dx), which the solids on both sides would share; pick a dx that puts "
+        f"{'them' if len(hit) > 1 else 'it'} between rows"
+        + (f", e.g. {', '.join(advice)} m" if advice else "")
+        + " (docs/scenes.md: regions that touch)"
+    )
+
+
 def bridge_washout(
     dx: Annotated[float, Param("particle spacing", "m")] = 0.25,
     dim: Annotated[int, Param("2 (x-z section) or 3 (span extruded along y)")] = 2,
@@ -429,6 +462,7 @@ def bridge_washout(
             f"parameters.inflow_velocity: {inflow_velocity:g} m/s; the bore runs along +x from the "
             "reservoir towards the girder, so it must be above 0"
         )
+    _check_washout_faces_off_rows(dx, {"soffit": soffit} | ({"span": span} if dim == 3 else {}))
     t = wall_layers() * dx
     # Room for spray above the deck (less in 3D, where the side walls go up to the top).
     top = soffit + girder_height + (2.0 if dim == 2 else 1.0) * inflow_velocity**2 / (2 * 9.81) + 4.0

@@ -556,3 +556,28 @@ def test_a_3d_span_that_is_not_low_to_high_is_refused(kind, span):
     msg = _refused(data)
     assert msg.startswith(f"walls.{len(data['walls']) - 1}.shape.{kind}.span:"), msg
     assert "y1 must exceed y0" in msg, msg
+
+
+@pytest.mark.parametrize(
+    ("dim", "extra", "faces"),
+    [
+        (2, {}, ["soffit = 5 m"]),
+        (3, {}, ["soffit = 5 m", "span = 12.2 m"]),
+        (3, {"soffit": 5.2}, ["span = 12.2 m"]),
+    ],
+)
+def test_a_washout_spacing_that_puts_a_touching_face_on_a_row_is_refused_naming_dx(dim, extra, faces):
+    """At dx = 0.4 m the soffit (the girder on its pier) and, in 3D, the span (water and girder
+    against the side walls) lie on rows of particle centres: the lattice refused the run as
+    'girder overlaps wall pier', naming no parameter; the preset names dx, the faces, and
+    spacings that work."""
+    with pytest.raises(SceneError) as info:
+        build_preset("bridge_washout", dx=0.4, dim=dim, **extra)
+    message = str(info.value)
+    assert message.startswith("parameters.dx: at dx = 0.4 m the face"), message
+    assert all(face in message for face in faces) and ", e.g. " in message, message
+    suggested = [float(v) for v in message.split(", e.g. ")[1].split(" m")[0].split(", ")]
+    for dx in suggested:  # each spacing it suggests lays the particles
+        build_particles(build_preset("bridge_washout", dx=dx, dim=2, **extra))
+    if dim == 3:
+        build_particles(build_preset("bridge_washout", dx=max(suggested), dim=3, **extra))
