@@ -180,7 +180,60 @@ def bearing_warnings(scene: Scene) -> list[str]:
                 "bearings hold it in mid-air, and when they give way it has nothing to rest on; check its "
                 "position and the walls under it"
             )
+            continue
+        seats = [
+            (np.maximum(lo[:-1], w_lo[:-1]), np.minimum(hi[:-1], w_hi[:-1]))
+            for w_lo, w_hi in walls
+            if bounds_overlap(lo, hi, w_lo, w_hi, horizontal)
+            and bottom - gap <= w_hi[-1] <= bottom + 1e-9 * dx
+        ]
+        centre = plan_centre(body.shape, d)
+        if seats and not _within_seats(centre, seats):
+            where = " and ".join(f"{a:g}-{b:g} m" for a, b in zip(*_seat_extent(seats)))
+            warnings.append(
+                f"bodies[{k}] ({body.name}): its centre (plan {', '.join(f'{c:g}' for c in centre)} m) "
+                f"lies outside the walls it rests on ({where} in {'x' if d == 2 else 'x, y'}): the "
+                "bearings hold it however it is seated (their criterion has the fluid force and the weight, "
+                "not where the bearings are), but seated so it would tip; check the supports under it"
+            )
     return warnings
+
+
+def plan_centre(shape, dim: int) -> np.ndarray:
+    """The horizontal coordinates (x in 2D; x, y in 3D; m) of a shape's centroid: a polygon's
+    by the shoelace formula, in 3D at the middle of its span."""
+    lo, hi = shape_bounds(shape, dim)
+    if hasattr(shape, "vertices"):
+        v = np.asarray(shape.vertices, dtype=float)
+        x, z = v[:, 0], v[:, 1]
+        cross = x * np.roll(z, -1) - np.roll(x, -1) * z
+        cx = float(np.sum((x + np.roll(x, -1)) * cross) / (3.0 * np.sum(cross)))
+    else:
+        cx = 0.5 * (lo[0] + hi[0])
+    return np.array([cx] if dim == 2 else [cx, 0.5 * (lo[1] + hi[1])])
+
+
+def _seat_extent(seats) -> tuple[np.ndarray, np.ndarray]:
+    return np.min([a for a, _ in seats], axis=0), np.max([b for _, b in seats], axis=0)
+
+
+def _within_seats(centre: np.ndarray, seats, tol: float = 1e-9) -> bool:
+    """Whether a plan point lies within the convex hull of the seats (the rectangles, in plan,
+    where a body rests on its walls: an interval in 2D)."""
+    lo, hi = _seat_extent(seats)
+    if np.any(centre < lo - tol) or np.any(centre > hi + tol):
+        return False
+    if centre.size == 1:
+        return True
+    from scipy.spatial import ConvexHull, QhullError
+
+    corners = np.array([[x, y] for a, b in seats for x in (a[0], b[0]) for y in (a[1], b[1])])
+    try:
+        hull = ConvexHull(corners)
+    except QhullError:  # seats in a line: within their extent is within them
+        return True
+    scale = max(float(np.ptp(corners)), 1.0)
+    return bool(np.all(hull.equations[:, :2] @ centre + hull.equations[:, 2] <= tol * scale))
 
 
 def inflow_warnings(scene: Scene) -> list[str]:

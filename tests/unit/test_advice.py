@@ -110,7 +110,8 @@ def test_isph_run_prints_each_bodys_figures_and_the_store_keeps_its_mass(tmp_pat
     masses = root.attrs["bodies"]["girder"]
     assert masses["mass"] == pytest.approx(14 * 2500.0)  # 14 particles of 1 m^2
     assert masses["shape_mass"] == pytest.approx(7.36 * 2500.0)
-    assert masses["units"] == {"mass": "kg/m", "measure": "m^2"}
+    assert masses["units"] == {"mass": "kg/m", "measure": "m^2", "centre": "m"}
+    assert len(masses["centre"]) == 3 and masses["centre"][1] == 0.0  # x, y, z; y = 0 in 2D
 
 
 class _Store(dict):
@@ -333,3 +334,33 @@ def test_bearings_that_held_while_their_load_still_rose_are_said_to_need_a_longe
     assert "still rising at the end of the run" in rising
     settled = describe("girder", row | {"bearing_utilisation_time": 2.3}, 2, t_end=3.0)
     assert "still rising" not in settled and "bearings held through 1.00 s of impact" in settled
+
+
+def test_a_bearing_body_whose_centre_is_not_over_its_supports_is_warned():
+    """The bearings' criterion has the force and the weight, not where the bearings are, so a
+    girder seated on one pier, its centre beyond it, would be held as on two: warned."""
+    # 2D: the cap beam (x 61.5-72.5 m) cut back to x 68-72.5 m leaves the centre (x = 67 m) off it
+    (warning,) = _washout(_set("walls", 2, "shape", "lo", 0, 68.0))
+    assert warning.startswith("bodies[0] (girder): its centre (plan 67 m) lies outside the walls it rests on")
+    assert "(68-72 m in x)" in warning and "it would tip" in warning, warning
+    assert _washout(_set("walls", 2, "shape", "lo", 0, 66.0)) == []
+
+    # 3D: one end pier of the two (pier_a, y 0-1 m) under a 12.2 m span
+    data = build_preset("bridge_washout", dim=3, dx=1.0).model_dump(mode="json")
+    assert setting_warnings(load_scene(data)) == []
+    data["walls"] = [w for w in data["walls"] if w["name"] != "pier_b"]
+    (warning,) = setting_warnings(load_scene(data))
+    assert warning.startswith("bodies[0] (girder): its centre (plan 67, 6.1 m) lies outside the walls"), (
+        warning
+    )
+    assert "(62-72 m and 0-1 m in x, y)" in warning, warning
+
+
+def test_plan_centre_is_the_sections_centroid():
+    from engine.advice import plan_centre
+    from engine.scene import Polygon
+
+    # an L whose centroid is not its bounds' middle: 2x1 at the bottom, 1x1 above on the left
+    shape = Polygon(vertices=[[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]], span=(0.0, 4.0))
+    assert plan_centre(shape, 3) == pytest.approx([5.0 / 6.0, 2.0])
+    assert plan_centre(Polygon(vertices=shape.vertices), 2) == pytest.approx([5.0 / 6.0])
