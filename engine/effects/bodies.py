@@ -252,9 +252,14 @@ class RigidBodies:
         resting on its support the centroid lies under the centre and the impulse does not
         rock the body, at a corner it is the corner; a body at rest on a wall stays there
         instead of dropping through the gap every other step. Then, with `friction` mu > 0,
-        slow its sliding once (slide_with_friction) along the deepest contact's normal."""
+        slow its sliding once (slide_with_friction) along the normal of the contact that the
+        load M g + F presses on most (the deepest if it presses on none): a 3D girder on its
+        piers also touches the side walls at its ends, within round-off as deep, and friction
+        taken along such a wall's normal (pressed only by the small F_y) had let it slide
+        free on 4 of 109 steps after its release."""
         m = state.mass[idx]
         touching, touching_depth = None, -math.inf
+        normals = []
         for band in self.contact_bands:
             R = rotation_matrix(advance_orientation(body.orientation, omega, dt), self.dim)
             predicted = body.centre + dt * T + state.body_offset[idx] @ R.T
@@ -265,6 +270,7 @@ class RigidBodies:
             depth = np.einsum("kd,kd->k", moved - predicted[near], moved - predicted[near])
             deepest = int(np.argmax(depth))
             n = normal[deepest]
+            normals.append(n)
             if depth[deepest] > touching_depth:
                 touching, touching_depth = n, float(depth[deepest])
             r = (state.x[idx[near]].mean(axis=0) - body.centre)[None, :]
@@ -280,6 +286,9 @@ class RigidBodies:
             omega = omega + j * turn
         if friction > 0.0 and touching is not None:
             load = body.mass * self.gravity + body.force
+            pressing = [-float(load @ n) for n in normals]
+            if max(pressing) > 0.0:
+                touching = normals[int(np.argmax(pressing))]
             T = slide_with_friction(T, touching, load, body.mass, friction, dt)
         return T, omega
 

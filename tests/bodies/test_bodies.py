@@ -340,3 +340,32 @@ def test_the_store_gives_the_centre_the_moment_is_taken_about(tmp_path, dim):
     expected = [0.3, 0.0, 1.43] if dim == 2 else [0.3, 0.3, 1.43]
     np.testing.assert_allclose(attrs["centre"], expected, atol=1e-9)
     assert attrs["units"]["centre"] == "m"
+
+
+def test_a_3d_box_sliding_between_side_walls_it_touches_stops_as_coulomb_friction_says():
+    """A 3D box on the floor whose ends touch two side walls (as the 3D washout's girder
+    touches the channel's), started at 1 m/s along them: friction acts on the floor's load,
+    mu g, every step, so it stops after v^2 / (2 mu g) within 5%. Friction taken along the
+    deepest contact's normal had picked a side wall (within round-off as deep, pressed by
+    nothing) on some steps and let the box slide free on them."""
+    v0, friction, t = 1.0, 0.5, 0.06
+    body = {
+        "name": "box",
+        "shape": {"kind": "box", "lo": [0.1, 0.0, 0.0], "hi": [0.3, 0.2, 0.1]},
+        "density": 800.0,
+        "velocity": [v0, 0.0, 0.0],
+        "contact_friction": friction,
+    }
+    data = _air_scene(3, body, t_end=0.3).model_dump(mode="json")
+    data["blocks"][0]["shape"] = {"kind": "box", "lo": [0.4, 0.4, 0.0], "hi": [0.5, 0.5, 0.04]}  # clear of it
+    data["walls"] += [
+        {"name": "side_a", "shape": {"kind": "box", "lo": [0.0, -t, 0.0], "hi": [0.6 + t, 0.0, 0.3]}},
+        {"name": "side_b", "shape": {"kind": "box", "lo": [0.0, 0.2, 0.0], "hi": [0.6 + t, 0.2 + t, 0.3]}},
+    ]
+    summary = run(load_scene(data))
+    assert summary.status == "complete", summary.error
+    h = summary.history
+    stop = v0**2 / (2 * friction * G)
+    slid = h["bodies/box/displacement"][-1, 0]
+    assert abs(slid - stop) < 0.05 * stop, slid
+    assert h["bodies/box/velocity"][-1, 0] == 0.0
