@@ -838,7 +838,7 @@ def get_preset(name: str) -> PresetInfo:
 )
 def post_estimate(body: JobRequest, svc: Svc) -> EstimateResponse:
     scene = build_scene(body)
-    cost, refusal = assess(scene, svc.settings)
+    cost, refusal = assess(scene, svc.settings, body)
     limits = {
         "max_particles": svc.settings.max_particles,
         "max_t_end": svc.settings.max_t_end,

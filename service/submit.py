@@ -67,38 +67,50 @@ def _lattice_bound(scene: Scene) -> float:
     return lattice_points(np.asarray(scene.domain.lo), np.asarray(scene.domain.hi), scene.numerics.dx)
 
 
-def _particle_refusal(n: str, settings) -> ApiError:
+def limit_fields(request: JobRequest | None) -> dict[str, str]:
+    """Where a request gives the spacing and the end time, the fields a limit's refusal
+    names: parameters.dx for a preset, scene.numerics.dx for a scene (bare for none)."""
+    if request is not None and request.scene is not None:
+        return {"dx": "scene.numerics.dx", "t_end": "scene.t_end"}
+    if request is not None:
+        return {"dx": "parameters.dx", "t_end": "parameters.t_end"}
+    return {"dx": "dx", "t_end": "t_end"}
+
+
+def _particle_refusal(n: str, settings, fields: dict[str, str]) -> ApiError:
     return ApiError(
         422,
         f"particles: the scene has {n} particles, above this service's limit of "
         f"{settings.max_particles}; use a larger dx",
-        field="dx",
+        field=fields["dx"],
         limit="max_particles",
         limit_value=settings.max_particles,
     )
 
 
-def assess(scene: Scene, settings) -> tuple[Estimate, ApiError | None]:
-    """The scene's estimate and the per-job limit it breaks, if any.
+def assess(scene: Scene, settings, request: JobRequest | None = None) -> tuple[Estimate, ApiError | None]:
+    """The scene's estimate and the per-job limit it breaks, if any, naming the field of
+    `request` that sets what the limit counts (limit_fields).
 
     Raises (422) for a scene that cannot even be estimated: one too big to count (the
     lattice bound is checked before any particle is built) or one the engine refuses."""
+    fields = limit_fields(request)
     bound = _lattice_bound(scene)
     if bound > 50 * settings.max_particles:
-        raise _particle_refusal(f"up to {bound:.3g}", settings)
+        raise _particle_refusal(f"up to {bound:.3g}", settings, fields)
     try:
         cost = estimate(scene)
     except SceneError as exc:
         field, _ = split_field(str(exc))
         raise ApiError(422, str(exc), field=field) from None
     if cost.n_particles > settings.max_particles:
-        return cost, _particle_refusal(str(cost.n_particles), settings)
+        return cost, _particle_refusal(str(cost.n_particles), settings, fields)
     if cost.steps > settings.max_steps:
         return cost, ApiError(
             422,
             f"steps: the scene needs about {cost.steps} time steps of {cost.dt:.3g} s, above this "
             f"service's limit of {settings.max_steps}; check its speeds and forces, or use a larger dx",
-            field="t_end",
+            field=fields["t_end"],
             limit="max_steps",
             limit_value=settings.max_steps,
         )
@@ -106,7 +118,7 @@ def assess(scene: Scene, settings) -> tuple[Estimate, ApiError | None]:
         return cost, ApiError(
             422,
             f"t_end: {scene.t_end:g} s is above this service's limit of {settings.max_t_end:g} s simulated",
-            field="t_end",
+            field=fields["t_end"],
             limit="max_t_end",
             limit_value=settings.max_t_end,
         )
@@ -117,16 +129,16 @@ def assess(scene: Scene, settings) -> tuple[Estimate, ApiError | None]:
             f"particles: the scene starts with {cost.n_particles} particles and its inflow adds "
             f"{cost.n_added} by t_end ({cost.n_particles_end} in all), above this service's limit of "
             f"{settings.max_particles}; use a shorter t_end or a larger dx",
-            field="t_end",
+            field=fields["t_end"],
             limit="max_particles",
             limit_value=settings.max_particles,
         )
     return cost, None
 
 
-def check_limits(scene: Scene, settings) -> Estimate:
+def check_limits(scene: Scene, settings, request: JobRequest | None = None) -> Estimate:
     """The scene's estimate, once it passes every per-job limit (422 otherwise)."""
-    cost, refusal = assess(scene, settings)
+    cost, refusal = assess(scene, settings, request)
     if refusal is not None:
         raise refusal
     return cost
@@ -152,5 +164,5 @@ def resolve(request: JobRequest, settings) -> Resolved:
     scene passes every per-job limit (422 naming the field otherwise). POST /jobs and
     every case of POST /sweeps go through here."""
     scene = build_scene(request)
-    cost = check_limits(scene, settings)
+    cost = check_limits(scene, settings, request)
     return Resolved(with_checkpoints(scene, cost, settings), cost)

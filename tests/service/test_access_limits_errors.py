@@ -9,6 +9,7 @@ import sys
 import pytest
 from service_helpers import ALICE, BOB, SHORT_JOB, client_for
 
+from engine import build_preset
 from service.auth import digest, load_tokens
 
 
@@ -80,12 +81,16 @@ def test_limit_on_particles(make_settings):
         answer = client.post("/jobs", json=SHORT_JOB)
         body = answer.json()
         assert answer.status_code == 422 and body["limit"] == "max_particles" and body["limit_value"] == 1500
-        assert "use a larger dx" in body["detail"]
+        assert "use a larger dx" in body["detail"] and body["field"] == "parameters.dx"
         tiny = {"preset": "bridge_washout", "parameters": {"dx": 1e-4}}
         huge = client.post("/jobs", json=tiny)  # refused before a single particle is built
         assert huge.status_code == 422 and huge.json()["limit"] == "max_particles"
         estimate = client.post("/estimate", json=SHORT_JOB).json()
         assert estimate["within_limits"] is False and "1500" in estimate["refusal"]
+        # a scene's request names the scene's own field
+        scene = build_preset("bridge_washout", **SHORT_JOB["parameters"]).model_dump(mode="json")
+        refused = client.post("/jobs", json={"scene": scene}).json()
+        assert refused["limit"] == "max_particles" and refused["field"] == "scene.numerics.dx", refused
     # The limit counts the particles the inflow adds: 2005 at the start, 2725 by t = 3 s.
     with client_for(make_settings(workers=0, max_particles=2400)) as client:
         assert client.post("/estimate", json=SHORT_JOB).json()["within_limits"]
@@ -94,14 +99,14 @@ def test_limit_on_particles(make_settings):
         assert estimate["n_particles"] == 2005 and estimate["n_particles_end"] == 2725, estimate
         assert estimate["within_limits"] is False and "its inflow adds 720 by t_end" in estimate["refusal"]
         refused = client.post("/jobs", json=longer)
-        assert refused.status_code == 422 and refused.json()["field"] == "t_end", refused.json()
+        assert refused.status_code == 422 and refused.json()["field"] == "parameters.t_end", refused.json()
 
 
 def test_limit_on_simulated_time(make_settings):
     with client_for(make_settings(workers=0, max_t_end=0.2)) as client:
         answer = client.post("/jobs", json=SHORT_JOB)
         assert answer.status_code == 422
-        assert answer.json()["limit"] == "max_t_end" and answer.json()["field"] == "t_end"
+        assert answer.json()["limit"] == "max_t_end" and answer.json()["field"] == "parameters.t_end"
 
 
 def test_limit_on_queued_jobs_per_token(make_settings):
