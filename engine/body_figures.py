@@ -47,7 +47,7 @@ FIGURES = (
 )
 
 
-# The unit of each figure, and of final_displacement's components.
+# The unit of each figure, and of final_displacement's and final_rotation's components.
 FIGURE_UNITS = {
     "peak_force_x": "N/m in 2D, N in 3D",
     "smoothed_peak_force_x": "N/m in 2D, N in 3D",
@@ -63,20 +63,34 @@ FIGURE_UNITS = {
     "unseated_time": "s",
     "final_speed": "m/s",
     "final_displacement": "m",
+    "final_rotation": "rad",
 }
+
+
+def rotation_labels(labels) -> tuple[str, ...]:
+    """The rotation's components for the displacement's `labels`: y alone in a 2D x-z
+    section, x, y and z in 3D."""
+    return ("x", "y", "z") if "y" in labels else ("y",)
 
 
 def empty_figures(motion: str | None, labels) -> dict:
     """A body's figures before its store holds any row: all None (`labels`: the
     displacement's components, x and z in 2D)."""
-    return {"motion": motion} | dict.fromkeys(FIGURES) | {"final_displacement": dict.fromkeys(labels)}
+    return (
+        {"motion": motion}
+        | dict.fromkeys(FIGURES)
+        | {
+            "final_displacement": dict.fromkeys(labels),
+            "final_rotation": dict.fromkeys(rotation_labels(labels)),
+        }
+    )
 
 
 def body_figures(root) -> dict[str, dict]:
     """{name: {peak_force_x, smoothed_peak_force_x, impact_time, impact_end,
     impact_mean_force_x, peak_uplift, release_time, release_force_x, bearing_utilisation,
     bearing_utilisation_time, peak_force_x_after_release, unseated_time, final_speed,
-    final_displacement}} of every body in the
+    final_displacement, final_rotation}} of every body in the
     store `root` (a zarr group, engine.results.open_store). None for what the store does not
     hold yet.
 
@@ -92,8 +106,8 @@ def body_figures(root) -> dict[str, dict]:
     of their sliding capacity while they held (bearing_utilisation, from the rows recorded,
     with the same mean) and the time of that row (bearing_utilisation_time), when a released
     body fell off its seat (unseated_time, see `unseated_time`), and the body's
-    speed (m/s) and displacement (m: x, z in 2D; x, y, z in 3D) at the last row, with the
-    body's `motion` (fixed, free, bearing)."""
+    speed (m/s), displacement (m: x, z in 2D; x, y, z in 3D) and rotation vector (rad: y
+    in 2D; x, y, z in 3D) at the last row, with the body's `motion` (fixed, free, bearing)."""
     scene = stored_scene(root)
     motions = {b["name"]: b["motion"] for b in scene.get("bodies", [])}
     bearings = {b["name"]: b.get("bearing") for b in scene.get("bodies", [])}
@@ -136,6 +150,11 @@ def body_figures(root) -> dict[str, dict]:
                     float(np.linalg.norm(np.asarray(root[f"{base}/velocity"][n - 1])))
                 )
             last = np.asarray(root[f"{base}/displacement"][n - 1])
+            if f"{base}/rotation" in root:
+                turned = np.asarray(root[f"{base}/rotation"][n - 1])
+                row["final_rotation"] = {
+                    c: _finite(turned[COMPONENT_LABELS.index(c)]) for c in rotation_labels(labels)
+                }
             row.update(
                 peak_force_x=_finite(streamwise.peak),
                 smoothed_peak_force_x=_finite(streamwise.smoothed_peak),
@@ -248,6 +267,7 @@ def _finite_or_inf(value: float) -> float | None:
 
 
 STILL_MOVING = 0.1  # m/s: a body faster than this at the end has not come to rest
+SHOWN_ROTATION = 0.5  # degrees: a final rotation below this in every component goes unsaid
 # Bearings that held within this share of their capacity could as well have given way: over
 # cfl 0.2-0.3, ppe_rtol 1e-6-1e-7 and alpha 0.01-0.1 the 2D washout's settled force at dx 0.5
 # m moved by about 6% either way, and bearings at 93-99% of it held in some runs, not others.
@@ -336,6 +356,10 @@ def describe(
     moved = ", ".join(f"{c} = {v:+.3f} m" for c, v in row["final_displacement"].items() if v is not None)
     if moved:
         parts.append(f"final displacement {moved}")
+    turned = {c: v for c, v in (row.get("final_rotation") or {}).items() if v is not None}
+    if any(abs(math.degrees(v)) >= SHOWN_ROTATION for v in turned.values()):
+        about = ", ".join(f"{math.degrees(v):+.1f} deg about {c}" for c, v in turned.items())
+        parts.append(f"rotated {about}")
     speed = row.get("final_speed")
     if speed is not None and speed > STILL_MOVING:
         moving = f"still moving at {speed:.2f} m/s"

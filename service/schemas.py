@@ -304,6 +304,11 @@ class BodyPeaks(BaseModel):
     final_displacement: dict[str, float | None] = Field(
         description="displacement at the last row, m: x and z in 2D, x, y and z in 3D"
     )
+    final_rotation: dict[str, float | None] = Field(
+        default_factory=dict,
+        description="rotation vector at the last row, rad: y (about the section's normal) in 2D, x, y "
+        "and z in 3D",
+    )
 
 
 class SummaryRow(BaseModel):

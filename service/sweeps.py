@@ -136,18 +136,19 @@ def _body_columns(rows: list[dict]) -> list[tuple[str, str, str | None]]:
     names = list(dict.fromkeys(b["body"] for row in rows for b in row["bodies"]))
     columns = []
     for name in names:
-        components = {
-            c for row in rows for b in row["bodies"] if b["body"] == name for c in b["final_displacement"]
-        }
+        mine = [b for row in rows for b in row["bodies"] if b["body"] == name]
         columns += [(name, figure, None) for figure in FIGURES]
-        columns += [(name, "final_displacement", c) for c in ("x", "y", "z") if c in components]
+        for vector in ("final_displacement", "final_rotation"):
+            components = {c for b in mine for c in b.get(vector, {})}
+            columns += [(name, vector, c) for c in ("x", "y", "z") if c in components]
     return columns
 
 
 def columns(rows: list[dict]) -> list[str]:
     """The header of the CSV form: case, name, the cases' own parameters, status,
     sim_time, then per body <body>_<figure> for each of engine.body_figures.FIGURES, in
-    its order, and <body>_final_displacement_x (_y in 3D) and _z."""
+    its order, <body>_final_displacement_x (_y in 3D) and _z, and <body>_final_rotation_y
+    (_x, _y and _z in 3D)."""
     body = ["_".join(p for p in column if p) for column in _body_columns(rows)]
     return ["case", "name", *_parameter_keys(rows), "status", "sim_time", *body]
 

@@ -112,6 +112,8 @@ def test_a_grid_runs_every_case_and_its_summary_matches_each_jobs_histories(make
             )
             assert girder["peak_uplift"] == force[:stood, 2].max()
             assert girder["final_displacement"] == {"x": displacement[-1, 0], "z": displacement[-1, 2]}
+            _, rotation = _history(client, case["job_id"], "rotation")
+            assert girder["final_rotation"] == {"y": rotation[-1, 1]}
         rows = summary["rows"]
         # friction 0.3 lets the bearings give way, 3.0 holds them; a faster bore pushes harder
         assert [r["bodies"][0]["release_time"] is not None for r in rows] == [True, False, True, False]
@@ -164,12 +166,13 @@ def test_an_explicit_list_of_cases_and_the_list_of_sweeps(make_settings):
                 "unseated_time": None,
                 "final_speed": None,
                 "final_displacement": {"x": None, "z": None},
+                "final_rotation": {"y": None},
             }
         ]
         text = client.get(f"/sweeps/{sweep['id']}", params={"format": "csv"}).text
         header, first, _ = text.strip().splitlines()
         assert header.startswith("case,name,inflow_velocity,friction,status,sim_time,girder_peak_force_x")
-        assert first == "0,case00-inflow_velocity=8,8.0,,accepted,0.0,,,,,,,,,,,,,,,"
+        assert first == "0,case00-inflow_velocity=8,8.0,,accepted,0.0,,,,,,,,,,,,,,,,"
 
         ids = [sweep["id"]] + [client.post("/sweeps", json=LISTED).json()["id"] for _ in range(2)]
         page = client.get("/sweeps", params={"limit": 2}).json()
@@ -407,6 +410,7 @@ def test_isph_sweep_runs_every_case_and_writes_the_summary(tmp_path):
         "girder_final_speed",
         "girder_final_displacement_x",
         "girder_final_displacement_z",
+        "girder_final_rotation_y",
     ]
     for row in rows:
         store = zarr.open_group(str(out / row["name"] / "results.zarr"), mode="r")
