@@ -171,4 +171,13 @@ def serve(settings: Settings) -> None:
         )
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     app = create_app(settings)
-    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info")
+    # Without a timeout, uvicorn waits for every open connection before it shuts the app
+    # down: a client following a job's event stream would hold a stopped service (no longer
+    # listening, its jobs still running, none re-queued) until that job ended.
+    uvicorn.run(
+        app,
+        host=settings.host,
+        port=settings.port,
+        log_level="info",
+        timeout_graceful_shutdown=settings.shutdown_grace_seconds,
+    )

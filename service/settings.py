@@ -72,6 +72,14 @@ class Settings(BaseSettings):
     heartbeat_seconds: float = Field(1.0, gt=0, description="how often a running job reports")
     heartbeat_timeout: float = Field(30.0, gt=0, description="a running job silent this long is failed")
     cancel_grace_seconds: float = Field(5.0, gt=0, description="time a cancelled job has to stop cleanly")
+    shutdown_grace_seconds: float = Field(
+        5.0,
+        gt=0,
+        description=(
+            "when the service is stopped, time its open connections (a client following "
+            "/jobs/{id}/events) have to close before they are cut and the running jobs re-queued"
+        ),
+    )
     checkpoint_seconds: float = Field(
         60.0,
         gt=0,

@@ -96,3 +96,54 @@ def test_a_crashed_service_restarts_with_its_jobs(tmp_path):
         finally:
             second.send_signal(signal.SIGINT)
             assert second.wait(timeout=30) == 0
+
+
+def test_a_stopped_service_does_not_wait_for_a_client_following_events(tmp_path):
+    """SIGTERM while a client follows a running job's event stream: the service cuts the
+    stream after its shutdown grace, re-queues the job (which stops with a checkpoint) and
+    exits, instead of waiting, no longer listening, until the job ends."""
+    import threading
+
+    data = tmp_path / "data"
+    port = free_port()
+    with open(tmp_path / "service.log", "w") as log:
+        service = _serve(data, port, log)
+        try:
+            with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30) as client:
+                wait_healthy(client, service)
+                job_id = client.post("/jobs", json=LONG_JOB).json()["id"]
+                _wait(client, job_id, {"running"})
+                while client.get(f"/jobs/{job_id}").json()["step"] < 5:
+                    time.sleep(0.2)
+            events = []
+
+            def follow():
+                try:
+                    with httpx.stream("GET", f"http://127.0.0.1:{port}/jobs/{job_id}/events", timeout=60) as r:
+                        for line in r.iter_lines():
+                            events.append(line)
+                except httpx.HTTPError:
+                    pass  # the service cut the stream
+
+            follower = threading.Thread(target=follow, daemon=True)
+            follower.start()
+            deadline = time.monotonic() + 10
+            while not events and time.monotonic() < deadline:
+                time.sleep(0.1)
+            assert events, "the event stream sent nothing"
+            stopped = time.monotonic()
+            service.send_signal(signal.SIGTERM)
+            # uvicorn re-raises the signal once it has shut down
+            assert service.wait(timeout=40) in (0, -signal.SIGTERM)
+            # the shutdown grace (5 s), the dispatcher's turn and the job's clean stop
+            assert time.monotonic() - stopped < 30
+        finally:
+            if service.poll() is None:
+                service.kill()
+                service.wait(timeout=10)
+    from engine.checkpoint import saved_time
+    from service.store import JobStore
+
+    job = JobStore(data / "jobs.sqlite3").get(job_id)
+    assert job.status == "accepted" and "re-queued: the service was stopped" in job.message, job
+    assert saved_time(data / "jobs" / job_id) is not None
