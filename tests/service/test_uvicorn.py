@@ -119,7 +119,9 @@ def test_a_stopped_service_does_not_wait_for_a_client_following_events(tmp_path)
 
             def follow():
                 try:
-                    with httpx.stream("GET", f"http://127.0.0.1:{port}/jobs/{job_id}/events", timeout=60) as r:
+                    with httpx.stream(
+                        "GET", f"http://127.0.0.1:{port}/jobs/{job_id}/events", timeout=60
+                    ) as r:
                         for line in r.iter_lines():
                             events.append(line)
                 except httpx.HTTPError:
