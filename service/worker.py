@@ -303,9 +303,13 @@ class LocalExecutor:
             if job is not None and job.status == "running":
                 died = describe_exit(proc.exitcode)
                 self._recover(job, reason or f"the job's worker process ended unexpectedly ({died})")
-            elif job is not None and job.status in ("dismissed", "accepted"):
+                continue
+            if job is not None and job.status in ("dismissed", "accepted"):
                 self.store.clear_pid(job_id)
                 mark_store_failed(self.settings.job_dir(job_id), job.message)
+            if job is not None:  # how it ended, as its owner sees it (its process said so)
+                level = logging.WARNING if job.status == "failed" else logging.INFO
+                log.log(level, "job %s %s: %s", job_id, job.status, job.message)
 
     def _cancel_dismissed(self) -> None:
         for job_id, proc in self.procs.items():
@@ -402,13 +406,12 @@ def requeue_for_stop(store: JobStore, job: Job) -> None:
     """A service that stops puts its running jobs back in the queue first: each stops
     cleanly, writing a checkpoint at the step it stops, and resumes from it when the
     service is back. A planned stop does not count against the job's resume limit."""
-    store.requeue(
-        job.id,
+    message = (
         f"re-queued: the service was stopped while this job ran (at t = {job.sim_time:.4g} s); "
-        "it resumes from its checkpoint when the service runs again",
-        job.sim_time,
-        count=False,
+        "it resumes from its checkpoint when the service runs again"
     )
+    if store.requeue(job.id, message, job.sim_time, count=False):
+        log.info("job %s %s", job.id, message)
 
 
 def recover(store: JobStore, settings, job: Job, how: str) -> None:
@@ -434,6 +437,7 @@ def recover(store: JobStore, settings, job: Job, how: str) -> None:
     why = f"it was resumed {job.resumes} times" + ("" if at is not None else " and has no checkpoint")
     message = f"{how} {where}; {why}; the histories written until then are kept"
     if store.finish(job.id, "failed", message):
+        log.error("job %s failed: %s", job.id, message)
         mark_store_failed(job_dir, message)
 
 

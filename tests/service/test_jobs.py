@@ -401,3 +401,40 @@ def test_a_job_follows_its_share_of_the_cores_as_the_other_job_ends(make_setting
     assert "threads 1 -> 2 at step" in log and "(1 jobs running)" in log, log
     root = zarr.open_group(str(settings.job_dir(long_id) / "results.zarr"), mode="r")
     assert root.attrs["threads"] == 2
+
+
+def test_the_service_log_says_how_each_job_ended(make_settings, caplog):
+    """An operator reads the service's log, not each job's row: a job's end (successful,
+    dismissed, failed after its worker died) is logged with its message."""
+    import logging
+
+    caplog.set_level(logging.INFO, logger="isph.service")
+    settings = make_settings(max_resumes=0)
+    with client_for(settings) as client:
+        done_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
+        assert wait_for(client, done_id, finished)["status"] == "successful"
+        killed_id = client.post("/jobs", json=LONG_JOB).json()["id"]
+        running_with_rows(client, killed_id)
+        os.kill(JobStore(settings.database).get(killed_id).pid, signal.SIGKILL)
+        assert wait_for(client, killed_id, finished, timeout=20)["status"] == "failed"
+        dismissed_id = client.post("/jobs", json=LONG_JOB).json()["id"]
+        running_with_rows(client, dismissed_id)
+        client.delete(f"/jobs/{dismissed_id}")
+
+        def logged(job_id, status, level):
+            return [
+                r
+                for r in caplog.records
+                if r.name == "isph.service"
+                and r.levelno == level
+                and r.getMessage().startswith(f"job {job_id} {status}: ")
+            ]
+
+        deadline = time.monotonic() + 20  # the dismissed job's process stops within seconds
+        while not logged(dismissed_id, "dismissed", logging.INFO) and time.monotonic() < deadline:
+            time.sleep(0.1)
+    [success] = logged(done_id, "successful", logging.INFO)
+    assert success.getMessage().endswith(JobStore(settings.database).get(done_id).message)
+    [failed] = logged(killed_id, "failed", logging.ERROR)
+    assert "SIGKILL" in failed.getMessage() and "it was resumed 0 times" in failed.getMessage()
+    assert logged(dismissed_id, "dismissed", logging.INFO)
