@@ -15,6 +15,7 @@ import tempfile
 import threading
 import zipfile
 from collections import OrderedDict
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Callable
 
@@ -36,6 +37,19 @@ def _open(job_dir: Path):
         return open_store(job_dir / "results.zarr")
     except FileNotFoundError:
         raise ResultsNotFound("this job has no results yet (its store is made when it starts)") from None
+
+
+@contextmanager
+def _being_written():
+    """A store its job is making (when it starts, or starts again from t = 0 after it lost
+    its worker) has its groups a moment before their arrays: an array missing then is no
+    results yet, not a server error (a client polling a job met a 500 there)."""
+    try:
+        yield
+    except (KeyError, FileNotFoundError):
+        raise ResultsNotFound(
+            "this job's results are being written (its store is made when it starts); try again"
+        ) from None
 
 
 def _window(time: np.ndarray, t_start: float | None, t_end: float | None) -> np.ndarray:
@@ -67,10 +81,11 @@ def body_history(
     if body not in names:
         listed = ", ".join(names) if names else "none"
         raise ResultsNotFound(f"body: no body named {body!r} in this job (bodies: {listed})")
-    time = written_time(root)  # of a running job, the rows written whole
-    n = time.size
-    array = root[f"bodies/{body}/{quantity}"]
-    values = np.asarray(array[:n])
+    with _being_written():
+        time = written_time(root)  # of a running job, the rows written whole
+        n = time.size
+        array = root[f"bodies/{body}/{quantity}"]
+        values = np.asarray(array[:n])
     keep = _window(time, t_start, t_end)
     out = {
         "body": body,
@@ -89,18 +104,22 @@ def body_history(
 def body_peaks(job_dir: Path) -> dict:
     """What a sweep's summary reports of each body, from the rows written so far
     (engine.body_figures.body_figures)."""
-    return body_figures(_open(job_dir))
+    root = _open(job_dir)
+    with _being_written():
+        return body_figures(root)
 
 
 def diagnostics(job_dir: Path, t_start: float | None = None, t_end: float | None = None) -> dict:
     root = _open(job_dir)
-    time = written_time(root)
-    n = time.size
-    keep = _window(time, t_start, t_end)
-    group = root["diagnostics"]
-    series = {}
-    for name, array in sorted(group.arrays()):
-        series[name] = {"units": array.attrs.get("units", ""), "values": _clean(np.asarray(array[:n])[keep])}
+    with _being_written():
+        time = written_time(root)
+        n = time.size
+        keep = _window(time, t_start, t_end)
+        group = root["diagnostics"]
+        series = {}
+        for name, array in sorted(group.arrays()):
+            values = np.asarray(array[:n])[keep]
+            series[name] = {"units": array.attrs.get("units", ""), "values": _clean(values)}
     return {"status": root.attrs.get("status"), "time": _clean(time[keep]), "series": series}
 
 

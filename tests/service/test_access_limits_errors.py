@@ -331,3 +331,24 @@ def test_an_isph_variable_that_is_no_setting_is_named_at_start(make_settings, mo
     with caplog.at_level(logging.WARNING, logger="isph.service"), client_for(make_settings(workers=0)):
         pass
     assert any("ISPH_CHEKPOINT_SECONDS is not a setting" in r.getMessage() for r in caplog.records)
+
+
+def test_a_store_caught_while_its_job_makes_it_is_no_results_yet_not_a_500(make_settings):
+    """A job's store has its groups a moment before their arrays (when the job starts, or
+    starts again from t = 0 after its worker died): read then, it is a 404 saying so."""
+    import zarr
+
+    settings = make_settings(workers=0)
+    with client_for(settings) as client:
+        job_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
+        store = settings.job_dir(job_id) / "results.zarr"
+        root = zarr.open_group(store=str(store), mode="w")
+        root.create_array("time", shape=(0,), dtype="f8")
+        root.create_group("bodies/girder")  # and no arrays in it yet, nor diagnostics
+        for path in (
+            f"/jobs/{job_id}/results/bodies/girder?quantity=force",
+            f"/jobs/{job_id}/results/diagnostics",
+        ):
+            answer = client.get(path)
+            assert answer.status_code == 404, (path, answer.text)
+            assert "being written" in answer.json()["detail"]
