@@ -135,6 +135,12 @@ def run_job(
             store.mark_resuming(job_id, resume_at)
         else:
             store.report(job_id, 0.0, 0.0, 0, "building particles")
+        start = (
+            f"resumes from its checkpoint at t = {resume_at:.6g} s"
+            if resume_at is not None
+            else "starts at t = 0"
+        )
+        logging.info("job %s %s in process %d on %d thread(s)", job_id, start, os.getpid(), threads)
         summary = run(
             load_scene(job.scene),
             out=out,
@@ -145,6 +151,9 @@ def run_job(
             overwrite=True,  # the job's own folder: what a lost attempt left there is its own
         )
         _report_end(store, job_id, summary, saved_time(out))
+        ended = store.get(job_id)
+        if ended is not None:
+            logging.info("job %s %s: %s", job_id, ended.status, ended.message)
     except BaseException as exc:  # noqa: BLE001 - a job process must always leave a final state
         logging.error("job %s crashed:\n%s", job_id, traceback.format_exc())
         store.finish(job_id, "failed", f"internal error in the job process: {type(exc).__name__}: {exc}")

@@ -435,6 +435,12 @@ def test_the_service_log_says_how_each_job_ended(make_settings, caplog):
             time.sleep(0.1)
     [success] = logged(done_id, "successful", logging.INFO)
     assert success.getMessage().endswith(JobStore(settings.database).get(done_id).message)
+    # and the job's own job.log says how it started and how it ended
+    job_log = (settings.job_dir(done_id) / "job.log").read_text()
+    assert f"job {done_id} starts at t = 0 in process" in job_log
+    assert f"job {done_id} successful: complete:" in job_log
+    killed_log = (settings.job_dir(killed_id) / "job.log").read_text()
+    assert f"job {killed_id} starts at t = 0" in killed_log
     [failed] = logged(killed_id, "failed", logging.ERROR)
     assert "SIGKILL" in failed.getMessage() and "it was resumed 0 times" in failed.getMessage()
     assert logged(dismissed_id, "dismissed", logging.INFO)
