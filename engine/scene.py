@@ -110,21 +110,37 @@ def _crossing_edges(vertices: list[list[float]]) -> tuple[int, int] | None:
             & (point[..., 1] <= np.maximum(origin[..., 1], tip[..., 1]) + 1e-12 * scale)
         )
 
-    a, b = np.triu_indices(n, k=2)
-    keep = ~((a == 0) & (b == n - 1))  # the last edge and the first share vertex 0
-    a, b = a[keep], b[keep]
-    p1, p2, q1, q2 = start[a], end[a], start[b], end[b]
-    d1, d2 = side(q1, q2, p1), side(q1, q2, p2)
-    d3, d4 = side(p1, p2, q1), side(p1, p2, q2)
-    hit = (d1 * d2 < 0) & (d3 * d4 < 0)
-    hit |= (d1 == 0) & on_segment(q1, q2, p1)
-    hit |= (d2 == 0) & on_segment(q1, q2, p2)
-    hit |= (d3 == 0) & on_segment(p1, p2, q1)
-    hit |= (d4 == 0) & on_segment(p1, p2, q2)
-    if not hit.any():
-        return None
-    first = int(np.flatnonzero(hit)[0])
-    return int(a[first]), int(b[first])
+    # The pairs a < b - 1 in order of a, then b, a block of edges a at a time (so the
+    # first pair found is the same): all n^2/2 pairs at once had a 20000-vertex polygon,
+    # 0.8 MB of JSON sent to POST /estimate, grow the service to 23 GB until the
+    # out-of-memory killer took it; a block of 500k pairs takes about 100 MB.
+    rows = max(1, _PAIRS_PER_BLOCK // max(n, 1))
+    for first_a in range(0, n, rows):
+        a_range = np.arange(first_a, min(n, first_a + rows))
+        counts = np.maximum(n - (a_range + 2), 0)
+        a = np.repeat(a_range, counts)
+        if a.size == 0:
+            continue
+        offsets = np.arange(a.size) - np.repeat(np.cumsum(counts) - counts, counts)
+        b = a + 2 + offsets
+        keep = ~((a == 0) & (b == n - 1))  # the last edge and the first share vertex 0
+        a, b = a[keep], b[keep]
+        p1, p2, q1, q2 = start[a], end[a], start[b], end[b]
+        d1, d2 = side(q1, q2, p1), side(q1, q2, p2)
+        d3, d4 = side(p1, p2, q1), side(p1, p2, q2)
+        hit = (d1 * d2 < 0) & (d3 * d4 < 0)
+        hit |= (d1 == 0) & on_segment(q1, q2, p1)
+        hit |= (d2 == 0) & on_segment(q1, q2, p2)
+        hit |= (d3 == 0) & on_segment(p1, p2, q1)
+        hit |= (d4 == 0) & on_segment(p1, p2, q2)
+        if hit.any():
+            found = int(np.flatnonzero(hit)[0])
+            return int(a[found]), int(b[found])
+    return None
+
+
+# pairs of edges _crossing_edges tests at once (about 200 bytes of temporaries each)
+_PAIRS_PER_BLOCK = 500_000
 
 
 class Circle(_Model):

@@ -539,3 +539,37 @@ def test_a_washout_parameter_that_breaks_its_layout_is_refused_by_name(parameter
         build_preset("bridge_washout", **{parameter: value})
     message = str(info.value)
     assert message.startswith(f"parameters.{parameter}: ") and reason in message, message
+
+
+def test_a_polygon_of_many_vertices_is_checked_in_bounded_memory(monkeypatch):
+    """The self-crossing check goes through the edge pairs a block at a time: a 20000-vertex
+    polygon (0.8 MB of JSON, within the service's request limit) had made it allocate all
+    2e8 pairs at once, 23 GB, until the out-of-memory killer took the service. The block
+    size changes nothing in the answer: the same first crossing pair, in the same order."""
+    import tracemalloc
+
+    import numpy as np
+
+    import engine.scene as scene_module
+
+    n = 3000
+    circle = [
+        [0.5 + 0.2 * math.cos(2 * math.pi * k / n), 0.5 + 0.2 * math.sin(2 * math.pi * k / n)]
+        for k in range(n)
+    ]
+    tracemalloc.start()
+    try:
+        assert scene_module._crossing_edges(circle) is None
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 250e6, f"{peak / 1e6:.0f} MB for {n} vertices"  # all pairs at once: over 500 MB
+
+    rng = np.random.default_rng(7)
+    polygons = [
+        rng.integers(0, 6, size=(int(rng.integers(4, 30)), 2)).astype(float).tolist() for _ in range(200)
+    ]
+    whole = [scene_module._crossing_edges(p) for p in polygons]
+    assert any(w is not None for w in whole) and any(w is None for w in whole)
+    monkeypatch.setattr(scene_module, "_PAIRS_PER_BLOCK", 7)  # blocks of a few rows of pairs
+    assert [scene_module._crossing_edges(p) for p in polygons] == whole
