@@ -179,5 +179,19 @@ def serve(settings: Settings) -> None:
         host=settings.host,
         port=settings.port,
         log_level="info",
+        log_config=_timestamped_log_config(),
         timeout_graceful_shutdown=settings.shutdown_grace_seconds,
     )
+
+
+def _timestamped_log_config() -> dict:
+    """uvicorn's logging, with the time in front of its lines as in the service's own
+    (its access and error lines had none, so they could not be put beside a job's events)."""
+    import copy
+
+    from uvicorn.config import LOGGING_CONFIG
+
+    config = copy.deepcopy(LOGGING_CONFIG)
+    for formatter in config["formatters"].values():
+        formatter["fmt"] = "%(asctime)s " + formatter["fmt"]
+    return config

@@ -149,3 +149,11 @@ def test_a_stopped_service_does_not_wait_for_a_client_following_events(tmp_path)
     job = JobStore(data / "jobs.sqlite3").get(job_id)
     assert job.status == "accepted" and "re-queued: the service was stopped" in job.message, job
     assert saved_time(data / "jobs" / job_id) is not None
+    # uvicorn's lines carry the time, as the service's own do
+    import re
+
+    lines = (tmp_path / "service.log").read_text().splitlines()
+    stamp = r"^\d{4}-\d\d-\d\d \d\d:\d\d:\d\d,\d{3} "
+    access = [line for line in lines if '"GET /health HTTP/1.1" 200' in line]
+    assert access and all(re.match(stamp, line) for line in access), access[:2]
+    assert any(re.match(stamp + r"INFO: +Shutting down", line) for line in lines), lines
