@@ -768,10 +768,11 @@ def health(svc: Svc) -> Health:
     alive = executor is not None and executor.alive
     workers = svc.settings.workers
     queue_only = executor is None and svc.settings.executor == "local" and workers == 0
-    error = getattr(executor, "error", None) if executor is not None and not alive else None
+    # a local dispatcher that is alive but fails its turns (a full disk) is degraded too
+    error = getattr(executor, "error", None) if executor is not None else None
     busy = executor.busy() if executor is not None else 0
     return Health(
-        status="ok" if alive or queue_only else "degraded",
+        status="ok" if (alive or queue_only) and error is None else "degraded",
         version=__version__,
         executor=svc.settings.executor,
         executor_error=error,

@@ -247,6 +247,9 @@ class LocalExecutor:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
+        # why the dispatcher's last turn failed (GET /health is then degraded), None if it went
+        self.error: str | None = None
+        self._error_logged_at = 0.0
 
     # lifecycle
     def start(self) -> None:
@@ -296,9 +299,27 @@ class LocalExecutor:
                     self._cancel_dismissed()
                     self._watch_heartbeats()
                     self._start_accepted()
-            except Exception:  # noqa: BLE001 - the dispatcher must survive a bad moment
-                log.exception("dispatcher iteration failed")
+            except Exception as exc:  # noqa: BLE001 - the dispatcher must survive a bad moment
+                self._failed_turn(exc)
+            else:
+                if self.error is not None:
+                    log.info("the dispatcher works again (it had failed: %s)", self.error)
+                    self.error = None
             self._stop.wait(self.settings.poll_seconds)
+
+    # A failure that lasts (a full disk: 'database or disk is full') fails every turn, five
+    # a second: its traceback is logged when it is new and then once a minute, not each turn.
+    ERROR_LOG_SECONDS = 60.0
+
+    def _failed_turn(self, exc: Exception) -> None:
+        error = f"the dispatcher's last turn failed: {type(exc).__name__}: {exc}"
+        now = time.monotonic()
+        if error != self.error or now - self._error_logged_at >= self.ERROR_LOG_SECONDS:
+            log.exception(
+                "dispatcher iteration failed (logged again in %.0f s if it goes on)", self.ERROR_LOG_SECONDS
+            )
+            self._error_logged_at = now
+        self.error = error
 
     def _reap(self) -> None:
         for job_id, proc in list(self.procs.items()):

@@ -444,3 +444,42 @@ def test_the_service_log_says_how_each_job_ended(make_settings, caplog):
     [failed] = logged(killed_id, "failed", logging.ERROR)
     assert "SIGKILL" in failed.getMessage() and "it was resumed 0 times" in failed.getMessage()
     assert logged(dismissed_id, "dismissed", logging.INFO)
+
+
+def test_a_dispatcher_failing_its_turns_makes_health_degraded_and_logs_once(make_settings, caplog):
+    """A lasting failure of the dispatcher's turn (a full disk: every write to the job
+    store fails) used to log a traceback every poll, five a second, while GET /health said
+    ok. Health is degraded with the reason while it lasts, the traceback logged once, and
+    health is ok again once a turn goes through."""
+    import logging
+    import sqlite3
+
+    caplog.set_level(logging.INFO, logger="isph.service")
+    settings = make_settings()
+    with client_for(settings) as client:
+        executor = client.app.state.services.executor
+        assert client.get("/health").json()["status"] == "ok"
+
+        def full(*args, **kwargs):
+            raise sqlite3.OperationalError("database or disk is full")
+
+        executor._start_accepted = full  # the turn's last part: what a full disk fails
+        deadline = time.monotonic() + 10
+        while executor.error is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(1.0)  # some twenty failed turns at poll_seconds = 0.05
+        health = client.get("/health").json()
+        assert health["status"] == "degraded" and health["dispatcher_alive"] is True
+        assert "database or disk is full" in health["executor_error"]
+        failed = [r for r in caplog.records if r.getMessage().startswith("dispatcher iteration failed")]
+        assert len(failed) == 1 and failed[0].exc_info is not None
+
+        del executor._start_accepted  # the disk has room again
+        deadline = time.monotonic() + 10
+        while client.get("/health").json()["status"] != "ok" and time.monotonic() < deadline:
+            time.sleep(0.05)
+        health = client.get("/health").json()
+        assert health["status"] == "ok" and health["executor_error"] is None
+        assert any(r.getMessage().startswith("the dispatcher works again") for r in caplog.records)
+        job_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
+        assert wait_for(client, job_id, finished)["status"] == "successful"
