@@ -484,6 +484,11 @@ class JobStore:
             )
             return cursor.rowcount == 1
 
+    def set_requeued(self, job_id: str, message: str, resume_from: float) -> bool:
+        """A re-queued (accepted) job's message and the time it goes on from, once it is
+        known better than when it was re-queued (a no-op once it runs again)."""
+        return self._update_if(job_id, ("accepted",), message=message, resumed_from=resume_from)
+
     def unclaim(self, job_id: str, message: str) -> bool:
         """A job claimed (running) whose process was never started goes back to the queue
         in its old place, as if never claimed (a no-op once it has a process)."""

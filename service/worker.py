@@ -263,18 +263,22 @@ class LocalExecutor:
         if self._thread is not None:
             self._thread.join(timeout=10)
         with self._lock:
+            requeued = set()
             for job_id, proc in self.procs.items():
                 job = self.store.get(job_id)
                 if job is not None and job.status == "running":
                     requeue_for_stop(self.store, job)
+                    requeued.add(job_id)
                 if proc.is_alive():
                     proc.terminate()
             deadline = time.monotonic() + self.settings.cancel_grace_seconds
-            for proc in self.procs.values():
+            for job_id, proc in self.procs.items():
                 proc.join(timeout=max(0.0, deadline - time.monotonic()))
                 if proc.is_alive():
                     proc.kill()
                     proc.join(timeout=5)
+                    if job_id in requeued:
+                        killed_at_stop(self.store, self.settings, job_id)
             self._reap()
 
     @property
@@ -442,6 +446,33 @@ def requeue_for_stop(store: JobStore, job: Job) -> None:
     )
     if store.requeue(job.id, message, job.sim_time, count=False):
         log.info("job %s %s", job.id, message)
+
+
+def killed_at_stop(store: JobStore, settings, job_id: str) -> None:
+    """A job re-queued by a stop whose process did not stop within the grace period and was
+    killed: it may have written no checkpoint at the step it stopped. Its message says
+    where it will really go on from (requeue_for_stop's promise of a checkpoint there would
+    be wrong), the checkpoint an earlier attempt left, or t = 0."""
+    from engine.checkpoint import saved_time
+
+    job = store.get(job_id)
+    if job is None or job.status != "accepted":
+        return
+    at = saved_time(settings.job_dir(job_id))
+    head = (
+        f"re-queued: the service was stopped while this job ran (at t = {job.sim_time:.4g} s) and its "
+        f"process, not stopped within {settings.cancel_grace_seconds:g} s, was killed"
+    )
+    if at is not None:
+        message = (
+            f"{head}; it resumes from its last checkpoint, at t = {at:.4g} s, when the service runs again"
+        )
+    else:
+        message = (
+            f"{head} before it wrote a checkpoint; it starts again from t = 0 when the service runs again"
+        )
+    if store.set_requeued(job_id, message, at if at is not None else 0.0):
+        log.warning("job %s %s", job_id, message)
 
 
 def recover(store: JobStore, settings, job: Job, how: str) -> None:

@@ -483,3 +483,26 @@ def test_a_dispatcher_failing_its_turns_makes_health_degraded_and_logs_once(make
         assert any(r.getMessage().startswith("the dispatcher works again") for r in caplog.records)
         job_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
         assert wait_for(client, job_id, finished)["status"] == "successful"
+
+
+def test_a_job_killed_at_a_stop_before_its_checkpoint_says_it_starts_again(make_settings):
+    """A stopped service re-queues its running job saying it resumes from its checkpoint;
+    one whose process does not stop within the grace period is killed, and may have
+    written none: its message then says it starts again from t = 0, not from a checkpoint
+    that does not exist (a review had 'resumes from its checkpoint' at t = 7.08 s with no
+    checkpoint.h5 in the job's folder)."""
+    settings = make_settings(checkpoint_seconds=1e6)  # no checkpoint before the stop's own
+    with client_for(settings) as client:
+        job_id = client.post("/jobs", json=LONG_JOB).json()["id"]
+        running_with_rows(client, job_id)
+        pid = JobStore(settings.database).get(job_id).pid
+        os.kill(pid, signal.SIGSTOP)  # a step that outlasts the grace: SIGTERM waits, SIGKILL does not
+    job = JobStore(settings.database).get(job_id)
+    assert not pid_alive(pid)
+    assert saved_time(settings.job_dir(job_id)) is None
+    assert job.status == "accepted" and job.resumes == 0
+    assert "was killed before it wrote a checkpoint; it starts again from t = 0" in job.message, job.message
+    assert job.resumed_from == 0.0
+    with client_for(settings) as client:
+        done = wait_for(client, job_id, finished)
+        assert done["status"] == "successful", done
