@@ -169,6 +169,7 @@ def serve(settings: Settings) -> None:
             f"error: no bearer tokens are configured, so the service only listens on loopback, not on "
             f"{settings.host}; set ISPH_TOKENS or ISPH_TOKENS_FILE (see `isph token`)"
         )
+    lock = _hold_data_dir(settings)  # noqa: F841 - held while the service runs
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(levelname)s %(message)s")
     app = create_app(settings)
     # Without a timeout, uvicorn waits for every open connection before it shuts the app
@@ -182,6 +183,34 @@ def serve(settings: Settings) -> None:
         log_config=_timestamped_log_config(),
         timeout_graceful_shutdown=settings.shutdown_grace_seconds,
     )
+
+
+def _hold_data_dir(settings: Settings):
+    """The data directory's lock, held by the one service whose local workers run its jobs
+    (an open file, closed when the process ends however it ends; job processes do not
+    inherit it). A second `isph serve` on the same directory ran its jobs too, each taking
+    its share of cores the other's jobs already had, with nothing said."""
+    if settings.executor != "local" or settings.workers == 0:
+        return None  # Dask runs the jobs; a queue-only service runs none
+    import fcntl
+
+    settings.data_dir.mkdir(parents=True, exist_ok=True)
+    path = settings.data_dir / "service.lock"
+    handle = open(path, "a+")  # noqa: SIM115 - kept open for the life of the process
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        handle.seek(0)
+        holder = handle.read().strip() or "another process"
+        handle.close()
+        raise SystemExit(
+            f"error: {settings.data_dir} is in use by another service ({holder}) that runs its jobs; "
+            "stop it first, or give this one its own ISPH_DATA_DIR"
+        ) from None
+    handle.truncate(0)
+    handle.write(f"pid {os.getpid()}, port {settings.port}\n")
+    handle.flush()
+    return handle
 
 
 def _timestamped_log_config() -> dict:

@@ -16,7 +16,7 @@ from service.demo import free_port, wait_healthy
 from service.worker import pid_alive
 
 
-def _serve(data_dir, port, log):
+def _serve(data_dir, port, log, **settings):
     env = dict(
         os.environ,
         ISPH_DATA_DIR=str(data_dir),
@@ -24,6 +24,7 @@ def _serve(data_dir, port, log):
         ISPH_WORKERS="1",
         ISPH_HEARTBEAT_SECONDS="0.2",
         ISPH_POLL_SECONDS="0.05",
+        **{f"ISPH_{name.upper()}": str(value) for name, value in settings.items()},
     )
     return subprocess.Popen(
         [sys.executable, "-m", "engine.cli", "serve"], env=env, stdout=log, stderr=subprocess.STDOUT
@@ -107,11 +108,14 @@ def test_a_stopped_service_does_not_wait_for_a_client_following_events(tmp_path)
     data = tmp_path / "data"
     port = free_port()
     with open(tmp_path / "service.log", "w") as log:
-        service = _serve(data, port, log)
+        service = _serve(data, port, log, shutdown_grace_seconds=1)
         try:
             with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30) as client:
                 wait_healthy(client, service)
-                job_id = client.post("/jobs", json=LONG_JOB).json()["id"]
+                # a job that outlasts the stop by far (a fixed girder stays in the domain)
+                params = LONG_JOB["parameters"] | {"girder": "fixed", "t_end": 20.0}
+                request = {"preset": "bridge_washout", "parameters": params}
+                job_id = client.post("/jobs", json=request).json()["id"]
                 _wait(client, job_id, {"running"})
                 while client.get(f"/jobs/{job_id}").json()["step"] < 5:
                     time.sleep(0.2)
@@ -137,7 +141,7 @@ def test_a_stopped_service_does_not_wait_for_a_client_following_events(tmp_path)
             service.send_signal(signal.SIGTERM)
             # uvicorn re-raises the signal once it has shut down
             assert service.wait(timeout=40) in (0, -signal.SIGTERM)
-            # the shutdown grace (5 s), the dispatcher's turn and the job's clean stop
+            # the shutdown grace (1 s here), the dispatcher's turn and the job's clean stop
             assert time.monotonic() - stopped < 30
         finally:
             if service.poll() is None:
@@ -157,3 +161,41 @@ def test_a_stopped_service_does_not_wait_for_a_client_following_events(tmp_path)
     access = [line for line in lines if '"GET /health HTTP/1.1" 200' in line]
     assert access and all(re.match(stamp, line) for line in access), access[:2]
     assert any(re.match(stamp + r"INFO: +Shutting down", line) for line in lines), lines
+
+
+def test_a_second_service_on_the_same_data_dir_is_refused(tmp_path):
+    """Two services with local workers on one data directory both ran its jobs (three at
+    once on two cores in a review, each sized for its own service's share); the second is
+    refused, naming the first, and the directory is free again once the first is gone,
+    however it went (SIGKILL included: its orphaned job processes do not hold it)."""
+    data = tmp_path / "data"
+    port = free_port()
+    with open(tmp_path / "service.log", "w") as log:
+        first = _serve(data, port, log)
+        try:
+            with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30) as client:
+                wait_healthy(client, first)
+                job_id = client.post("/jobs", json=LONG_JOB).json()["id"]
+                _wait(client, job_id, {"running"})
+                second = subprocess.run(
+                    [sys.executable, "-m", "engine.cli", "serve"],
+                    env=dict(
+                        os.environ, ISPH_DATA_DIR=str(data), ISPH_PORT=str(free_port()), ISPH_WORKERS="1"
+                    ),
+                    capture_output=True,
+                    text=True,
+                    timeout=60,
+                )
+                assert second.returncode != 0
+                assert "is in use by another service" in second.stderr and f"pid {first.pid}" in second.stderr
+                assert client.get("/health").json()["status"] == "ok"  # the first goes on
+        finally:
+            first.send_signal(signal.SIGKILL)
+            first.wait(timeout=10)
+        third = _serve(data, port, log)  # while the orphaned job process may still be stopping
+        try:
+            with httpx.Client(base_url=f"http://127.0.0.1:{port}", timeout=30) as client:
+                assert wait_healthy(client, third)["status"] == "ok"
+        finally:
+            third.send_signal(signal.SIGINT)
+            assert third.wait(timeout=30) == 0
