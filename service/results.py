@@ -15,6 +15,7 @@ import tempfile
 import threading
 import zipfile
 from collections import OrderedDict
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Callable
 
@@ -22,7 +23,7 @@ import numpy as np
 
 from engine.body_figures import body_figures
 from engine.body_figures import body_names as _body_names
-from engine.results import COMPONENT_LABELS, open_store, units_for, written_time
+from engine.results import COMPONENT_LABELS, open_store, stored_scene, units_for, written_time
 
 QUANTITIES = ("displacement", "rotation", "velocity", "force", "force_surface", "moment", "released")
 
@@ -36,6 +37,19 @@ def _open(job_dir: Path):
         return open_store(job_dir / "results.zarr")
     except FileNotFoundError:
         raise ResultsNotFound("this job has no results yet (its store is made when it starts)") from None
+
+
+@contextmanager
+def _being_written():
+    """A store its job is making (when it starts, or starts again from t = 0 after it lost
+    its worker) has its groups a moment before their arrays: an array missing then is no
+    results yet, not a server error (a client polling a job met a 500 there)."""
+    try:
+        yield
+    except (KeyError, FileNotFoundError):
+        raise ResultsNotFound(
+            "this job's results are being written (its store is made when it starts); try again"
+        ) from None
 
 
 def _window(time: np.ndarray, t_start: float | None, t_end: float | None) -> np.ndarray:
@@ -73,10 +87,11 @@ def body_history(
     if body not in names:
         listed = ", ".join(names) if names else "none"
         raise ResultsNotFound(f"body: no body named {body!r} in this job (bodies: {listed})")
-    time = written_time(root)  # of a running job, the rows written whole
-    n = time.size
-    array = root[f"bodies/{body}/{quantity}"]
-    values = np.asarray(array[:n])
+    with _being_written():
+        time = written_time(root)  # of a running job, the rows written whole
+        n = time.size
+        array = root[f"bodies/{body}/{quantity}"]
+        values = np.asarray(array[:n])
     keep = _window(time, t_start, t_end)
     out = {
         "body": body,
@@ -95,19 +110,22 @@ def body_history(
 def body_peaks(job_dir: Path) -> dict:
     """What a sweep's summary reports of each body, from the rows written so far
     (engine.body_figures.body_figures)."""
-    return body_figures(_open(job_dir))
+    root = _open(job_dir)
+    with _being_written():
+        return body_figures(root)
 
 
 def diagnostics(job_dir: Path, t_start: float | None = None, t_end: float | None = None) -> dict:
     root = _open(job_dir)
-    time = written_time(root)
-    n = time.size
-    keep = _window(time, t_start, t_end)
-    group = root["diagnostics"]
-    series = {}
-    for name, array in sorted(group.arrays()):
-        units = units_for(array.attrs.get("units", ""), _dimension(root))
-        series[name] = {"units": units, "values": _clean(np.asarray(array[:n])[keep])}
+    with _being_written():
+        time = written_time(root)
+        n = time.size
+        keep = _window(time, t_start, t_end)
+        group = root["diagnostics"]
+        series = {}
+        for name, array in sorted(group.arrays()):
+            units = units_for(array.attrs.get("units", ""), _dimension(root))
+            series[name] = {"units": units, "values": _clean(np.asarray(array[:n])[keep])}
     return {"status": root.attrs.get("status"), "time": _clean(time[keep]), "series": series}
 
 
@@ -124,13 +142,15 @@ def station_history(
     station, in the order of `names`."""
     group, quantity = STATIONS[kind]
     root = _open(job_dir)
-    labels = root[f"{group}/{kind[:-1]}"].attrs if f"{group}/{kind[:-1]}" in root else {}
-    if not labels.get("names"):
+    if not stored_scene(root).get(kind):
         raise ResultsNotFound(f"{kind}: this job's scene has no {kind}")
-    time = written_time(root)
-    n = time.size
-    keep = _window(time, t_start, t_end)
-    array = root[f"{group}/{quantity}"]
+    with _being_written():
+        labels = root[f"{group}/{kind[:-1]}"].attrs
+        time = written_time(root)
+        n = time.size
+        keep = _window(time, t_start, t_end)
+        array = root[f"{group}/{quantity}"]
+        values = np.asarray(array[:n])[keep]
     return {
         "quantity": quantity,
         "units": array.attrs.get("units", ""),
@@ -139,7 +159,7 @@ def station_history(
         "positions": [list(p) for p in labels.get("positions", [])],
         "status": root.attrs.get("status"),
         "time": _clean(time[keep]),
-        "values": _clean(np.asarray(array[:n])[keep]),
+        "values": _clean(values),
     }
 
 

@@ -135,6 +135,12 @@ def run_job(
             store.mark_resuming(job_id, resume_at)
         else:
             store.report(job_id, 0.0, 0.0, 0, "building particles")
+        start = (
+            f"resumes from its checkpoint at t = {resume_at:.6g} s"
+            if resume_at is not None
+            else "starts at t = 0"
+        )
+        logging.info("job %s %s in process %d on %d thread(s)", job_id, start, os.getpid(), threads)
         summary = run(
             load_scene(job.scene),
             out=out,
@@ -145,6 +151,9 @@ def run_job(
             overwrite=True,  # the job's own folder: what a lost attempt left there is its own
         )
         _report_end(store, job_id, summary, saved_time(out))
+        ended = store.get(job_id)
+        if ended is not None:
+            logging.info("job %s %s: %s", job_id, ended.status, ended.message)
     except BaseException as exc:  # noqa: BLE001 - a job process must always leave a final state
         logging.error("job %s crashed:\n%s", job_id, traceback.format_exc())
         store.finish(job_id, "failed", f"internal error in the job process: {type(exc).__name__}: {exc}")
@@ -238,6 +247,9 @@ class LocalExecutor:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
+        # why the dispatcher's last turn failed (GET /health is then degraded), None if it went
+        self.error: str | None = None
+        self._error_logged_at = 0.0
 
     # lifecycle
     def start(self) -> None:
@@ -251,18 +263,22 @@ class LocalExecutor:
         if self._thread is not None:
             self._thread.join(timeout=10)
         with self._lock:
+            requeued = set()
             for job_id, proc in self.procs.items():
                 job = self.store.get(job_id)
                 if job is not None and job.status == "running":
                     requeue_for_stop(self.store, job)
+                    requeued.add(job_id)
                 if proc.is_alive():
                     proc.terminate()
             deadline = time.monotonic() + self.settings.cancel_grace_seconds
-            for proc in self.procs.values():
+            for job_id, proc in self.procs.items():
                 proc.join(timeout=max(0.0, deadline - time.monotonic()))
                 if proc.is_alive():
                     proc.kill()
                     proc.join(timeout=5)
+                    if job_id in requeued:
+                        killed_at_stop(self.store, self.settings, job_id)
             self._reap()
 
     @property
@@ -287,9 +303,27 @@ class LocalExecutor:
                     self._cancel_dismissed()
                     self._watch_heartbeats()
                     self._start_accepted()
-            except Exception:  # noqa: BLE001 - the dispatcher must survive a bad moment
-                log.exception("dispatcher iteration failed")
+            except Exception as exc:  # noqa: BLE001 - the dispatcher must survive a bad moment
+                self._failed_turn(exc)
+            else:
+                if self.error is not None:
+                    log.info("the dispatcher works again (it had failed: %s)", self.error)
+                    self.error = None
             self._stop.wait(self.settings.poll_seconds)
+
+    # A failure that lasts (a full disk: 'database or disk is full') fails every turn, five
+    # a second: its traceback is logged when it is new and then once a minute, not each turn.
+    ERROR_LOG_SECONDS = 60.0
+
+    def _failed_turn(self, exc: Exception) -> None:
+        error = f"the dispatcher's last turn failed: {type(exc).__name__}: {exc}"
+        now = time.monotonic()
+        if error != self.error or now - self._error_logged_at >= self.ERROR_LOG_SECONDS:
+            log.exception(
+                "dispatcher iteration failed (logged again in %.0f s if it goes on)", self.ERROR_LOG_SECONDS
+            )
+            self._error_logged_at = now
+        self.error = error
 
     def _reap(self) -> None:
         for job_id, proc in list(self.procs.items()):
@@ -303,9 +337,13 @@ class LocalExecutor:
             if job is not None and job.status == "running":
                 died = describe_exit(proc.exitcode)
                 self._recover(job, reason or f"the job's worker process ended unexpectedly ({died})")
-            elif job is not None and job.status in ("dismissed", "accepted"):
+                continue
+            if job is not None and job.status in ("dismissed", "accepted"):
                 self.store.clear_pid(job_id)
                 mark_store_failed(self.settings.job_dir(job_id), job.message)
+            if job is not None:  # how it ended, as its owner sees it (its process said so)
+                level = logging.WARNING if job.status == "failed" else logging.INFO
+                log.log(level, "job %s %s: %s", job_id, job.status, job.message)
 
     def _cancel_dismissed(self) -> None:
         for job_id, proc in self.procs.items():
@@ -402,13 +440,39 @@ def requeue_for_stop(store: JobStore, job: Job) -> None:
     """A service that stops puts its running jobs back in the queue first: each stops
     cleanly, writing a checkpoint at the step it stops, and resumes from it when the
     service is back. A planned stop does not count against the job's resume limit."""
-    store.requeue(
-        job.id,
+    message = (
         f"re-queued: the service was stopped while this job ran (at t = {job.sim_time:.4g} s); "
-        "it resumes from its checkpoint when the service runs again",
-        job.sim_time,
-        count=False,
+        "it resumes from its checkpoint when the service runs again"
     )
+    if store.requeue(job.id, message, job.sim_time, count=False):
+        log.info("job %s %s", job.id, message)
+
+
+def killed_at_stop(store: JobStore, settings, job_id: str) -> None:
+    """A job re-queued by a stop whose process did not stop within the grace period and was
+    killed: it may have written no checkpoint at the step it stopped. Its message says
+    where it will really go on from (requeue_for_stop's promise of a checkpoint there would
+    be wrong), the checkpoint an earlier attempt left, or t = 0."""
+    from engine.checkpoint import saved_time
+
+    job = store.get(job_id)
+    if job is None or job.status != "accepted":
+        return
+    at = saved_time(settings.job_dir(job_id))
+    head = (
+        f"re-queued: the service was stopped while this job ran (at t = {job.sim_time:.4g} s) and its "
+        f"process, not stopped within {settings.cancel_grace_seconds:g} s, was killed"
+    )
+    if at is not None:
+        message = (
+            f"{head}; it resumes from its last checkpoint, at t = {at:.4g} s, when the service runs again"
+        )
+    else:
+        message = (
+            f"{head} before it wrote a checkpoint; it starts again from t = 0 when the service runs again"
+        )
+    if store.set_requeued(job_id, message, at if at is not None else 0.0):
+        log.warning("job %s %s", job_id, message)
 
 
 def recover(store: JobStore, settings, job: Job, how: str) -> None:
@@ -434,6 +498,7 @@ def recover(store: JobStore, settings, job: Job, how: str) -> None:
     why = f"it was resumed {job.resumes} times" + ("" if at is not None else " and has no checkpoint")
     message = f"{how} {where}; {why}; the histories written until then are kept"
     if store.finish(job.id, "failed", message):
+        log.error("job %s failed: %s", job.id, message)
         mark_store_failed(job_dir, message)
 
 

@@ -430,3 +430,108 @@ def test_a_job_follows_its_share_of_the_cores_as_the_other_job_ends(make_setting
     assert "threads 1 -> 2 at step" in log and "(1 jobs running)" in log, log
     root = zarr.open_group(str(settings.job_dir(long_id) / "results.zarr"), mode="r")
     assert root.attrs["threads"] == 2
+
+
+def test_the_service_log_says_how_each_job_ended(make_settings, caplog):
+    """An operator reads the service's log, not each job's row: a job's end (successful,
+    dismissed, failed after its worker died) is logged with its message."""
+    import logging
+
+    caplog.set_level(logging.INFO, logger="isph.service")
+    settings = make_settings(max_resumes=0)
+    with client_for(settings) as client:
+        done_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
+        assert wait_for(client, done_id, finished)["status"] == "successful"
+        killed_id = client.post("/jobs", json=LONG_JOB).json()["id"]
+        running_with_rows(client, killed_id)
+        os.kill(JobStore(settings.database).get(killed_id).pid, signal.SIGKILL)
+        assert wait_for(client, killed_id, finished, timeout=20)["status"] == "failed"
+        dismissed_id = client.post("/jobs", json=LONG_JOB).json()["id"]
+        running_with_rows(client, dismissed_id)
+        client.delete(f"/jobs/{dismissed_id}")
+
+        def logged(job_id, status, level):
+            return [
+                r
+                for r in caplog.records
+                if r.name == "isph.service"
+                and r.levelno == level
+                and r.getMessage().startswith(f"job {job_id} {status}: ")
+            ]
+
+        deadline = time.monotonic() + 20  # the dismissed job's process stops within seconds
+        while not logged(dismissed_id, "dismissed", logging.INFO) and time.monotonic() < deadline:
+            time.sleep(0.1)
+    [success] = logged(done_id, "successful", logging.INFO)
+    assert success.getMessage().endswith(JobStore(settings.database).get(done_id).message)
+    # and the job's own job.log says how it started and how it ended
+    job_log = (settings.job_dir(done_id) / "job.log").read_text()
+    assert f"job {done_id} starts at t = 0 in process" in job_log
+    assert f"job {done_id} successful: complete:" in job_log
+    killed_log = (settings.job_dir(killed_id) / "job.log").read_text()
+    assert f"job {killed_id} starts at t = 0" in killed_log
+    [failed] = logged(killed_id, "failed", logging.ERROR)
+    assert "SIGKILL" in failed.getMessage() and "it was resumed 0 times" in failed.getMessage()
+    assert logged(dismissed_id, "dismissed", logging.INFO)
+
+
+def test_a_dispatcher_failing_its_turns_makes_health_degraded_and_logs_once(make_settings, caplog):
+    """A lasting failure of the dispatcher's turn (a full disk: every write to the job
+    store fails) used to log a traceback every poll, five a second, while GET /health said
+    ok. Health is degraded with the reason while it lasts, the traceback logged once, and
+    health is ok again once a turn goes through."""
+    import logging
+    import sqlite3
+
+    caplog.set_level(logging.INFO, logger="isph.service")
+    settings = make_settings()
+    with client_for(settings) as client:
+        executor = client.app.state.services.executor
+        assert client.get("/health").json()["status"] == "ok"
+
+        def full(*args, **kwargs):
+            raise sqlite3.OperationalError("database or disk is full")
+
+        executor._start_accepted = full  # the turn's last part: what a full disk fails
+        deadline = time.monotonic() + 10
+        while executor.error is None and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(1.0)  # some twenty failed turns at poll_seconds = 0.05
+        health = client.get("/health").json()
+        assert health["status"] == "degraded" and health["dispatcher_alive"] is True
+        assert "database or disk is full" in health["executor_error"]
+        failed = [r for r in caplog.records if r.getMessage().startswith("dispatcher iteration failed")]
+        assert len(failed) == 1 and failed[0].exc_info is not None
+
+        del executor._start_accepted  # the disk has room again
+        deadline = time.monotonic() + 10
+        while client.get("/health").json()["status"] != "ok" and time.monotonic() < deadline:
+            time.sleep(0.05)
+        health = client.get("/health").json()
+        assert health["status"] == "ok" and health["executor_error"] is None
+        assert any(r.getMessage().startswith("the dispatcher works again") for r in caplog.records)
+        job_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
+        assert wait_for(client, job_id, finished)["status"] == "successful"
+
+
+def test_a_job_killed_at_a_stop_before_its_checkpoint_says_it_starts_again(make_settings):
+    """A stopped service re-queues its running job saying it resumes from its checkpoint;
+    one whose process does not stop within the grace period is killed, and may have
+    written none: its message then says it starts again from t = 0, not from a checkpoint
+    that does not exist (a review had 'resumes from its checkpoint' at t = 7.08 s with no
+    checkpoint.h5 in the job's folder)."""
+    settings = make_settings(checkpoint_seconds=1e6)  # no checkpoint before the stop's own
+    with client_for(settings) as client:
+        job_id = client.post("/jobs", json=LONG_JOB).json()["id"]
+        running_with_rows(client, job_id)
+        pid = JobStore(settings.database).get(job_id).pid
+        os.kill(pid, signal.SIGSTOP)  # a step that outlasts the grace: SIGTERM waits, SIGKILL does not
+    job = JobStore(settings.database).get(job_id)
+    assert not pid_alive(pid)
+    assert saved_time(settings.job_dir(job_id)) is None
+    assert job.status == "accepted" and job.resumes == 0
+    assert "was killed before it wrote a checkpoint; it starts again from t = 0" in job.message, job.message
+    assert job.resumed_from == 0.0
+    with client_for(settings) as client:
+        done = wait_for(client, job_id, finished)
+        assert done["status"] == "successful", done
