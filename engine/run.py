@@ -292,6 +292,11 @@ def _open_outputs(scene: Scene, out_dir: Path | None, flush_seconds: float, save
     return _Outputs(writer, snapshots, out_dir, scene_json, loop)
 
 
+def _wall_due(last: float, every: float | None) -> bool:
+    """Whether `every` seconds of wall time have passed since `last` (perf_counter)."""
+    return every is not None and time.perf_counter() - last >= every
+
+
 def run(
     scene: Scene | dict,
     out: str | Path | None = None,
@@ -301,6 +306,7 @@ def run(
     resume: bool = False,
     threads: int | Callable[[], int] | None = None,
     overwrite: bool = False,
+    checkpoint_wall_seconds: float | None = None,
 ) -> RunSummary:
     """Run a scene to its t_end (or `max_steps`).
 
@@ -315,7 +321,10 @@ def run(
 
     With `output.snapshot_interval`, particle snapshots go to `out/snapshots/` (HDF5 and
     XDMF); with `output.checkpoint_interval`, the full state goes to `out/checkpoint.h5`
-    at that interval and at a clean stop. `resume=True` continues from that checkpoint,
+    at that interval and at a clean stop, and also, with `checkpoint_wall_seconds`, once
+    that much wall time has passed since the last one (a service job's interval comes from
+    its estimate, which a busy machine can make several times too short a promise of work
+    kept; a checkpoint changes no history). `resume=True` continues from that checkpoint,
     so that the histories have no missing and no duplicated rows (ResumeError if it
     cannot: no checkpoint, another scene, another engine layout, a damaged file). A fresh
     run into an `out` that holds an earlier run's results.zarr, checkpoint, snapshots or
@@ -337,7 +346,18 @@ def run(
     # too short to gain from threads, and on a busy machine OpenBLAS's waiting threads
     # made each of them several hundred times slower (docs/performance.md).
     with threadpool_limits(limits=1, user_api="blas"):
-        return _run(scene, out, progress, max_steps, flush_seconds, resume, threads, thread_source, overwrite)
+        return _run(
+            scene,
+            out,
+            progress,
+            max_steps,
+            flush_seconds,
+            resume,
+            threads,
+            thread_source,
+            overwrite,
+            checkpoint_wall_seconds,
+        )
 
 
 def _run(
@@ -350,6 +370,7 @@ def _run(
     threads: int,
     thread_source: Callable[[], int] | None,
     overwrite: bool = False,
+    checkpoint_wall_seconds: float | None = None,
 ) -> RunSummary:
     scene = scene if isinstance(scene, Scene) else load_scene(scene)
     out_dir = Path(out) if out is not None else None
@@ -395,7 +416,11 @@ def _run(
         row.update(_body_row(state))
         writer.append(row)
 
+    last_checkpoint = time.perf_counter()
+
     def save_checkpoint() -> None:
+        nonlocal last_checkpoint
+        last_checkpoint = time.perf_counter()
         writer.flush()
         loop.history_rows = writer.rows_written
         loop.snapshots = outputs.snapshots.count if outputs.snapshots is not None else 0
@@ -433,6 +458,10 @@ def _run(
                 loop.next_snapshot = _advance(loop.next_snapshot, output.snapshot_interval, state.t)
             if _due(state.t, loop.next_checkpoint):
                 loop.next_checkpoint = _advance(loop.next_checkpoint, output.checkpoint_interval, state.t)
+                save_checkpoint()
+            elif (
+                _wall_due(last_checkpoint, checkpoint_wall_seconds) and output.checkpoint_interval is not None
+            ):
                 save_checkpoint()
             if progress is not None:
                 progress(

@@ -141,6 +141,8 @@ class DaskExecutor:
                 None,
                 0,
                 self.settings.job_threads,
+                None,
+                self.settings.checkpoint_seconds,
                 key=f"isph-job-{job.id}-{time.time_ns()}",
                 pure=False,
             )

@@ -84,9 +84,10 @@ class Settings(BaseSettings):
         60.0,
         gt=0,
         description=(
-            "estimated wall seconds between the checkpoints of a job that sets no interval: "
-            "the most work it loses if its worker dies (t_end * this / its estimated wall time, "
-            "so a job shorter than this checkpoints only when it is stopped)"
+            "wall seconds between the checkpoints of a job: the most work it loses if its worker "
+            "dies. A job that sets no interval gets t_end * this / its estimated wall time (so a job "
+            "estimated shorter than this checkpoints only when it is stopped), and every job also "
+            "checkpoints once this much wall time has passed since its last, whatever the estimate"
         ),
     )
     max_resumes: int = Field(

@@ -63,6 +63,7 @@ def run_job(
     nice: int = 0,
     threads: int | None = None,
     share_among: int | None = None,
+    checkpoint_seconds: float | None = None,
 ) -> None:
     """Run one job: the entry point of a job's child process (local executor), or a task
     in a Dask worker (then not in the main thread: no signals, no niceness, and no
@@ -72,7 +73,9 @@ def run_job(
     service's workers) the job starts on `threads` and then follows its share of the
     cores among the jobs running in the store, looked at with each report (about every
     heartbeat_seconds): a job left alone takes both cores (0.86 of one thread's time a
-    step at 100k particles, docs/performance.md), one joined by another gives one up."""
+    step at 100k particles, docs/performance.md), one joined by another gives one up.
+    With `checkpoint_seconds` the job also checkpoints once that much wall time has passed
+    since its last checkpoint (engine.run's checkpoint_wall_seconds)."""
     flag = _StopFlag()
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # the service stops its jobs itself
@@ -149,6 +152,8 @@ def run_job(
             resume=resume_at is not None,
             threads=(lambda: share["threads"]) if share_among is not None else threads,
             overwrite=True,  # the job's own folder: what a lost attempt left there is its own
+            # the estimate spaced the checkpoints; this keeps the promise on a busy machine
+            checkpoint_wall_seconds=checkpoint_seconds,
         )
         _report_end(store, job_id, summary, saved_time(out))
         ended = store.get(job_id)
@@ -423,6 +428,7 @@ class LocalExecutor:
                 self.settings.job_nice,
                 threads,
                 self.settings.workers if self.settings.job_threads is None else None,
+                self.settings.checkpoint_seconds,
             ),
             name=f"isph-job-{job.id[:8]}",
             daemon=True,

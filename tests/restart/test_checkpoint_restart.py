@@ -219,3 +219,28 @@ def test_a_checkpoint_keeps_the_bearings_force_window():
     back = _body_from_json(json.loads(json.dumps(_body_to_json(body))))
     assert isinstance(back.force_window, np.ndarray)
     np.testing.assert_array_equal(back.force_window, window)
+
+
+@pytest.mark.parametrize("every", [None, 0.5])
+def test_checkpoints_also_follow_wall_time_and_change_no_history(tmp_path, straight, every):
+    """With checkpoint_wall_seconds a run checkpoints once that much wall time has passed
+    since its last, whatever its simulated interval (here past t_end, as the service's
+    estimate gives a job it thought short): by step 150 one is on disk. Without it, none
+    is. Either way the histories are those of the straight run."""
+    from engine.checkpoint import saved_time
+
+    _, reference, _ = straight
+    scene = build_preset("bridge_washout", **(WASHOUT | {"checkpoint_interval": 10.0}))
+    seen = {}
+
+    def look(info):
+        if info["step"] == 150:
+            seen["saved"], seen["t"] = saved_time(tmp_path), info["t"]
+
+    summary = run(scene, out=tmp_path, progress=look, checkpoint_wall_seconds=every)
+    assert summary.status == "complete", summary.error
+    if every is None:
+        assert seen["saved"] is None
+    else:
+        assert seen["saved"] is not None and 0.0 < seen["saved"] <= seen["t"]
+    _same(reference, _histories(tmp_path))

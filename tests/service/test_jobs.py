@@ -535,3 +535,25 @@ def test_a_job_killed_at_a_stop_before_its_checkpoint_says_it_starts_again(make_
     with client_for(settings) as client:
         done = wait_for(client, job_id, finished)
         assert done["status"] == "successful", done
+
+
+def test_a_job_checkpoints_by_wall_time_when_its_estimate_is_short(make_settings):
+    """A job's interval comes from its estimate; on a busy machine the estimate can be
+    several times short (a review measured 138 s for an estimated 12.7: no checkpoint
+    before the end, all lost to a killed worker). The job also checkpoints once
+    checkpoint_seconds of wall time have passed: here its own interval lies past t_end."""
+    settings = make_settings(checkpoint_seconds=0.5)
+    request = {
+        "preset": "bridge_washout",
+        "parameters": LONG_JOB["parameters"] | {"checkpoint_interval": 100.0},
+    }
+    with client_for(settings) as client:
+        job_id = client.post("/jobs", json=request).json()["id"]
+        running_with_rows(client, job_id)
+        deadline = time.monotonic() + 60
+        while saved_time(settings.job_dir(job_id)) is None and time.monotonic() < deadline:
+            time.sleep(0.1)
+        saved = saved_time(settings.job_dir(job_id))
+        job = client.get(f"/jobs/{job_id}").json()
+        client.delete(f"/jobs/{job_id}")
+    assert saved is not None and 0.0 < saved < 4.5, (saved, job)
