@@ -51,6 +51,13 @@ def _check_span(span: tuple[float, float] | None) -> tuple[float, float] | None:
     return span
 
 
+# The most vertices a polygon may have: its self-crossing check looks at every pair of
+# edges, 8.5 s of CPU at 4000 vertices (and a 20000-vertex one had taken a service's API
+# to 23 GB before the check went in blocks); a girder section has tens, a surveyed bed a
+# few hundred to a few thousand.
+MAX_POLYGON_VERTICES = 4096
+
+
 class Polygon(_Model):
     """Simple polygon in the x-z plane (m); in 3D extruded over y in `span`."""
 
@@ -69,6 +76,11 @@ class Polygon(_Model):
         """The vertices of one simple polygon, in either order. A closing vertex that
         repeats the first is dropped (the polygon closes itself); coinciding neighbours,
         zero area and edges that cross or touch are refused, naming the vertices."""
+        if len(v) > MAX_POLYGON_VERTICES:
+            raise ValueError(
+                f"{len(v)} vertices, more than the {MAX_POLYGON_VERTICES} a polygon may have (its check "
+                "for crossing edges looks at every pair): simplify it, or split it into several shapes"
+            )
         if any(len(p) != 2 for p in v):
             raise ValueError("every vertex is an (x, z) pair")
         if len(v) > 3 and v[-1] == v[0]:

@@ -615,3 +615,27 @@ def test_a_polygon_of_many_vertices_is_checked_in_bounded_memory(monkeypatch):
     assert any(w is not None for w in whole) and any(w is None for w in whole)
     monkeypatch.setattr(scene_module, "_PAIRS_PER_BLOCK", 7)  # blocks of a few rows of pairs
     assert [scene_module._crossing_edges(p) for p in polygons] == whole
+
+
+def test_a_polygon_of_more_vertices_than_the_check_affords_is_refused_saying_so(base):
+    from engine.scene import MAX_POLYGON_VERTICES
+
+    n = MAX_POLYGON_VERTICES + 1
+    data = copy.deepcopy(base)
+    data["walls"].append(
+        {
+            "name": "bed",
+            "shape": {
+                "kind": "polygon",
+                "vertices": [
+                    [0.1 + 0.05 * math.cos(2 * math.pi * k / n), 0.1 + 0.05 * math.sin(2 * math.pi * k / n)]
+                    for k in range(n)
+                ],
+            },
+        }
+    )
+    msg = _refused(data)
+    assert msg.startswith(
+        f"walls.{len(data['walls']) - 1}.shape.polygon.vertices: {n} vertices, more than the"
+    ), msg
+    assert "simplify it" in msg
