@@ -115,7 +115,7 @@ def cmd_estimate(args) -> int:
         print(f"estimate: {cost.describe()}")
         if cost.stage_shares:
             print(f"by stage (the study's mean shares, a rough guide): {cost.describe_stages()}")
-        for warning in cost.warnings:
+        for warning in [*cost.warnings, *_machine_warnings()]:
             print(f"warning: {warning}")
     return 0
 
@@ -190,7 +190,7 @@ def cmd_run(args) -> int:
     _check_out(out, args)
     cost = estimate(scene)
     print(f"estimate: {cost.describe()}", file=sys.stderr)
-    for warning in cost.warnings:
+    for warning in [*cost.warnings, *_machine_warnings()]:
         print(f"warning: {warning}", file=sys.stderr)
     bar = None if args.quiet else _TqdmProgress(scene.t_end)
     with _StopOnSignal() as stop:
@@ -236,6 +236,13 @@ def cmd_run(args) -> int:
             print(f"resume with: isph run --resume --out {out}", file=sys.stderr)
         return 1
     return 0
+
+
+def _machine_warnings() -> list[str]:
+    from .workers import busy_machine_note
+
+    note = busy_machine_note()
+    return [note] if note else []
 
 
 def _cost_line(summary, cost) -> str:

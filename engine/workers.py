@@ -25,6 +25,29 @@ def available_cores() -> int:
     return max(1, os.cpu_count() or 1)
 
 
+# A machine whose 1-minute load average is above this many times its usable cores runs a
+# new job slower than the cost model, calibrated on a machine of its own, says: a review
+# measured 3D jobs at 2-12 times their estimates at a load of 5-8 on 2 cores.
+BUSY_LOAD_PER_CORE = 1.25
+
+
+def busy_machine_note(load_average: Callable[[], tuple[float, float, float]] | None = None) -> str | None:
+    """A warning that the estimate will be short, when the machine is busy now (the
+    1-minute load average over the cores this process may use above BUSY_LOAD_PER_CORE);
+    None otherwise, or where the load cannot be read."""
+    try:
+        load = (load_average or os.getloadavg)()[0]
+    except (OSError, AttributeError):
+        return None
+    cores = available_cores()
+    if load <= BUSY_LOAD_PER_CORE * cores:
+        return None
+    return (
+        f"this machine is busy (load average {load:.1f} on {cores} core(s)): the estimate is for a "
+        "machine of its own, so expect the run to take longer"
+    )
+
+
 # glibc's mallopt parameters (malloc.h)
 M_TRIM_THRESHOLD, M_MMAP_THRESHOLD, M_ARENA_MAX = -1, -3, -8
 MMAP_THRESHOLD_BYTES = 32 * 1024 * 1024  # glibc's own ceiling for its dynamic mmap threshold

@@ -154,3 +154,30 @@ def test_stage_shares_cover_the_scenes_own_stages_and_follow_its_tolerance():
     loose = estimate(build_preset("dam_break", ppe_rtol=1e-2)).stage_shares["pressure"]
     tight = estimate(build_preset("dam_break", ppe_rtol=1e-10)).stage_shares["pressure"]
     assert loose < plain.stage_shares["pressure"] < tight
+
+
+def test_a_busy_machine_is_said_to_make_the_estimate_short():
+    from engine.workers import BUSY_LOAD_PER_CORE, available_cores, busy_machine_note
+
+    cores = available_cores()
+    busy = busy_machine_note(lambda: (BUSY_LOAD_PER_CORE * cores + 0.5, 0.0, 0.0))
+    assert busy is not None and f"on {cores} core(s)" in busy and "expect the run to take longer" in busy
+    assert busy_machine_note(lambda: (BUSY_LOAD_PER_CORE * cores, 0.0, 0.0)) is None
+
+    def unreadable():
+        raise OSError("no load average here")
+
+    assert busy_machine_note(unreadable) is None
+
+
+def test_isph_estimate_warns_when_the_machine_is_busy(monkeypatch, capsys):
+    import os
+
+    from engine.cli import main
+
+    monkeypatch.setattr(os, "getloadavg", lambda: (64.0, 64.0, 64.0))
+    assert main(["estimate", "bridge_washout", "--set", "dx=1"]) == 0
+    assert "warning: this machine is busy (load average 64.0" in capsys.readouterr().out
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))
+    assert main(["estimate", "bridge_washout", "--set", "dx=1"]) == 0
+    assert "this machine is busy" not in capsys.readouterr().out
