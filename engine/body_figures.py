@@ -64,6 +64,7 @@ FIGURE_UNITS = {
     "final_speed": "m/s",
     "final_displacement": "m",
     "final_rotation": "rad",
+    "shape_weight": "1 (weight_ratio, utilisation), s (crossing_time)",
 }
 
 
@@ -82,6 +83,7 @@ def empty_figures(motion: str | None, labels) -> dict:
         | {
             "final_displacement": dict.fromkeys(labels),
             "final_rotation": dict.fromkeys(rotation_labels(labels)),
+            "shape_weight": None,
         }
     )
 
@@ -90,7 +92,7 @@ def body_figures(root) -> dict[str, dict]:
     """{name: {peak_force_x, smoothed_peak_force_x, impact_time, impact_end,
     impact_mean_force_x, peak_uplift, release_time, release_force_x, bearing_utilisation,
     bearing_utilisation_time, peak_force_x_after_release, unseated_time, final_speed,
-    final_displacement, final_rotation}} of every body in the
+    final_displacement, final_rotation, shape_weight}} of every body in the
     store `root` (a zarr group, engine.results.open_store). None for what the store does not
     hold yet.
 
@@ -107,7 +109,9 @@ def body_figures(root) -> dict[str, dict]:
     with the same mean) and the time of that row (bearing_utilisation_time), when a released
     body fell off its seat (unseated_time, see `unseated_time`), and the body's
     speed (m/s), displacement (m: x, z in 2D; x, y, z in 3D) and rotation vector (rad: y
-    in 2D; x, y, z in 3D) at the last row, with the body's `motion` (fixed, free, bearing)."""
+    in 2D; x, y, z in 3D) at the last row, with the body's `motion` (fixed, free, bearing);
+    for a body on bearings whose particles weigh more than 5% off its shape, shape_weight
+    (shape_weight_checks: the verdict with the shape's weight), else None."""
     scene = stored_scene(root)
     motions = {b["name"]: b["motion"] for b in scene.get("bodies", [])}
     bearings = {b["name"]: b.get("bearing") for b in scene.get("bodies", [])}
@@ -166,6 +170,9 @@ def body_figures(root) -> dict[str, dict]:
                 final_displacement={c: _finite(last[k]) for c, k in zip(labels, columns)},
             )
         figures[name] = row
+    for name, check in shape_weight_checks(root).items():
+        if name in figures:
+            figures[name]["shape_weight"] = check
     return figures
 
 
@@ -289,8 +296,10 @@ def describe(
     run's last time, tells how long the impact had lasted; a run that did not complete
     (`complete` False: stopped or failed) gives no verdict on bearings that had held.
     `weight_check` (shape_weight_checks' entry for the body: its particles weigh more than
-    5% off its shape) adds what the bearings' verdict would have been with the shape's
-    weight, since the run's verdict is against a friction capacity off by as much."""
+    5% off its shape; by default the row's own `shape_weight`) adds what the bearings'
+    verdict would have been with the shape's weight, since the run's verdict is against a
+    friction capacity off by as much."""
+    weight_check = weight_check if weight_check is not None else row.get("shape_weight")
     unit = "kN/m" if dim == 2 else "kN"
 
     def kilo(value: float | None) -> str:

@@ -211,21 +211,11 @@ def cmd_run(args) -> int:
     report = summary.as_dict()
     figures, quality = summary.bodies, summary.quality
     print(json.dumps(report, indent=2))
-    from .body_figures import describe, shape_weight_checks
-    from .results import open_store
+    from .body_figures import describe
     from .run_quality import describe as describe_quality
 
-    store = out / "results.zarr"
-    checks = shape_weight_checks(open_store(store)) if figures and store.exists() else {}
     for name, row in figures.items():
-        line = describe(
-            name,
-            row,
-            scene.dim,
-            t_end=summary.t,
-            complete=summary.status == "complete",
-            weight_check=checks.get(name),
-        )
+        line = describe(name, row, scene.dim, t_end=summary.t, complete=summary.status == "complete")
         print(line, file=sys.stderr)
     if quality:
         print(describe_quality(quality), file=sys.stderr)

@@ -17,7 +17,7 @@ import uuid
 from pathlib import Path
 
 from . import __version__
-from .body_figures import FIGURE_UNITS, body_figures, describe, shape_weight_checks
+from .body_figures import FIGURE_UNITS, body_figures, describe
 from .estimate import estimate
 from .plots import plot_run
 from .results import open_store, stored_scene, written_time
@@ -74,7 +74,7 @@ def render_report(directory: str | Path, source: str | None = None) -> str:
     sections = [
         _heading(scene, attrs, status, t_reached),
         _cost_section(scene, attrs),
-        _bodies_section(figures, shape_weight_checks(root), dim, t_reached, complete),
+        _bodies_section(figures, dim, t_reached, complete),
         _quality_section(quality),
         _stages_section(attrs.get("stage_seconds") or {}),
         _plots_section(plots),
@@ -172,15 +172,15 @@ def _cost_section(scene: dict, attrs: dict) -> str:
     return "\n".join(parts)
 
 
-def _bodies_section(figures: dict, checks: dict, dim: int, t_reached: float | None, complete: bool) -> str:
+def _bodies_section(figures: dict, dim: int, t_reached: float | None, complete: bool) -> str:
     """Each body's verdict line, as `isph run` prints it (with the check against its shape's
-    weight, engine.body_figures.shape_weight_checks), and its figures."""
+    weight where the figures have one), and its figures."""
     if not figures:
         return ""
     parts = ["<h2>Bodies</h2>"]
     for name, row in figures.items():
         parts.append(f"<h3>{_text(name)} ({_text(row.get('motion'))})</h3>")
-        verdict = describe(name, row, dim, t_end=t_reached, complete=complete, weight_check=checks.get(name))
+        verdict = describe(name, row, dim, t_end=t_reached, complete=complete)
         parts.append(f"<p class='verdict'>{_text(verdict)}</p>")
         cells = []
         for figure, value in row.items():

@@ -234,6 +234,20 @@ class SweepCase(BaseModel):
     links: list[Link]
 
 
+class ShapeWeightCheck(BaseModel):
+    """The bearings' verdict had the body its shape's weight (its particles weigh more than
+    5% off it; engine.body_figures.shape_weight_checks)."""
+
+    weight_ratio: float = Field(description="the run's mass of the body over its shape's")
+    utilisation: float | None = Field(
+        None,
+        description="the bearings' largest share of the capacity the shape's weight gives, up to the release",
+    )
+    crossing_time: float | None = Field(
+        None, description="when the settled force first reached that capacity, s; null if it never did"
+    )
+
+
 class BodyPeaks(BaseModel):
     """What a case did to one body, from its job's results store (null: no rows yet)."""
 
@@ -303,6 +317,11 @@ class BodyPeaks(BaseModel):
     )
     final_displacement: dict[str, float | None] = Field(
         description="displacement at the last row, m: x and z in 2D, x, y and z in 3D"
+    )
+    shape_weight: ShapeWeightCheck | None = Field(
+        None,
+        description="for a body on bearings whose particles weigh more than 5% off its shape: the verdict "
+        "with the shape's weight (the run's is against a friction capacity off by as much); null otherwise",
     )
     final_rotation: dict[str, float | None] = Field(
         default_factory=dict,

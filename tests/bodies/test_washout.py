@@ -44,6 +44,14 @@ def test_bearing_gives_way_and_girder_moves_downstream_outside_the_pier(bearing)
     scene, summary = bearing
     assert summary.status == "complete", summary.error
     assert summary.release_times["girder"] is not None
+    # at dx 0.5 m the girder's particles weigh 1.22 times its section: the figures carry the
+    # verdict with the section's weight, and the line says it without being handed it
+    state = summary.state.bodies[0]
+    check = summary.bodies["girder"]["shape_weight"]
+    assert check["weight_ratio"] == pytest.approx(state.mass / (scene.bodies[0].density * 7.36), rel=1e-9)
+    assert "against the shape's weight (the run's is 1.22 times it)" in describe(
+        "girder", summary.bodies["girder"], 2
+    )
     h = summary.history
     released = h["bodies/girder/released"]
     assert released[0] == 0 and released[-1] == 1

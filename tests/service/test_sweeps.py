@@ -167,6 +167,7 @@ def test_an_explicit_list_of_cases_and_the_list_of_sweeps(make_settings):
                 "final_speed": None,
                 "final_displacement": {"x": None, "z": None},
                 "final_rotation": {"y": None},
+                "shape_weight": None,
             }
         ]
         text = client.get(f"/sweeps/{sweep['id']}", params={"format": "csv"}).text
