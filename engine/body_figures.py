@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 
+from .advice import BODY_MEASURE_TOLERANCE
 from .effects.bodies import sliding_capacity
 from .forces import DESIGN_WINDOW, force_figures, held_force_mean
 from .results import COMPONENT_LABELS, stored_scene, written_time
@@ -111,13 +112,15 @@ def body_figures(root) -> dict[str, dict]:
     speed (m/s), displacement (m: x, z in 2D; x, y, z in 3D) and rotation vector (rad: y
     in 2D; x, y, z in 3D) at the last row, with the body's `motion` (fixed, free, bearing);
     for a body on bearings whose particles weigh more than 5% off its shape, shape_weight
-    (shape_weight_checks: the verdict with the shape's weight), else None."""
+    (shape_weight_check: the verdict with the shape's weight), else None."""
     scene = stored_scene(root)
     motions = {b["name"]: b["motion"] for b in scene.get("bodies", [])}
     bearings = {b["name"]: b.get("bearing") for b in scene.get("bodies", [])}
     g = scene_gravity(scene)
     dx = float(scene.get("numerics", {}).get("dx", 0.0))
-    masses = {name: attrs.get("mass") for name, attrs in dict(root.attrs.get("bodies", {})).items()}
+    measures = dict(root.attrs.get("bodies", {}))
+    masses = {name: attrs.get("mass") for name, attrs in measures.items()}
+    shape_masses = {name: attrs.get("shape_mass") for name, attrs in measures.items()}
     time = written_time(root)  # of a run still going, only the rows written whole
     n = time.size
     labels = ("x", "z") if int(root.attrs.get("dimension", 2)) == 2 else ("x", "y", "z")
@@ -144,6 +147,11 @@ def body_figures(root) -> dict[str, dict]:
                 if shares.size and np.isfinite(shares).any():
                     closest = int(np.nanargmax(np.where(np.isfinite(shares), shares, -np.inf)))
                     row["bearing_utilisation_time"] = float(time[held][closest])
+                shape_mass = shape_masses.get(name)
+                if weighs_off_its_shape(mass, shape_mass):
+                    row["shape_weight"] = shape_weight_check(
+                        time[:stood], settled, mass / shape_mass, shape_mass * g, bearing, labels
+                    )
                 if released.size:
                     row["release_force_x"] = _finite(settled[-1, 0])
                     row["peak_force_x_after_release"] = _finite_max(force[stood:, 0])
@@ -170,9 +178,6 @@ def body_figures(root) -> dict[str, dict]:
                 final_displacement={c: _finite(last[k]) for c, k in zip(labels, columns)},
             )
         figures[name] = row
-    for name, check in shape_weight_checks(root).items():
-        if name in figures:
-            figures[name]["shape_weight"] = check
     return figures
 
 
@@ -185,47 +190,31 @@ def unseated_time(time: np.ndarray, drop: np.ndarray, dx: float) -> float | None
     return float(time[fell[0]]) if fell.size else None
 
 
-def shape_weight_checks(root) -> dict[str, dict]:
-    """{name: {weight_ratio, utilisation, crossing_time}} for each body on bearings whose
-    particles' mass differs from its shape's (the root attribute `bodies`) by more than
-    engine.advice.BODY_MEASURE_TOLERANCE: the run's mass over the shape's, and the bearings'
-    verdict had the body its shape's weight, on the same settled force over the rows where it
-    stood (up to and with the release): their largest share of that capacity (utilisation)
-    and the first time it reached 1 (crossing_time, s; None if it never did). The run's
-    release criterion and its bearing_utilisation use the particles' mass, so at a coarse dx
-    (1.9 times the washout girder's weight at dx 1 m) its verdict is against a capacity off by
-    as much; this says what the shape's weight would have given up to the run's release
-    (after it the histories part). Bodies within the tolerance are left out."""
-    from .advice import BODY_MEASURE_TOLERANCE
+def weighs_off_its_shape(mass: float | None, shape_mass: float | None) -> bool:
+    """Whether a body's particles weigh more than engine.advice.BODY_MEASURE_TOLERANCE off
+    its shape (masses in kg, or kg/m in 2D; False where either is unknown)."""
+    return bool(mass and shape_mass) and abs(mass / shape_mass - 1.0) > BODY_MEASURE_TOLERANCE
 
-    scene = stored_scene(root)
-    attrs = dict(root.attrs.get("bodies", {}))
-    g = scene_gravity(scene)
-    time = written_time(root)
-    n = time.size
-    labels = ("x", "z") if int(root.attrs.get("dimension", 2)) == 2 else ("x", "y", "z")
-    checks = {}
-    for body in scene.get("bodies", []):
-        name, bearing = body["name"], body.get("bearing")
-        mass, shape_mass = (attrs.get(name) or {}).get("mass"), (attrs.get(name) or {}).get("shape_mass")
-        base = f"bodies/{name}"
-        if body.get("motion") != "bearing" or bearing is None or not mass or not shape_mass or n < 2:
-            continue
-        ratio = mass / shape_mass
-        if abs(ratio - 1.0) <= BODY_MEASURE_TOLERANCE or f"{base}/force" not in root:
-            continue
-        force = np.asarray(root[f"{base}/force"][:n])
-        released = np.flatnonzero(np.asarray(root[f"{base}/released"][:n]) == 1.0)
-        stood = rows_stood(released, n)
-        settled = settled_bearing_force(time[:stood], force[:stood], bearing)
-        shares = bearing_shares(settled[1:stood], shape_mass * g, bearing, labels)
-        over = np.flatnonzero(shares >= 1.0)
-        checks[name] = {
-            "weight_ratio": float(ratio),
-            "utilisation": _finite(float(np.nanmax(shares))) if shares.size else None,
-            "crossing_time": float(time[1:stood][over[0]]) if over.size else None,
-        }
-    return checks
+
+def shape_weight_check(
+    time: np.ndarray, settled: np.ndarray, ratio: float, shape_weight: float, bearing: dict, labels
+) -> dict:
+    """{weight_ratio, utilisation, crossing_time} of a body on bearings whose particles'
+    mass is `ratio` times its shape's: the bearings' verdict had the body its shape's weight
+    (`shape_weight`, N or N/m), on the same settled force (`settled`, settled_bearing_force
+    over the rows where it stood, up to and with the release, at times `time`): their largest
+    share of that capacity (utilisation) and the first time it reached 1 (crossing_time, s;
+    None if it never did). The run's release criterion and its bearing_utilisation use the
+    particles' mass, so at a coarse dx (1.9 times the washout girder's weight at dx 1 m) its
+    verdict is against a capacity off by as much; this says what the shape's weight would
+    have given up to the run's release (after it the histories part)."""
+    shares = bearing_shares(settled[1:], shape_weight, bearing, labels)
+    over = np.flatnonzero(shares >= 1.0)
+    return {
+        "weight_ratio": float(ratio),
+        "utilisation": _finite(float(np.nanmax(shares))) if shares.size else None,
+        "crossing_time": float(time[1:][over[0]]) if over.size else None,
+    }
 
 
 def scene_gravity(scene: dict) -> float:
@@ -290,16 +279,14 @@ def describe(
     dim: int,
     t_end: float | None = None,
     complete: bool = True,
-    weight_check: dict | None = None,
 ) -> str:
     """One line of a body's figures for a person (kN/m in 2D, kN in 3D); `t_end` (s), the
     run's last time, tells how long the impact had lasted; a run that did not complete
     (`complete` False: stopped or failed) gives no verdict on bearings that had held.
-    `weight_check` (shape_weight_checks' entry for the body: its particles weigh more than
-    5% off its shape; by default the row's own `shape_weight`) adds what the bearings'
-    verdict would have been with the shape's weight, since the run's verdict is against a
-    friction capacity off by as much."""
-    weight_check = weight_check if weight_check is not None else row.get("shape_weight")
+    The row's `shape_weight` (a body whose particles weigh more than 5% off its shape) adds
+    what the bearings' verdict would have been with the shape's weight, since the run's
+    verdict is against a friction capacity off by as much."""
+    weight_check = row.get("shape_weight")
     unit = "kN/m" if dim == 2 else "kN"
 
     def kilo(value: float | None) -> str:
@@ -381,7 +368,7 @@ def describe(
 
 def _shape_weight_text(check: dict | None, gave_way: bool) -> str:
     """The clause of a bearing verdict that says what the shape's weight would have given
-    (describe's `weight_check`); empty without a check."""
+    (the row's `shape_weight`); empty without one."""
     if not check:
         return ""
     ratio, used, crossed = check["weight_ratio"], check["utilisation"], check["crossing_time"]

@@ -39,7 +39,14 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from .body_figures import horizontal_force, rows_stood, scene_gravity, settled_bearing_force, unseated_time
+from .body_figures import (
+    horizontal_force,
+    rows_stood,
+    scene_gravity,
+    settled_bearing_force,
+    unseated_time,
+    weighs_off_its_shape,
+)
 from .effects.bodies import sliding_capacity
 from .forces import DESIGN_WINDOW, centred_running_mean
 from .results import COMPONENT_LABELS, open_store, read_series, units_for
@@ -343,10 +350,8 @@ def _bearing_lines(ax, run: _Run, body: str, force: np.ndarray) -> None:
     ax.plot(run.time[:held], capacity / 1e3, color="tab:red", ls="--", lw=1.2, label="bearing capacity")
     # The run's capacity is that of its particles' weight; where that is more than 5% off the
     # shape's (the estimate's warning), the shape's capacity on the same force is drawn too.
-    from .advice import BODY_MEASURE_TOLERANCE
-
     shape_mass = dict(run.root.attrs.get("bodies", {})).get(body, {}).get("shape_mass")
-    if shape_mass and abs(mass / shape_mass - 1.0) > BODY_MEASURE_TOLERANCE:
+    if weighs_off_its_shape(mass, shape_mass):
         shape_capacity = sliding_capacity(
             shape_mass * scene_gravity(run.scene),
             settled[:, 2],

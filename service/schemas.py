@@ -236,7 +236,7 @@ class SweepCase(BaseModel):
 
 class ShapeWeightCheck(BaseModel):
     """The bearings' verdict had the body its shape's weight (its particles weigh more than
-    5% off it; engine.body_figures.shape_weight_checks)."""
+    5% off it; engine.body_figures.shape_weight_check)."""
 
     weight_ratio: float = Field(description="the run's mass of the body over its shape's")
     utilisation: float | None = Field(

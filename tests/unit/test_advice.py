@@ -401,18 +401,18 @@ def test_a_bearing_verdict_on_a_body_whose_weight_is_off_says_what_its_shapes_we
 
     held = _bearing_row()
     check = {"weight_ratio": 1.9, "utilisation": 0.84, "crossing_time": None}
-    line = describe("girder", held, 2, t_end=3.0, weight_check=check)
+    line = describe("girder", held | {"shape_weight": check}, 2, t_end=3.0)
     assert (
         "at most 43% of their sliding capacity; against the shape's weight (the run's is 1.90 times it), "
         "at most 84% of their capacity" in line
     )
     crossed = describe(
-        "girder", held, 2, t_end=3.0, weight_check=check | {"utilisation": 1.2, "crossing_time": 1.6}
+        "girder", held | {"shape_weight": check | {"utilisation": 1.2, "crossing_time": 1.6}}, 2, t_end=3.0
     )
     assert "bearings held" in crossed and "they would have given way at t = 1.600 s" in crossed
     gave_way = held | {"release_time": 1.667, "release_force_x": 1.23e5, "bearing_utilisation": 0.99}
     lighter = {"weight_ratio": 0.94, "utilisation": 0.95, "crossing_time": None}
-    line = describe("girder", gave_way, 2, t_end=3.0, weight_check=lighter)
+    line = describe("girder", gave_way | {"shape_weight": lighter}, 2, t_end=3.0)
     assert "bearings gave way at t = 1.667 s" in line
     assert (
         "the water's load on a girder that stays put is at least that (a run with it fixed gives it)" in line
@@ -432,7 +432,7 @@ def test_a_marginal_held_verdict_says_that_dx_moves_the_settled_force_more():
     assert "a marginal verdict" in line and "a change of dx moves it by more" in line
 
 
-def test_shape_weight_checks_recompute_the_bearings_shares_with_the_shapes_weight(tmp_path):
+def test_the_shape_weight_check_recomputes_the_bearings_shares_with_the_shapes_weight(tmp_path):
     import numpy as np
 
     from engine import run
@@ -441,7 +441,6 @@ def test_shape_weight_checks_recompute_the_bearings_shares_with_the_shapes_weigh
         body_figures,
         rows_stood,
         settled_bearing_force,
-        shape_weight_checks,
     )
     from engine.results import open_store, written_time
 
@@ -450,7 +449,7 @@ def test_shape_weight_checks_recompute_the_bearings_shares_with_the_shapes_weigh
     run(scene, out=tmp_path / "run", threads=1)
     root = open_store(tmp_path / "run")
     attrs = root.attrs["bodies"]["girder"]
-    check = shape_weight_checks(root)["girder"]
+    check = body_figures(root)["girder"]["shape_weight"]
     assert check["weight_ratio"] == pytest.approx(attrs["mass"] / attrs["shape_mass"])
     assert check["weight_ratio"] == pytest.approx(1.90, abs=0.01)
     t = written_time(root)
@@ -465,7 +464,7 @@ def test_shape_weight_checks_recompute_the_bearings_shares_with_the_shapes_weigh
     assert check["utilisation"] > body_figures(root)["girder"]["bearing_utilisation"]
     fixed = build_preset("bridge_washout", dx=1.0, girder="fixed", t_end=0.1)
     run(fixed, out=tmp_path / "fixed", threads=1)
-    assert shape_weight_checks(open_store(tmp_path / "fixed")) == {}
+    assert body_figures(open_store(tmp_path / "fixed"))["girder"]["shape_weight"] is None
 
 
 def test_a_bearing_body_whose_centre_is_not_over_its_supports_is_warned():

@@ -13,7 +13,7 @@ from html.parser import HTMLParser
 import pytest
 
 from engine import build_preset, run
-from engine.body_figures import body_figures, describe, shape_weight_checks
+from engine.body_figures import body_figures, describe
 from engine.estimate import estimate
 from engine.plots import available_plots
 from engine.results import open_store
@@ -83,8 +83,9 @@ def test_the_report_says_what_the_runs_figures_quality_and_costs_say(washout_run
 
     assert page.headings[0] == "bridge_washout (2D): complete"
     figures = body_figures(root)["girder"]
-    check = shape_weight_checks(root)["girder"]  # at dx 0.5 m its particles weigh 1.22 times its shape
-    assert page.by_class["verdict"] == [describe("girder", figures, 2, t_end=0.3, weight_check=check)]
+    # at dx 0.5 m its particles weigh 1.22 times its shape: the line gives the shape's verdict too
+    assert figures["shape_weight"]["weight_ratio"] == pytest.approx(1.22, abs=0.01)
+    assert page.by_class["verdict"] == [describe("girder", figures, 2, t_end=0.3)]
     # the girder at dx 0.5 is heavier than its shape: the estimate's warning is on the page
     assert [w for w in estimate(scene).warnings if w.startswith("bodies[0] (girder)")] == [
         w for w in page.by_class["warning"] if w.startswith("bodies[0] (girder)")
