@@ -409,49 +409,40 @@ def get_diagnostics(
     return _cached(svc, job_dir, ("diagnostics", format, t_start, t_end), make, format)
 
 
-def _station_history(kind: str, job_id: str, svc: Services, who, format: str, t_start, t_end) -> Response:
-    _window(t_start, t_end)
-    job_dir = _job_dir(svc, job_id, who)
+def _add_station_route(kind: str, summary: str) -> None:
+    """GET /jobs/{job_id}/results/<kind>: the scene's gauges' water level or its probes'
+    pressure (service.results.station_history), JSON or CSV, cached per store version."""
 
-    def make() -> bytes:
-        history = results.station_history(job_dir, kind, t_start, t_end)
-        return results.station_csv(history).encode() if format == "csv" else results.encode_json(history)
+    def history(
+        job_id: str,
+        svc: Svc,
+        who: Owner,
+        format: Format = "json",
+        t_start: TimeStart = None,
+        t_end: TimeEnd = None,
+    ):
+        _window(t_start, t_end)
+        job_dir = _job_dir(svc, job_id, who)
 
-    return _cached(svc, job_dir, (kind, format, t_start, t_end), make, format)
+        def make() -> bytes:
+            found = results.station_history(job_dir, kind, t_start, t_end)
+            return results.station_csv(found).encode() if format == "csv" else results.encode_json(found)
+
+        return _cached(svc, job_dir, (kind, format, t_start, t_end), make, format)
+
+    router.add_api_route(
+        f"/jobs/{{job_id}}/results/{kind}",
+        history,
+        methods=["GET"],
+        name=f"{kind[:-1]}_history",
+        response_model=StationHistory,
+        responses={200: CSV} | error_responses(404, 422, *AUTH),
+        summary=summary,
+    )
 
 
-@router.get(
-    "/jobs/{job_id}/results/gauges",
-    response_model=StationHistory,
-    responses={200: CSV} | error_responses(404, 422, *AUTH),
-    summary="The water level at the scene's gauges (m), also while the job runs",
-)
-def gauge_history(
-    job_id: str,
-    svc: Svc,
-    who: Owner,
-    format: Format = "json",
-    t_start: TimeStart = None,
-    t_end: TimeEnd = None,
-):
-    return _station_history("gauges", job_id, svc, who, format, t_start, t_end)
-
-
-@router.get(
-    "/jobs/{job_id}/results/probes",
-    response_model=StationHistory,
-    responses={200: CSV} | error_responses(404, 422, *AUTH),
-    summary="The pressure at the scene's probes (Pa), also while the job runs",
-)
-def probe_history(
-    job_id: str,
-    svc: Svc,
-    who: Owner,
-    format: Format = "json",
-    t_start: TimeStart = None,
-    t_end: TimeEnd = None,
-):
-    return _station_history("probes", job_id, svc, who, format, t_start, t_end)
+_add_station_route("gauges", "The water level at the scene's gauges (m), also while the job runs")
+_add_station_route("probes", "The pressure at the scene's probes (Pa), also while the job runs")
 
 
 @router.get(
