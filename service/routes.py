@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Literal
@@ -367,14 +368,40 @@ def body_history(
     t_start: TimeStart = None,
     t_end: TimeEnd = None,
 ):
+    return _history(
+        svc,
+        job_id,
+        who,
+        ("body", name, quantity),
+        lambda job_dir: results.body_history(job_dir, name, quantity, t_start, t_end),
+        results.body_csv,
+        format,
+        t_start,
+        t_end,
+    )
+
+
+def _history(
+    svc: Services,
+    job_id: str,
+    who: str,
+    key: tuple,
+    read: Callable[[Path], dict],
+    to_csv: Callable[[dict], str],
+    format: str,
+    t_start: float | None,
+    t_end: float | None,
+) -> Response:
+    """A history `read` from the job's folder, as JSON or as CSV (`to_csv`), encoded once
+    per version of its store under `key` and the window."""
     _window(t_start, t_end)
     job_dir = _job_dir(svc, job_id, who)
 
     def make() -> bytes:
-        history = results.body_history(job_dir, name, quantity, t_start, t_end)
-        return results.body_csv(history).encode() if format == "csv" else results.encode_json(history)
+        data = read(job_dir)
+        return to_csv(data).encode() if format == "csv" else results.encode_json(data)
 
-    return _cached(svc, job_dir, ("body", name, quantity, format, t_start, t_end), make, format)
+    return _cached(svc, job_dir, key + (format, t_start, t_end), make, format)
 
 
 def _cached(svc: Services, job_dir: Path, query: tuple, make, format: str) -> Response:
@@ -399,14 +426,17 @@ def get_diagnostics(
     t_start: TimeStart = None,
     t_end: TimeEnd = None,
 ):
-    _window(t_start, t_end)
-    job_dir = _job_dir(svc, job_id, who)
-
-    def make() -> bytes:
-        data = results.diagnostics(job_dir, t_start, t_end)
-        return results.diagnostics_csv(data).encode() if format == "csv" else results.encode_json(data)
-
-    return _cached(svc, job_dir, ("diagnostics", format, t_start, t_end), make, format)
+    return _history(
+        svc,
+        job_id,
+        who,
+        ("diagnostics",),
+        lambda job_dir: results.diagnostics(job_dir, t_start, t_end),
+        results.diagnostics_csv,
+        format,
+        t_start,
+        t_end,
+    )
 
 
 def _add_station_route(kind: str, summary: str) -> None:
@@ -421,14 +451,17 @@ def _add_station_route(kind: str, summary: str) -> None:
         t_start: TimeStart = None,
         t_end: TimeEnd = None,
     ):
-        _window(t_start, t_end)
-        job_dir = _job_dir(svc, job_id, who)
-
-        def make() -> bytes:
-            found = results.station_history(job_dir, kind, t_start, t_end)
-            return results.station_csv(found).encode() if format == "csv" else results.encode_json(found)
-
-        return _cached(svc, job_dir, (kind, format, t_start, t_end), make, format)
+        return _history(
+            svc,
+            job_id,
+            who,
+            (kind,),
+            lambda job_dir: results.station_history(job_dir, kind, t_start, t_end),
+            results.station_csv,
+            format,
+            t_start,
+            t_end,
+        )
 
     router.add_api_route(
         f"/jobs/{{job_id}}/results/{kind}",
