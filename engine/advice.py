@@ -11,7 +11,7 @@ import math
 import numpy as np
 
 from .geometry import BODY, shape_measure
-from .scene import Scene, bounds_overlap, shape_bounds
+from .scene import Scene, bounds_overlap, polygon_signed_area, shape_bounds
 from .state import ParticleState
 
 # A body's particles may cover this much more or less than its shape before the run is
@@ -204,10 +204,9 @@ def plan_centre(shape, dim: int) -> np.ndarray:
     by the shoelace formula, in 3D at the middle of its span."""
     lo, hi = shape_bounds(shape, dim)
     if hasattr(shape, "vertices"):
-        v = np.asarray(shape.vertices, dtype=float)
-        x, z = v[:, 0], v[:, 1]
-        cross = x * np.roll(z, -1) - np.roll(x, -1) * z
-        cx = float(np.sum((x + np.roll(x, -1)) * cross) / (3.0 * np.sum(cross)))
+        x, z = np.asarray(shape.vertices, dtype=float).T
+        cross = x * np.roll(z, -1) - np.roll(x, -1) * z  # twice each edge's triangle's signed area
+        cx = float(np.sum((x + np.roll(x, -1)) * cross) / (6.0 * polygon_signed_area(shape.vertices)))
     else:
         cx = 0.5 * (lo[0] + hi[0])
     return np.array([cx] if dim == 2 else [cx, 0.5 * (lo[1] + hi[1])])
