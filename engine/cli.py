@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from .errors import ResumeError, RunDirectoryError
-from .presets import PRESETS, build_preset, preset_parameters
+from .presets import ALL_DIMS, PRESETS, build_preset, preset_parameters
 from .scene import SceneError, load_scene
 
 
@@ -61,7 +61,8 @@ def _print_presets() -> None:
             shown = _shown(spec.default)
             if spec.name == "t_end" and spec.default is None:
                 shown = f"{_shown(default_t_end)} (the preset's own)"
-            print(f"    {spec.name} = {shown}{units}  {spec.description}")
+            only = "" if spec.dims == ALL_DIMS else f" (only with dim = {' or '.join(map(str, spec.dims))})"
+            print(f"    {spec.name} = {shown}{units}  {spec.description}{only}")
         print()
 
 

@@ -32,13 +32,17 @@ from .scene import (
     load_scene,
 )
 
+ALL_DIMS = (2, 3)
+
 
 @dataclass(frozen=True)
 class Param:
-    """Description and units of a preset parameter."""
+    """Description and units of a preset parameter, and the dimensions whose scenes it
+    shapes (a 3D span means nothing to a 2D section: giving it there is refused)."""
 
     description: str
     units: str = ""
+    dims: tuple[int, ...] = ALL_DIMS
 
 
 @dataclass(frozen=True)
@@ -48,6 +52,7 @@ class ParamSpec:
     default: object
     description: str
     units: str
+    dims: tuple[int, ...] = ALL_DIMS
 
 
 def _numerics_default(field: str):
@@ -147,7 +152,7 @@ def dam_break(
     column_width: Annotated[float, Param("water column width L (height is 2L)", "m")] = 0.146,
     tank_length: Annotated[float, Param("tank length in units of L", "1")] = 4.0,
     dim: Annotated[int, Param("2 (x-z section) or 3")] = 2,
-    span: Annotated[float, Param("tank width across the flow in 3D", "m")] = 0.146 / 2,
+    span: Annotated[float, Param("tank width across the flow", "m", dims=(3,))] = 0.146 / 2,
     shifting: Annotated[bool, Param("particle shifting against clustering")] = True,
 ) -> Scene:
     """Koshizuka & Oka (1996): a column L wide and 2L high collapses along a tank 4L long."""
@@ -417,16 +422,18 @@ def bridge_washout(
     web: Annotated[float, Param("main girder web width", "m")] = 0.8,
     girder_density: Annotated[float, Param("density of the girder section", "kg/m^3")] = 2500.0,
     pier_cap: Annotated[
-        float, Param("2D: height of the pier cap beam under the girder (water passes below)", "m")
+        float, Param("height of the pier cap beam under the girder (water passes below)", "m", dims=(2,))
     ] = 1.5,
     pier_overhang: Annotated[float, Param("pier cap beyond the girder on each side", "m")] = 0.5,
-    pier_thickness: Annotated[float, Param("3D: thickness of each end pier along the span", "m")] = 1.0,
+    pier_thickness: Annotated[
+        float, Param("thickness of each end pier along the span", "m", dims=(3,))
+    ] = 1.0,
     friction: Annotated[float, Param("bearing friction coefficient", "1")] = 0.6,
     shear_capacity: Annotated[
         float, Param("bearing shear capacity beyond friction", "N/m (2D), N (3D)")
     ] = 0.0,
     uplift_capacity: Annotated[float, Param("net uplift the bearings hold", "N/m (2D), N (3D)")] = 0.0,
-    span: Annotated[float, Param("span (y extent) in 3D", "m")] = 12.2,
+    span: Annotated[float, Param("span (y extent)", "m", dims=(3,))] = 12.2,
     length: Annotated[float, Param("domain length", "m")] = 95.0,
 ) -> Scene:
     """A tsunami bore at inflow_velocity strikes a girder on its pier; bearings may give way.
@@ -577,8 +584,39 @@ def preset_parameters(name: str) -> list[ParamSpec]:
         hint = hints[pname]
         base = typing.get_args(hint)[0] if typing.get_origin(hint) is Annotated else hint
         meta = next((m for m in getattr(hint, "__metadata__", ()) if isinstance(m, Param)), Param(""))
-        specs.append(ParamSpec(pname, base, param.default, meta.description, meta.units))
+        specs.append(ParamSpec(pname, base, param.default, meta.description, meta.units, meta.dims))
     return specs + list(COMMON_PARAMETERS.values())
+
+
+def inapplicable(name: str, params: dict) -> list[str]:
+    """The parameters of `params` that do not shape the preset's scene at the dimension
+    `params` choose (their `dim`, else the preset's default): a 3D span given to a 2D
+    section. Values as given or coerced; a `dim` that is not an int is left to the
+    builder to refuse."""
+    specs = {s.name: s for s in preset_parameters(name)}
+    if "dim" not in specs:
+        return []
+    dim = params.get("dim", specs["dim"].default)
+    if isinstance(dim, str):
+        try:
+            dim = int(dim.strip())
+        except ValueError:
+            return []
+    if not isinstance(dim, int) or isinstance(dim, bool) or dim not in ALL_DIMS:
+        return []
+    return [key for key in params if key in specs and dim not in specs[key].dims]
+
+
+def case_parameters(name: str, common: dict, own: dict) -> tuple[dict, list[str]]:
+    """One sweep case's parameters, `common | own`, less the common ones that do not shape
+    a scene of the dimension the case itself sets (a sweep over dim with a 3D span for
+    its 3D cases), and the names so left out. A case that does not set dim keeps every
+    parameter, to be refused as a single run would be."""
+    merged = common | own
+    if "dim" not in own or name not in PRESETS:
+        return merged, []
+    left_out = [key for key in inapplicable(name, merged) if key in common and key not in own]
+    return {k: v for k, v in merged.items() if k not in left_out}, left_out
 
 
 def _builder(name: str) -> Callable[..., Scene]:
@@ -634,6 +672,14 @@ def build_preset(name: str, **params: object) -> Scene:
             raise SceneError(f"parameters.{key}: must be a finite number, not {value}")
     if "dx" in values and values["dx"] is not None and not values["dx"] > 0:
         raise SceneError(f"parameters.dx: particle spacing must be > 0 m, not {values['dx']}")
+    misplaced = inapplicable(name, values)
+    if misplaced:
+        key, dim = misplaced[0], values.get("dim", specs["dim"].default if "dim" in specs else None)
+        shapes = " or ".join(f"{d}D" for d in specs[key].dims)
+        raise SceneError(
+            f"parameters.{key}: shapes only the {shapes} scenes of preset {name!r}, and this one is "
+            f"{dim}D (dim = {dim}): leave {key} out, or set dim = {specs[key].dims[0]}"
+        )
     own = {k: v for k, v in values.items() if k not in COMMON_PARAMETERS}
     try:
         scene = builder(**own)

@@ -14,7 +14,7 @@ from fastapi.responses import FileResponse, Response, StreamingResponse
 from starlette.background import BackgroundTask
 
 from engine import __version__
-from engine.presets import PRESETS, preset_parameters
+from engine.presets import ALL_DIMS, PRESETS, case_parameters, preset_parameters
 
 from . import results, sweeps
 from .auth import TokenTable
@@ -614,6 +614,7 @@ def sweep_info(svc: Services, sweep: Sweep, jobs: dict[str, Job], summary: bool 
                 case=number,
                 name=entry["name"],
                 parameters=entry["parameters"],
+                left_out=case_parameters(sweep.preset, sweep.parameters, entry["parameters"])[1],
                 job_id=job.id,
                 status=job.status,
                 progress=info.progress,
@@ -704,7 +705,8 @@ def _plan_sweep(body: SweepRequest, settings) -> list[tuple[sweeps.Case, JobRequ
         )
     planned = []
     for case in sweeps.expand(body.grid, body.cases):
-        request = JobRequest(preset=body.preset, parameters=body.parameters | case.parameters)
+        values, _ = case_parameters(body.preset, body.parameters, case.parameters)
+        request = JobRequest(preset=body.preset, parameters=values)
         try:
             planned.append((case, request, resolve(request, settings)))
         except ApiError as exc:
@@ -829,13 +831,23 @@ def list_presets() -> PresetList:
     )
 
 
+def _only_in(dims: list[int]) -> str:
+    """The note a dimension-specific parameter's description ends with."""
+    return "" if tuple(dims) == ALL_DIMS else f" (only with dim = {' or '.join(map(str, dims))})"
+
+
 @router.get("/presets/{name}", response_model=PresetInfo, responses=error_responses(404))
 def get_preset(name: str) -> PresetInfo:
     if name not in PRESETS:
         raise ApiError(404, f"name: unknown preset {name!r}; choose from {', '.join(PRESETS)}", field="name")
     params = [
         ParameterInfo(
-            name=s.name, type=_TYPE_NAMES[s.type], default=s.default, units=s.units, description=s.description
+            name=s.name,
+            type=_TYPE_NAMES[s.type],
+            default=s.default,
+            units=s.units,
+            description=s.description,
+            dims=list(s.dims),
         )
         for s in preset_parameters(name)
     ]
@@ -846,7 +858,8 @@ def get_preset(name: str) -> PresetInfo:
             p.name: {
                 "type": [p.type, "null"] if p.default is None else p.type,
                 "default": p.default,
-                "description": f"{p.description} [{p.units}]" if p.units else p.description,
+                "description": (f"{p.description} [{p.units}]" if p.units else p.description)
+                + _only_in(p.dims),
             }
             for p in params
         },

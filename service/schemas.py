@@ -159,6 +159,9 @@ class ParameterInfo(BaseModel):
     default: ParameterValue
     units: str
     description: str
+    dims: list[int] = Field(
+        description="the dimensions (2, 3) whose scenes the parameter shapes; given for another it is refused"
+    )
 
 
 class PresetSummary(BaseModel):
@@ -226,6 +229,11 @@ class SweepCase(BaseModel):
     case: int = Field(description="the case's number, from 0, in the order of the grid or list")
     name: str
     parameters: dict[str, ParameterValue] = Field(description="the case's own values")
+    left_out: list[str] = Field(
+        default_factory=list,
+        description="common parameters this case left out: in a sweep over dim, those that shape only "
+        "the other dimension's scenes (a 3D span in a 2D case)",
+    )
     job_id: str
     status: Status
     progress: int = Field(ge=0, le=100)

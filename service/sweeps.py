@@ -236,16 +236,24 @@ def _run_case(scene: dict, out: str, name: str, report_seconds: float, threads: 
     }
 
 
+def left_out_note(names: list[str], dim: int) -> str:
+    """What a case of a sweep over dim says of the common parameters it left out."""
+    listed = ", ".join(names)
+    verb = "shapes" if len(names) == 1 else "shape"
+    return f"{listed} left out: {verb} no {dim}D scene (given for the sweep's other dimension)"
+
+
 def build_cases(preset: str, grid: dict[str, list], parameters: dict) -> list[tuple[Case, object]]:
     """Every case of the grid and its scene; a case the engine refuses raises SceneError
     naming it, before anything runs."""
-    from engine.presets import build_preset
+    from engine.presets import build_preset, case_parameters
     from engine.scene import SceneError
 
     built = []
     for case in expand(grid=grid):
         try:
-            built.append((case, build_preset(preset, **(parameters | case.parameters))))
+            values, _ = case_parameters(preset, parameters, case.parameters)
+            built.append((case, build_preset(preset, **values)))
         except SceneError as exc:
             raise SceneError(f"case {case.index} ({case.label}): {exc}") from None
     return built
@@ -294,9 +302,11 @@ def run_local(
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     from engine.estimate import estimate
+    from engine.presets import case_parameters
     from engine.workers import checked_threads, share_of_cores
 
     built = build_cases(preset, grid, parameters)
+    left_out = {case.index: case_parameters(preset, parameters, case.parameters)[1] for case, _ in built}
     at_once = min(len(built), max(1, workers))
     threads = share_of_cores(at_once) if threads is None else checked_threads(threads)
     out.mkdir(parents=True, exist_ok=True)
@@ -304,12 +314,18 @@ def run_local(
         "preset": preset,
         "parameters": parameters,
         "grid": grid,
-        "cases": [{"case": c.index, "name": c.name, "parameters": c.parameters} for c, _ in built],
+        "cases": [
+            {"case": c.index, "name": c.name, "parameters": c.parameters}
+            | ({"left_out": left_out[c.index]} if left_out[c.index] else {})
+            for c, _ in built
+        ],
     }
     (out / "sweep.json").write_text(json.dumps(plan, indent=2) + "\n")
     for case, scene in built:
         cost = estimate(scene)
         echo(f"{case.name}: {cost.describe()}")
+        if left_out[case.index]:
+            echo(f"{case.name}: {left_out_note(left_out[case.index], scene.dim)}")
         for warning in cost.warnings:
             echo(f"{case.name}: warning: {warning}")
     outcomes: dict[int, dict] = {}

@@ -19,6 +19,7 @@ from service_helpers import ALICE, BOB, client_for, wait_for, wait_for_sweep
 
 from engine.forces import held_force_mean, running_mean_peak
 from engine.workers import share_of_cores
+from service import sweeps
 from service.auth import digest
 from service.store import JobStore
 from service.worker import pid_alive
@@ -456,3 +457,32 @@ def test_clear_sweep_removes_its_cases_runs_and_keeps_other_files(tmp_path):
     assert clear_sweep(tmp_path) == names + ["sweep.json", "summary.csv"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["README.txt", names[1]]
     assert [p.name for p in (tmp_path / names[1]).iterdir()] == ["notes.txt"]
+
+
+def test_a_sweep_over_dim_leaves_a_3d_span_out_of_its_2d_cases(make_settings):
+    """A common parameter that shapes only one dimension's scenes goes to those cases; the
+    others leave it out and say so (a single 2D run given a span is refused)."""
+    body = {
+        "preset": "bridge_washout",
+        "parameters": {"dx": 1.0, "t_end": 0.1, "span": 4.0, "girder": "fixed"},
+        "grid": {"dim": [2, 3]},
+    }
+    with client_for(make_settings(workers=0)) as client:
+        answer = client.post("/sweeps", json=body)
+        assert answer.status_code == 201, answer.json()
+        cases = answer.json()["cases"]
+        assert [c["left_out"] for c in cases] == [["span"], []]
+        scenes = [client.get(f"/jobs/{c['job_id']}").json() for c in cases]
+        assert [s["parameters"].get("span") for s in scenes] == [None, 4.0]
+        single = client.post(
+            "/jobs", json={"preset": "bridge_washout", "parameters": {"dx": 1.0, "span": 4.0}}
+        )
+        assert single.status_code == 422 and single.json()["field"] == "parameters.span", single.json()
+
+    built = sweeps.build_cases("dam_break", {"dim": [2, 3]}, {"dx": 0.146 / 4, "span": 0.05})
+    assert [scene.dim for _, scene in built] == [2, 3]
+    assert built[1][1].domain.hi[1] - built[1][1].domain.lo[1] > 0.05
+    assert (
+        sweeps.left_out_note(["span"], 2)
+        == "span left out: shapes no 2D scene (given for the sweep's other dimension)"
+    )

@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from engine.geometry import build_particles
-from engine.presets import PRESETS, build_preset
+from engine.presets import PRESETS, build_preset, case_parameters, inapplicable
 from engine.run import run
 from engine.scene import Scene, SceneError, load_scene
 
@@ -187,6 +187,43 @@ def test_unknown_preset_parameter(name):
     with pytest.raises(SceneError) as info:
         build_preset("dam_break", **{name: "1"})
     assert str(info.value).startswith(f"parameters.{name}:")
+
+
+@pytest.mark.parametrize(
+    "preset,given,name,shapes",
+    [
+        ("dam_break", {"span": "0.3"}, "span", "3D"),  # the default dim is 2
+        ("bridge_washout", {"dim": 2, "pier_thickness": 2.0}, "pier_thickness", "3D"),
+        ("bridge_washout", {"dim": "3", "pier_cap": 1.0, "dx": 1.0}, "pier_cap", "2D"),
+        ("bridge_washout", {"span": 4.0, "pier_cap": 1.0}, "span", "3D"),
+    ],
+)
+def test_a_parameter_for_the_other_dimension_is_refused(preset, given, name, shapes):
+    """A 3D span given to a 2D section used to be accepted and ignored: the user believed
+    the run had the span asked for."""
+    with pytest.raises(SceneError) as info:
+        build_preset(preset, **given)
+    msg = str(info.value)
+    assert msg.startswith(f"parameters.{name}: shapes only the {shapes} scenes"), msg
+    assert f"leave {name} out" in msg
+
+
+def test_parameters_of_the_chosen_dimension_are_accepted_and_used():
+    scene = build_preset("bridge_washout", dim=3, dx=1.0, span=4.0, pier_thickness=1.0, t_end=0.1)
+    assert scene.domain.hi[1] - scene.domain.lo[1] > 4.0  # the side walls stand outside the span
+    assert build_preset("dam_break", dim="3", span="0.073", dx=0.146 / 4).dim == 3
+    assert inapplicable("bridge_washout", {"dim": 3, "span": 4.0, "pier_cap": 1.0}) == ["pier_cap"]
+    assert inapplicable("taylor_green", {"dx": 0.1}) == []  # no dim parameter at all
+
+
+def test_a_sweep_over_dim_leaves_out_the_common_parameters_of_the_other_dimension():
+    common = {"dx": 1.0, "span": 4.0}
+    assert case_parameters("bridge_washout", common, {"dim": 2}) == ({"dx": 1.0, "dim": 2}, ["span"])
+    assert case_parameters("bridge_washout", common, {"dim": 3}) == (common | {"dim": 3}, [])
+    # A case that does not set dim keeps everything, to be refused as one run would be.
+    assert case_parameters("bridge_washout", common, {"friction": 0.3}) == (common | {"friction": 0.3}, [])
+    # A case's own misplaced value is not dropped either.
+    assert case_parameters("bridge_washout", {}, {"dim": 2, "span": 4.0})[1] == []
 
 
 @pytest.mark.parametrize(
