@@ -24,7 +24,7 @@ serve: install
 	$(BIN)/isph serve
 
 test: install
-	$(BIN)/pytest -q
+	$(BIN)/pytest -q --durations=15
 
 test-all: install
 	$(BIN)/pytest -q -m ''

@@ -168,11 +168,12 @@ class Estimate:
             + "), "
             f"about {self.steps} steps of {self.dt:.3g} s to t = {self.t_end:g} s "
             f"with about {self.ppe_iterations:.0f} PPE iterations each, "
-            f"about {_duration(self.wall_seconds)} and {self.memory_bytes / 1e6:.0f} MB"
+            f"about {format_seconds(self.wall_seconds)} and {self.memory_bytes / 1e6:.0f} MB"
         )
 
 
-def _duration(seconds: float) -> str:
+def format_seconds(seconds: float) -> str:
+    """A duration as a user reads it: s, min, h or days."""
     if seconds < 120:
         return f"{seconds:.0f} s"
     if seconds < 7200:

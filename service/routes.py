@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,11 +15,14 @@ from fastapi.responses import FileResponse, Response, StreamingResponse
 from starlette.background import BackgroundTask
 
 from engine import __version__
+from engine.estimate import format_seconds
 from engine.presets import ALL_DIMS, PRESETS, case_parameters, preset_parameters
+from engine.workers import busy_machine_note
 
 from . import results, sweeps
 from .auth import TokenTable
 from .errors import ApiError, error_responses, split_field
+from .queue import QueueView, queue_view
 from .schemas import (
     BodyHistory,
     BodyList,
@@ -94,7 +98,8 @@ _TYPE_NAMES = {float: "number", int: "integer", bool: "boolean", str: "string"}
 # --- helpers --------------------------------------------------------------------
 
 
-def job_info(job: Job, base: str = "") -> JobInfo:
+def job_info(job: Job, base: str = "", queue: QueueView | None = None) -> JobInfo:
+    """The job's state; with `queue` (service_queue), a queued job's place in it."""
     href = f"{base}/jobs/{job.id}"
     links = [
         Link(href=href, rel="self", title="this job"),
@@ -142,8 +147,21 @@ def job_info(job: Job, base: str = "") -> JobInfo:
         estimate=job.estimate,
         summary=job.summary,
         sweep_id=job.sweep_id,
+        queue_position=queue.ahead.get(job.id) if queue is not None else None,
+        expected_start_seconds=queue.start_in.get(job.id) if queue is not None else None,
         links=links,
     )
+
+
+def service_queue(svc: Services) -> QueueView | None:
+    """Every running and queued job of the service as list scheduling on its workers
+    (service/queue.py); None where it does not run its jobs itself (dask, no workers)."""
+    workers = svc.settings.workers
+    if svc.settings.executor != "local" or workers < 1:
+        return None
+    running, _ = svc.store.list(None, status=["running"], limit=-1)
+    queued, _ = svc.store.list(None, status=["accepted"], limit=-1)
+    return queue_view(running, queued, workers, time.time())
 
 
 def find_job(svc: Services, job_id: str, who: str) -> Job:
@@ -202,7 +220,7 @@ def submit_job(
     if idempotency_key is not None:
         job = _replay(svc, who, idempotency_key, digest, response)
         if job is not None:
-            return job_info(job)
+            return job_info(job, queue=service_queue(svc))
     resolved = resolve(body, svc.settings)
     try:
         job, created = svc.store.create(
@@ -223,7 +241,7 @@ def submit_job(
     if not created:
         response.status_code = 200
     response.headers["Location"] = f"/jobs/{job.id}"
-    return job_info(job)
+    return job_info(job, queue=service_queue(svc))
 
 
 def _queue_full(svc: Services, active: int | None = None, adding: int = 1) -> ApiError:
@@ -274,7 +292,9 @@ def list_jobs(
     jobs, total = svc.store.list(who, status=status, limit=limit, offset=offset)
     query = "".join(f"&status={s}" for s in status or [])
     links = _page_links("/jobs", limit, offset, total, query)
-    return JobList(jobs=[job_info(j) for j in jobs], total=total, limit=limit, offset=offset, links=links)
+    queue = service_queue(svc) if any(j.status == "accepted" for j in jobs) else None
+    listed = [job_info(j, queue=queue) for j in jobs]
+    return JobList(jobs=listed, total=total, limit=limit, offset=offset, links=links)
 
 
 def _page_links(path: str, limit: int, offset: int, total: int, query: str = "") -> list[Link]:
@@ -288,7 +308,8 @@ def _page_links(path: str, limit: int, offset: int, total: int, query: str = "")
 
 @router.get("/jobs/{job_id}", response_model=JobInfo, responses=error_responses(404, *AUTH))
 def get_job(job_id: str, svc: Svc, who: Owner) -> JobInfo:
-    return job_info(find_job(svc, job_id, who))
+    job = find_job(svc, job_id, who)
+    return job_info(job, queue=service_queue(svc) if job.status == "accepted" else None)
 
 
 @router.delete(
@@ -881,12 +902,32 @@ def post_estimate(body: JobRequest, svc: Svc) -> EstimateResponse:
         "max_t_end": svc.settings.max_t_end,
         "max_steps": svc.settings.max_steps,
     }
+    queue = service_queue(svc)
+    answer = cost.as_dict()
+    answer["warnings"] = answer["warnings"] + _waiting_notes(queue)
     return EstimateResponse(
-        **cost.as_dict(),
+        **answer,
         within_limits=refusal is None,
         limits=limits,
         refusal=refusal.problem.detail if refusal is not None else None,
+        jobs_ahead=queue.running + queue.queued if queue is not None else None,
+        expected_wait_seconds=queue.next_start_in if queue is not None else None,
     )
+
+
+def _waiting_notes(queue: QueueView | None) -> list[str]:
+    """What a job submitted now would wait for beyond its own run: the jobs ahead of it,
+    and a machine already busy (whose load makes every estimate short)."""
+    notes = []
+    if queue is not None and queue.next_start_in > 0.0:
+        notes.append(
+            f"{queue.running} job(s) running and {queue.queued} queued on this service's {queue.workers} "
+            f"worker(s): a job submitted now would start in about {format_seconds(queue.next_start_in)}"
+        )
+    busy = busy_machine_note()
+    if busy is not None:
+        notes.append(busy)
+    return notes
 
 
 @router.get("/health", response_model=Health)

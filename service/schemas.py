@@ -96,6 +96,14 @@ class JobInfo(BaseModel):
     estimate: EstimateInfo | None = None
     summary: dict[str, Any] | None = Field(None, description="the engine's run summary, once finished")
     sweep_id: str | None = Field(None, description="the sweep this job is a case of, if any")
+    queue_position: int | None = Field(
+        None, description="while queued: the jobs queued ahead of this one (0: it starts next)"
+    )
+    expected_start_seconds: float | None = Field(
+        None,
+        description="while queued: when it is expected to start, s from now, from the estimates of the "
+        "jobs running and queued ahead of it (service/queue.py)",
+    )
     links: list[Link]
 
 
@@ -185,6 +193,14 @@ class EstimateResponse(EstimateInfo):
     within_limits: bool
     limits: dict[str, float]
     refusal: str | None = Field(None, description="why POST /jobs would refuse this scene, if it would")
+    jobs_ahead: int | None = Field(
+        None, description="jobs running or queued on this service that a job submitted now would wait behind"
+    )
+    expected_wait_seconds: float | None = Field(
+        None,
+        description="how long a job submitted now would wait for a worker, s, from the estimates of the "
+        "jobs ahead of it (none where the service does not run its jobs itself)",
+    )
 
 
 SweepValues = Annotated[list[ParameterValue], Field(min_length=1)]
