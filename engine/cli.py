@@ -360,6 +360,36 @@ def cmd_sweep(args) -> int:
     return 0 if all(row["status"] == "successful" for row in rows) else 1
 
 
+def cmd_purge(args) -> int:
+    """Remove the results of the service's jobs finished more than --older-than days ago."""
+    import time
+
+    from service.purge import DAY_SECONDS, describe, purge_finished_before
+    from service.settings import Settings
+    from service.store import JobStore
+    from service.worker import pid_alive
+
+    if not args.older_than >= 0:
+        print(f"error: --older-than: days must be >= 0, not {args.older_than}", file=sys.stderr)
+        return 2
+    settings = Settings(**({"data_dir": args.data_dir} if args.data_dir is not None else {}))
+    if not settings.database.is_file():
+        print(
+            f"error: --data-dir: no job service data in {settings.data_dir} (no jobs.sqlite3)",
+            file=sys.stderr,
+        )
+        return 2
+    store = JobStore(settings.database)
+    cutoff = time.time() - args.older_than * DAY_SECONDS
+    done = purge_finished_before(store, settings.job_dir, cutoff, pid_alive, dry_run=args.dry_run)
+    verb = "would purge" if args.dry_run else "purged"
+    for purged in done:
+        print(f"{verb} {describe(purged)}")
+    total = sum(p.freed_bytes for p in done) / 1e6
+    print(f"{verb} {len(done)} job(s) finished more than {args.older_than:g} days ago: {total:.1f} MB")
+    return 0
+
+
 def cmd_token(args) -> int:
     from service.auth import new_token
 
@@ -454,6 +484,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--threads", type=int, help="threads of each case (default: the cores shared among the cases at once)"
     )
     sweep.set_defaults(func=cmd_sweep)
+    purge = sub.add_parser(
+        "purge", help="remove the results of the service's finished jobs older than some days (records kept)"
+    )
+    purge.add_argument(
+        "--older-than", type=float, required=True, metavar="DAYS", help="jobs finished more than DAYS ago"
+    )
+    purge.add_argument("--data-dir", help="the service's data directory (default ISPH_DATA_DIR or isph-data)")
+    purge.add_argument("--dry-run", action="store_true", help="only list what would be removed")
+    purge.set_defaults(func=cmd_purge)
     token = sub.add_parser("token", help="make a bearer token and its hashed line for a tokens file")
     token.add_argument("owner", help="who the token is for")
     token.set_defaults(func=cmd_token)

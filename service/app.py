@@ -14,10 +14,11 @@ from engine import __version__
 from . import errors
 from .auth import load_tokens
 from .errors import Problem, problem_response
+from .purge import Retention
 from .routes import Services, router
 from .settings import Settings, ignored_variables
 from .store import JobStore
-from .worker import LocalExecutor
+from .worker import LocalExecutor, pid_alive
 
 log = logging.getLogger("isph.service")
 
@@ -94,12 +95,17 @@ def create_app(settings: Settings | None = None, start_executor: bool = True) ->
     store = JobStore(settings.database)
     tokens = load_tokens(settings.tokens, settings.tokens_file)
     executor = _executor(settings, store) if start_executor else None
+    retention = Retention(store, settings, pid_alive) if start_executor and settings.keep_days else None
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
         if executor is not None:
             executor.start()
+        if retention is not None:
+            retention.start()
         yield
+        if retention is not None:
+            retention.stop()
         if executor is not None:
             executor.stop()
 

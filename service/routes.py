@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import asyncio
 import json
+import logging
+import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -22,6 +24,7 @@ from engine.workers import busy_machine_note
 from . import results, sweeps
 from .auth import TokenTable
 from .errors import ApiError, error_responses, split_field
+from .purge import NotPurgeable, describe, purge_job
 from .queue import QueueView, queue_view
 from .schemas import (
     BodyHistory,
@@ -50,6 +53,9 @@ from .schemas import (
 from .store import STATUSES, IdempotencyConflict, Job, JobStore, QueueFull, Sweep
 from .submit import Resolved, assess, build_scene, request_digest, resolve
 from .sweep_convergence import convergence_studies, describe_studies
+from .worker import pid_alive
+
+log = logging.getLogger("isph.service")
 
 
 @dataclass
@@ -104,27 +110,9 @@ def job_info(job: Job, base: str = "", queue: QueueView | None = None) -> JobInf
     links = [
         Link(href=href, rel="self", title="this job"),
         Link(href=f"{href}/events", rel="monitor", type="text/event-stream", title="progress events"),
-        Link(href=f"{href}/results/diagnostics", rel="results", title="diagnostics"),
-        Link(href=f"{href}/results/store.zip", rel="results", type="application/zip", title="results store"),
-        Link(
-            href=f"{href}/results/report.html",
-            rel="results",
-            type="text/html",
-            title="report: one page of the job",
-        ),
     ]
-    for body in (job.scene or {}).get("bodies", []):
-        links.append(
-            Link(
-                href=f"{href}/results/bodies/{body['name']}?quantity=force",
-                rel="results",
-                title=f"force on {body['name']}",
-            )
-        )
-    scene = job.scene or {}
-    for kind, title in (("gauges", "water level at the gauges"), ("probes", "pressure at the probes")):
-        if scene.get(kind):
-            links.append(Link(href=f"{href}/results/{kind}", rel="results", title=title))
+    if job.purged is None:
+        links += _result_links(job, href)
     if job.sweep_id is not None:
         links.append(Link(href=f"{base}/sweeps/{job.sweep_id}", rel="up", title="the sweep of this job"))
     return JobInfo(
@@ -149,8 +137,36 @@ def job_info(job: Job, base: str = "", queue: QueueView | None = None) -> JobInf
         sweep_id=job.sweep_id,
         queue_position=queue.ahead.get(job.id) if queue is not None else None,
         expected_start_seconds=queue.start_in.get(job.id) if queue is not None else None,
+        purged=iso(job.purged),
         links=links,
     )
+
+
+def _result_links(job: Job, href: str) -> list[Link]:
+    """The links to a job's results (none once purged)."""
+    links = [
+        Link(href=f"{href}/results/diagnostics", rel="results", title="diagnostics"),
+        Link(href=f"{href}/results/store.zip", rel="results", type="application/zip", title="results store"),
+        Link(
+            href=f"{href}/results/report.html",
+            rel="results",
+            type="text/html",
+            title="report: one page of the job",
+        ),
+    ]
+    for body in (job.scene or {}).get("bodies", []):
+        links.append(
+            Link(
+                href=f"{href}/results/bodies/{body['name']}?quantity=force",
+                rel="results",
+                title=f"force on {body['name']}",
+            )
+        )
+    scene = job.scene or {}
+    for kind, title in (("gauges", "water level at the gauges"), ("probes", "pressure at the probes")):
+        if scene.get(kind):
+            links.append(Link(href=f"{href}/results/{kind}", rel="results", title=title))
+    return links
 
 
 def service_queue(svc: Services) -> QueueView | None:
@@ -315,11 +331,32 @@ def get_job(job_id: str, svc: Svc, who: Owner) -> JobInfo:
 @router.delete(
     "/jobs/{job_id}",
     response_model=JobInfo,
-    responses=error_responses(404, *AUTH),
-    summary="Dismiss a job: a queued one never runs; a running one stops within seconds, keeping its rows",
+    responses=error_responses(404, 409, *AUTH),
+    summary="Dismiss a job: a queued one never runs; a running one stops within seconds, keeping its rows "
+    "(with purge=true: remove a finished job's results)",
 )
-def dismiss_job(job_id: str, svc: Svc, who: Owner) -> JobInfo:
-    _dismiss(svc, find_job(svc, job_id, who))
+def dismiss_job(
+    job_id: str,
+    svc: Svc,
+    who: Owner,
+    purge: Annotated[
+        bool,
+        Query(
+            description="remove a finished job's results (its folder) to give their disk back, keeping its "
+            "record; its results then answer 410. A queued or running job is refused (409): dismiss it first"
+        ),
+    ] = False,
+) -> JobInfo:
+    job = find_job(svc, job_id, who)
+    if purge:
+        try:
+            purged = purge_job(svc.store, svc.settings.job_dir(job.id), job, pid_alive)
+        except NotPurgeable as exc:
+            raise ApiError(409, f"job_id: {exc}", field="job_id") from None
+        if purged.freed_bytes:
+            log.info("job %s purged by its owner: %s", job.id, describe(purged))
+        return job_info(purged.job)
+    _dismiss(svc, job)
     return job_info(find_job(svc, job_id, who))
 
 
@@ -362,10 +399,21 @@ async def job_events(job_id: str, request: Request, svc: Svc, who: Owner):
 
 
 def _job_dir(svc: Services, job_id: str, who: str) -> Path:
-    return svc.settings.job_dir(find_job(svc, job_id, who).id)
+    """The job's folder; a purged job's results are gone (410, saying when)."""
+    job = find_job(svc, job_id, who)
+    if job.purged is not None:
+        raise ApiError(
+            410,
+            f"job_id: job {job.id}'s results were removed at {iso(job.purged).isoformat()} (purged); its "
+            "record, summary and scene are kept: submit the scene again to recompute them",
+            field="job_id",
+        )
+    return svc.settings.job_dir(job.id)
 
 
-@router.get("/jobs/{job_id}/results/bodies", response_model=BodyList, responses=error_responses(404, *AUTH))
+@router.get(
+    "/jobs/{job_id}/results/bodies", response_model=BodyList, responses=error_responses(404, 410, *AUTH)
+)
 def list_bodies(job_id: str, svc: Svc, who: Owner) -> BodyList:
     try:
         return BodyList(bodies=results.body_names(_job_dir(svc, job_id, who)))
@@ -376,7 +424,7 @@ def list_bodies(job_id: str, svc: Svc, who: Owner) -> BodyList:
 @router.get(
     "/jobs/{job_id}/results/bodies/{name}",
     response_model=BodyHistory,
-    responses={200: CSV} | error_responses(404, 422, *AUTH),
+    responses={200: CSV} | error_responses(404, 410, 422, *AUTH),
     summary="A body's history (read from the job's store, also while it runs)",
 )
 def body_history(
@@ -437,7 +485,7 @@ def _cached(svc: Services, job_dir: Path, query: tuple, make, format: str) -> Re
 @router.get(
     "/jobs/{job_id}/results/diagnostics",
     response_model=Diagnostics,
-    responses={200: CSV} | error_responses(404, 422, *AUTH),
+    responses={200: CSV} | error_responses(404, 410, 422, *AUTH),
 )
 def get_diagnostics(
     job_id: str,
@@ -490,7 +538,7 @@ def _add_station_route(kind: str, summary: str) -> None:
         methods=["GET"],
         name=f"{kind[:-1]}_history",
         response_model=StationHistory,
-        responses={200: CSV} | error_responses(404, 422, *AUTH),
+        responses={200: CSV} | error_responses(404, 410, 422, *AUTH),
         summary=summary,
     )
 
@@ -502,7 +550,7 @@ _add_station_route("probes", "The pressure at the scene's probes (Pa), also whil
 @router.get(
     "/jobs/{job_id}/results/plots",
     response_model=PlotList,
-    responses=error_responses(404, *AUTH),
+    responses=error_responses(404, 410, *AUTH),
     summary="The plots this job's results can give",
 )
 def list_plots(job_id: str, svc: Svc, who: Owner) -> PlotList:
@@ -523,7 +571,7 @@ def list_plots(job_id: str, svc: Svc, who: Owner) -> PlotList:
     "/jobs/{job_id}/results/plots/{name}.png",
     response_class=Response,
     responses={200: {"content": {"image/png": {"schema": {"type": "string", "format": "binary"}}}}}
-    | error_responses(404, *AUTH),
+    | error_responses(404, 410, *AUTH),
     summary="A plot of the job's results (drawn from its store, also while it runs)",
 )
 def get_plot(job_id: str, name: str, svc: Svc, who: Owner) -> Response:
@@ -549,7 +597,8 @@ def get_plot(job_id: str, name: str, svc: Svc, who: Owner) -> Response:
 @router.get(
     "/jobs/{job_id}/results/report.html",
     response_class=Response,
-    responses={200: {"content": {"text/html": {"schema": {"type": "string"}}}}} | error_responses(404, *AUTH),
+    responses={200: {"content": {"text/html": {"schema": {"type": "string"}}}}}
+    | error_responses(404, 410, *AUTH),
     summary="One page of the job: its figures and verdicts, run quality, cost against the estimate, "
     "stages and plots (engine/report.py; also while it runs)",
 )
@@ -575,7 +624,7 @@ def get_report(job_id: str, svc: Svc, who: Owner) -> Response:
     "/jobs/{job_id}/results/store.zip",
     response_class=FileResponse,
     responses={200: {"content": {"application/zip": {"schema": {"type": "string", "format": "binary"}}}}}
-    | error_responses(404, *AUTH),
+    | error_responses(404, 410, *AUTH),
     summary="The job's whole Zarr store, zipped",
 )
 def store_zip(job_id: str, svc: Svc, who: Owner):
@@ -603,7 +652,9 @@ def find_sweep(svc: Services, sweep_id: str, who: str) -> Sweep:
 
 def _peaks(svc: Services, job: Job) -> dict | None:
     """The job's figures for the summary (results.body_peaks), read once per version of
-    its store; None while it has none."""
+    its store (kept in its record once purged); None while it has none."""
+    if job.purged is not None:
+        return job.figures
     job_dir = svc.settings.job_dir(job.id)
 
     def make() -> bytes:
@@ -960,4 +1011,13 @@ def health(svc: Svc) -> Health:
         queued=queued,
         running=running,
         tokens_required=not svc.tokens.open,
+        disk_free_bytes=_disk_free(svc.settings.data_dir),
+        keep_days=svc.settings.keep_days,
     )
+
+
+def _disk_free(path: Path) -> int | None:
+    try:
+        return shutil.disk_usage(path).free
+    except OSError:
+        return None

@@ -104,6 +104,10 @@ class JobInfo(BaseModel):
         description="while queued: when it is expected to start, s from now, from the estimates of the "
         "jobs running and queued ahead of it (service/queue.py)",
     )
+    purged: datetime | None = Field(
+        None,
+        description="when its results were removed (DELETE ?purge=true, retention); they answer 410 since",
+    )
     links: list[Link]
 
 
@@ -425,6 +429,10 @@ class Health(BaseModel):
     queued: int
     running: int
     tokens_required: bool
+    disk_free_bytes: int | None = Field(None, description="free space on the data directory's disk")
+    keep_days: float | None = Field(
+        None, description="days finished jobs' results are kept before they are purged (none: until purged)"
+    )
 
 
 def iso(epoch: float | None) -> datetime | None:

@@ -94,6 +94,14 @@ class Settings(BaseSettings):
         3, ge=0, description="times a job whose worker died is resumed before it is failed"
     )
     poll_seconds: float = Field(0.2, gt=0, description="how often the dispatcher looks at the queue")
+    keep_days: float | None = Field(
+        None,
+        gt=0,
+        description=(
+            "days a finished job's results are kept: older ones are purged (their folder removed, "
+            "their record kept), at start and then hourly; none: kept until purged by hand"
+        ),
+    )
 
     @model_validator(mode="after")
     def _dask_needs_a_scheduler(self) -> "Settings":

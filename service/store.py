@@ -76,7 +76,14 @@ CREATE INDEX IF NOT EXISTS jobs_sweep ON jobs (sweep_id, created) WHERE sweep_id
 """
 
 # Columns added after the first release, with their definitions: added to older files.
-_ADDED_COLUMNS = {"resumes": "INTEGER NOT NULL DEFAULT 0", "resumed_from": "REAL", "sweep_id": "TEXT"}
+_ADDED_COLUMNS = {
+    "resumes": "INTEGER NOT NULL DEFAULT 0",
+    "resumed_from": "REAL",
+    "sweep_id": "TEXT",
+    "purged": "REAL",
+    "figures": "TEXT",
+}
+FINISHED = ("successful", "failed", "dismissed")
 
 
 @dataclass(frozen=True)
@@ -105,6 +112,8 @@ class Job:
     resumes: int = 0
     resumed_from: float | None = None
     sweep_id: str | None = None
+    purged: float | None = None  # when its results (its folder) were removed
+    figures: dict | None = None  # its bodies' figures (results.body_peaks), kept when purged
 
     @property
     def active(self) -> bool:
@@ -113,7 +122,7 @@ class Job:
     @classmethod
     def from_row(cls, row: sqlite3.Row) -> Job:
         data = dict(row)
-        for key in ("parameters", "scene", "estimate", "summary"):
+        for key in ("parameters", "scene", "estimate", "summary", "figures"):
             data[key] = json.loads(data[key]) if data[key] is not None else None
         return cls(**data)
 
@@ -506,6 +515,31 @@ class JobStore:
         if self._update_if(job_id, ACTIVE, finished=time.time(), **fields):
             return True
         return self._update_if(job_id, ("successful", "failed"), **fields)
+
+    def mark_purged(self, job_id: str, figures: dict | None = None) -> bool:
+        """A finished job's results are being removed: it keeps its record (state, message,
+        summary) with the time and its bodies' `figures` (what a sweep's summary table
+        reports of it); a no-op for an active job or one already purged."""
+        now = time.time()
+        kept = json.dumps(figures) if figures is not None else None
+        with self._connect() as db:
+            cursor = db.execute(
+                "UPDATE jobs SET purged = ?, updated = ?, figures = ? WHERE id = ? AND purged IS NULL "
+                "AND status IN (%s)" % ",".join("?" * len(FINISHED)),
+                (now, now, kept, job_id, *FINISHED),
+            )
+            return cursor.rowcount == 1
+
+    def finished_before(self, cutoff: float) -> list[Job]:
+        """The finished jobs not yet purged that ended before `cutoff` (epoch s), oldest first."""
+        with self._connect() as db:
+            rows = db.execute(
+                "SELECT * FROM jobs WHERE purged IS NULL AND status IN (%s) "
+                "AND COALESCE(finished, updated) < ? ORDER BY COALESCE(finished, updated), id"
+                % ",".join("?" * len(FINISHED)),
+                (*FINISHED, cutoff),
+            ).fetchall()
+        return [Job.from_row(r) for r in rows]
 
     def clear_pid(self, job_id: str) -> None:
         with self._connect() as db:
