@@ -107,6 +107,15 @@ def plot(rows: list[dict], exponent: float, path: Path) -> None:
     fig.savefig(path, dpi=120)
 
 
+def _size(text: str) -> int:
+    """A particle count of --sizes or --sizes-3d (0 would be the baseline's own row)."""
+    if not text.strip().isdigit() or int(text) <= 0:
+        raise ValueError(
+            f"--sizes, --sizes-3d: {text!r} is not a positive particle count (leave a list empty: '')"
+        )
+    return int(text)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sizes", default="10000,40000,160000,640000,1000000")
@@ -119,11 +128,14 @@ def main() -> None:
         print(json.dumps(one(dim, target, steps)))
         return
 
+    try:
+        plan = [(2, _size(s)) for s in args.sizes.split(",") if s] + [
+            (3, _size(s)) for s in args.sizes_3d.split(",") if s
+        ]
+    except ValueError as exc:
+        parser.error(str(exc))
     baseline = measure(2, 0, 0)["peak_rss_bytes"]
     print(f"baseline (interpreter and imports): {baseline / 1e6:.0f} MB")
-    plan = [(2, int(s)) for s in args.sizes.split(",") if s] + [
-        (3, int(s)) for s in args.sizes_3d.split(",") if s
-    ]
     rows = []
     print(f"{'dim':>3} {'particles':>10} {'s/step':>8} {'p-steps/s':>10} {'peak MB':>8} {'KB/particle':>11}")
     for dim, target in plan:

@@ -11,7 +11,7 @@ from fastapi import FastAPI
 
 from engine import __version__
 
-from . import errors
+from . import docs_pages, errors
 from .auth import load_tokens
 from .errors import Problem, problem_response
 from .purge import Retention
@@ -118,10 +118,13 @@ def create_app(settings: Settings | None = None, start_executor: bool = True) ->
             "Processes 1.0. Errors are JSON problem details naming the field and the reason."
         ),
         lifespan=lifespan,
+        docs_url=None,  # docs_pages serves them without a CDN
+        redoc_url=None,
     )
     app.openapi = lambda: _openapi(app)
     app.state.services = Services(settings=settings, store=store, tokens=tokens, executor=executor)
     errors.install(app)
+    docs_pages.install(app)
     app.include_router(router)
     app.add_middleware(BodySizeLimit, limit=settings.max_request_bytes)
     return app

@@ -322,7 +322,12 @@ def _page_links(path: str, limit: int, offset: int, total: int, query: str = "")
     return links
 
 
-@router.get("/jobs/{job_id}", response_model=JobInfo, responses=error_responses(404, *AUTH))
+@router.get(
+    "/jobs/{job_id}",
+    response_model=JobInfo,
+    responses=error_responses(404, *AUTH),
+    summary="A job: its state, progress, place in the queue, estimate, summary and links",
+)
 def get_job(job_id: str, svc: Svc, who: Owner) -> JobInfo:
     job = find_job(svc, job_id, who)
     return job_info(job, queue=service_queue(svc) if job.status == "accepted" else None)
@@ -412,7 +417,10 @@ def _job_dir(svc: Services, job_id: str, who: str) -> Path:
 
 
 @router.get(
-    "/jobs/{job_id}/results/bodies", response_model=BodyList, responses=error_responses(404, 410, *AUTH)
+    "/jobs/{job_id}/results/bodies",
+    response_model=BodyList,
+    responses=error_responses(404, 410, *AUTH),
+    summary="The bodies (girders) whose histories the job's store holds",
 )
 def list_bodies(job_id: str, svc: Svc, who: Owner) -> BodyList:
     try:
@@ -486,6 +494,7 @@ def _cached(svc: Services, job_dir: Path, query: tuple, make, format: str) -> Re
     "/jobs/{job_id}/results/diagnostics",
     response_model=Diagnostics,
     responses={200: CSV} | error_responses(404, 410, 422, *AUTH),
+    summary="The run's diagnostics per recorded step (dt, PPE iterations and residual, density error, ...)",
 )
 def get_diagnostics(
     job_id: str,
@@ -891,7 +900,9 @@ def _description(name: str) -> str:
     return ((PRESETS[name].__doc__ or "").strip().splitlines() or [""])[0]
 
 
-@router.get("/presets", response_model=PresetList)
+@router.get(
+    "/presets", response_model=PresetList, summary="The presets a job can name, each with a line on it"
+)
 def list_presets() -> PresetList:
     return PresetList(
         presets=[
@@ -908,7 +919,12 @@ def _only_in(dims: list[int]) -> str:
     return "" if tuple(dims) == ALL_DIMS else f" (only with dim = {' or '.join(map(str, dims))})"
 
 
-@router.get("/presets/{name}", response_model=PresetInfo, responses=error_responses(404))
+@router.get(
+    "/presets/{name}",
+    response_model=PresetInfo,
+    responses=error_responses(404),
+    summary="A preset: its parameters with defaults, units, bounds and the dimensions they shape",
+)
 def get_preset(name: str) -> PresetInfo:
     if name not in PRESETS:
         raise ApiError(404, f"name: unknown preset {name!r}; choose from {', '.join(PRESETS)}", field="name")
@@ -981,7 +997,11 @@ def _waiting_notes(queue: QueueView | None) -> list[str]:
     return notes
 
 
-@router.get("/health", response_model=Health)
+@router.get(
+    "/health",
+    response_model=Health,
+    summary="The service: workers, queue, threads per job, free disk, limits and retention",
+)
 def health(svc: Svc) -> Health:
     _, queued = svc.store.list(None, status=["accepted"], limit=1)
     _, running = svc.store.list(None, status=["running"], limit=1)
