@@ -144,7 +144,8 @@ def body_figures(root) -> dict[str, dict]:
                 # None rather than inf (a horizontal force against no capacity): the figures go
                 # into JSON, which has no inf, and a held row cannot have it
                 row["bearing_utilisation"] = _finite(float(np.nanmax(shares))) if shares.size else None
-                if shares.size and np.isfinite(shares).any():
+                # the time of the largest share, where there is one (no load: no time)
+                if shares.size and np.isfinite(shares).any() and np.nanmax(shares) > 0.0:
                     closest = int(np.nanargmax(np.where(np.isfinite(shares), shares, -np.inf)))
                     row["bearing_utilisation_time"] = float(time[held][closest])
                 shape_mass = shape_masses.get(name)

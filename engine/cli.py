@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from .errors import ResumeError, RunDirectoryError
-from .presets import ALL_DIMS, PRESETS, build_preset, preset_parameters
+from .presets import PRESETS, applies_note, build_preset, preset_parameters
 from .scene import SceneError, load_scene
 
 
@@ -22,8 +22,41 @@ def parse_sets(pairs: list[str], option: str = "--set") -> dict[str, str]:
         if "=" not in pair:
             raise SceneError(f"{option} {pair!r}: expected key=value")
         key, value = pair.split("=", 1)
-        values[key.strip()] = value
+        key = key.strip()
+        if not key:
+            raise SceneError(f"{option} {pair!r}: no name before '='; expected key=value")
+        if key in values:
+            raise SceneError(f"{option} {key}: given twice ({values[key]}, {value}); give it once")
+        values[key] = value
     return values
+
+
+def usable_directory(path_text: str, option: str = "--out", make: bool = False) -> Path:
+    """The directory `path_text` names, or a SceneError saying why it cannot be written to
+    (empty, a file, under a file, not permitted), before any work; with `make`, made
+    (parents too) if it is not there."""
+    if not path_text.strip():
+        raise SceneError(f"{option}: an empty path; give the directory to write to")
+    path = Path(path_text)
+    if path.exists() and not path.is_dir():
+        raise SceneError(f"{option}: {path} is a file, not a directory")
+    blocking = next((parent for parent in path.parents if parent.exists() and not parent.is_dir()), None)
+    if blocking is not None:
+        raise SceneError(f"{option}: {blocking} is a file, so {path} cannot be made under it")
+    existing = next(p for p in (path, *path.parents) if p.exists())
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise SceneError(f"{option}: {existing} is not writable")
+    if make:
+        make_directory(path, option)
+    return path
+
+
+def make_directory(path: Path, option: str = "--out") -> None:
+    """mkdir -p, its failure (a place where nothing can be made, such as /proc) as a SceneError."""
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SceneError(f"{option}: cannot make {path} ({exc.strerror})") from None
 
 
 def _scene_from_args(args):
@@ -35,6 +68,10 @@ def _scene_from_args(args):
             data = json.loads(path.read_text())
         except FileNotFoundError:
             raise SceneError(f"--scene: no such file {path}") from None
+        except IsADirectoryError:
+            raise SceneError(f"--scene: {path} is a directory, not a scene file") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise SceneError(f"--scene: cannot read {path} ({exc})") from None
         except json.JSONDecodeError as exc:
             raise SceneError(f"--scene: {path} is not valid JSON ({exc})") from None
         if args.set:
@@ -46,12 +83,16 @@ def _scene_from_args(args):
 
 
 def cmd_presets(args) -> int:
-    _print_presets()  # `isph presets | head`: main's BrokenPipeError handler
+    _print_presets(args.name)  # `isph presets | head`: main's BrokenPipeError handler
     return 0
 
 
-def _print_presets() -> None:
+def _print_presets(only: str | None = None) -> None:
+    if only is not None and only not in PRESETS:
+        raise SceneError(f"preset: unknown preset {only!r}; choose from {', '.join(PRESETS)}")
     for name, builder in PRESETS.items():
+        if only is not None and name != only:
+            continue
         doc = (builder.__doc__ or "").strip().splitlines()[0]
         print(f"{name}: {doc}")
         # A preset sets its own end time (t_end=None): show the one its defaults give.
@@ -61,8 +102,7 @@ def _print_presets() -> None:
             shown = _shown(spec.default)
             if spec.name == "t_end" and spec.default is None:
                 shown = f"{_shown(default_t_end)} (the preset's own)"
-            only = "" if spec.dims == ALL_DIMS else f" (only with dim = {' or '.join(map(str, spec.dims))})"
-            print(f"    {spec.name} = {shown}{units}  {spec.description}{only}")
+            print(f"    {spec.name} = {shown}{units}  {spec.description}{applies_note(spec)}")
         print()
 
 
@@ -168,6 +208,8 @@ def _check_out(out: Path, args) -> None:
 
     if args.resume and args.overwrite:
         raise SceneError("--overwrite: not with --resume, which goes on with the run in --out")
+    if (out / "sweep.json").exists():
+        raise SceneError(f"--out: {out} holds a sweep (sweep.json); give a run another directory")
     found = run_entries(out)
     if found and not (args.resume or args.overwrite):
         raise SceneError(
@@ -187,8 +229,9 @@ def cmd_run(args) -> int:
 
     _check_threads(args.threads)
     scene = _resume_scene(args) if args.resume else _scene_from_args(args)
-    out = Path(args.out)
+    out = usable_directory(args.out)
     _check_out(out, args)
+    make_directory(out)
     cost = estimate(scene)
     print(f"estimate: {cost.describe()}", file=sys.stderr)
     for warning in [*cost.warnings, *_machine_warnings()]:
@@ -345,7 +388,17 @@ def cmd_sweep(args) -> int:
     _check_threads(args.threads)
     grid = _parse_grid(args.grid)
     workers = args.workers or len(os.sched_getaffinity(0))
-    out = Path(args.out)
+    common = parse_sets(args.set)
+    swept = [key for key in grid if key in common]
+    if swept:
+        raise SceneError(f"--set {swept[0]}: also swept by --grid; give it in one place")
+    out = usable_directory(args.out)
+    from .run_directory import run_entries
+
+    if run_entries(out):
+        raise SceneError(
+            f"--out: {out} holds a run ({', '.join(run_entries(out))}); give a sweep another directory"
+        )
     held = [name for name in ("sweep.json", "summary.csv") if (out / name).exists()]
     if held and not args.overwrite:
         raise SceneError(
@@ -354,7 +407,7 @@ def cmd_sweep(args) -> int:
         )
     if held:
         clear_sweep(out)
-    rows = run_local(args.preset, grid, parse_sets(args.set), out, workers, threads=args.threads)
+    rows = run_local(args.preset, grid, common, out, workers, threads=args.threads)
     print(summary_table(rows))
     print(f"summary: {out / 'summary.csv'}", file=sys.stderr)
     return 0 if all(row["status"] == "successful" for row in rows) else 1
@@ -402,7 +455,9 @@ def cmd_token(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="isph", description="Stabilized ISPH bridge-washout simulator")
     sub = parser.add_subparsers(dest="command", required=True)
-    sub.add_parser("presets", help="list presets and their parameters").set_defaults(func=cmd_presets)
+    presets = sub.add_parser("presets", help="list presets and their parameters")
+    presets.add_argument("name", nargs="?", help="one preset only")
+    presets.set_defaults(func=cmd_presets)
     for name, func, help_text in (
         ("run", cmd_run, "run a preset or a scene file"),
         ("scene", cmd_scene, "print the resolved scene as JSON (for --scene)"),

@@ -37,12 +37,15 @@ ALL_DIMS = (2, 3)
 
 @dataclass(frozen=True)
 class Param:
-    """Description and units of a preset parameter, and the dimensions whose scenes it
-    shapes (a 3D span means nothing to a 2D section: giving it there is refused)."""
+    """Description and units of a preset parameter, the dimensions whose scenes it
+    shapes (a 3D span means nothing to a 2D section: giving it there is refused), and
+    the values of another parameter it needs, `needs = (name, values)` (a bearing's
+    friction means nothing to a fixed girder)."""
 
     description: str
     units: str = ""
     dims: tuple[int, ...] = ALL_DIMS
+    needs: tuple[str, tuple] | None = None
 
 
 @dataclass(frozen=True)
@@ -53,6 +56,7 @@ class ParamSpec:
     description: str
     units: str
     dims: tuple[int, ...] = ALL_DIMS
+    needs: tuple[str, tuple] | None = None
 
 
 def _numerics_default(field: str):
@@ -264,6 +268,8 @@ def floating_box(
     motion: Annotated[str, Param("free, or fixed to measure the force on a held box")] = "free",
 ) -> Scene:
     """A 2D box in a still tank: density 0.5 rho0 floats half submerged, 2 rho0 sinks (Archimedes)."""
+    if motion not in ("free", "fixed"):  # a box has no bearings (bridge_washout's girder has)
+        raise SceneError(f"parameters.motion: {motion!r} is not one of free, fixed")
     # The box's faces are put on the lattice's cell faces (multiples of dx): a face on a
     # row of particle centres would take that row in as well, and a 0.2 m box at
     # dx = 0.02 m would weigh and displace as one 0.22 m high.
@@ -428,11 +434,16 @@ def bridge_washout(
     pier_thickness: Annotated[
         float, Param("thickness of each end pier along the span", "m", dims=(3,))
     ] = 1.0,
-    friction: Annotated[float, Param("bearing friction coefficient", "1")] = 0.6,
+    friction: Annotated[
+        float, Param("bearing friction coefficient", "1", needs=("girder", ("bearing",)))
+    ] = 0.6,
     shear_capacity: Annotated[
-        float, Param("bearing shear capacity beyond friction", "N/m (2D), N (3D)")
+        float,
+        Param("bearing shear capacity beyond friction", "N/m (2D), N (3D)", needs=("girder", ("bearing",))),
     ] = 0.0,
-    uplift_capacity: Annotated[float, Param("net uplift the bearings hold", "N/m (2D), N (3D)")] = 0.0,
+    uplift_capacity: Annotated[
+        float, Param("net uplift the bearings hold", "N/m (2D), N (3D)", needs=("girder", ("bearing",)))
+    ] = 0.0,
     span: Annotated[float, Param("span (y extent)", "m", dims=(3,))] = 12.2,
     length: Annotated[float, Param("domain length", "m")] = 95.0,
 ) -> Scene:
@@ -584,38 +595,90 @@ def preset_parameters(name: str) -> list[ParamSpec]:
         hint = hints[pname]
         base = typing.get_args(hint)[0] if typing.get_origin(hint) is Annotated else hint
         meta = next((m for m in getattr(hint, "__metadata__", ()) if isinstance(m, Param)), Param(""))
-        specs.append(ParamSpec(pname, base, param.default, meta.description, meta.units, meta.dims))
+        specs.append(
+            ParamSpec(pname, base, param.default, meta.description, meta.units, meta.dims, meta.needs)
+        )
     return specs + list(COMMON_PARAMETERS.values())
 
 
-def inapplicable(name: str, params: dict) -> list[str]:
-    """The parameters of `params` that do not shape the preset's scene at the dimension
-    `params` choose (their `dim`, else the preset's default): a 3D span given to a 2D
-    section. Values as given or coerced; a `dim` that is not an int is left to the
-    builder to refuse."""
-    specs = {s.name: s for s in preset_parameters(name)}
+def _dim_of(specs: dict, params: dict) -> int | None:
+    """The dimension `params` choose (their `dim`, else the preset's default); None for
+    a preset without one, or a `dim` that is not 2 or 3 (left to the builder to refuse)."""
     if "dim" not in specs:
-        return []
+        return None
     dim = params.get("dim", specs["dim"].default)
     if isinstance(dim, str):
         try:
             dim = int(dim.strip())
         except ValueError:
-            return []
+            return None
     if not isinstance(dim, int) or isinstance(dim, bool) or dim not in ALL_DIMS:
-        return []
-    return [key for key in params if key in specs and dim not in specs[key].dims]
+        return None
+    return dim
+
+
+def not_shaping(name: str, key: str, params: dict) -> tuple[str, str] | None:
+    """Why parameter `key` shapes nothing in the scene `params` make, as (the parameter
+    that decides it, a sentence naming both), or None where it does: a 3D span given to
+    a 2D section, a bearing's friction given to a fixed girder. Values as given or
+    coerced."""
+    specs = {s.name: s for s in preset_parameters(name)}
+    spec = specs.get(key)
+    if spec is None:
+        return None
+    dim = _dim_of(specs, params)
+    if dim is not None and dim not in spec.dims:
+        shapes = " or ".join(f"{d}D" for d in spec.dims)
+        return "dim", (
+            f"shapes only the {shapes} scenes of preset {name!r}, and this one is {dim}D (dim = {dim}): "
+            f"leave {key} out, or set dim = {spec.dims[0]}"
+        )
+    if spec.needs is not None:
+        other, wanted = spec.needs
+        value = params.get(other, specs[other].default)
+        if isinstance(value, str):
+            value = value.strip()
+        if value not in wanted:
+            choices = " or ".join(f"{other} = {w}" for w in wanted)
+            return other, (
+                f"shapes only the scenes of preset {name!r} with {choices}, and this one has "
+                f"{other} = {value}: leave {key} out, or set {choices}"
+            )
+    return None
+
+
+def applies_note(spec: ParamSpec) -> str:
+    """What a parameter's description ends with where it shapes only some scenes:
+    " (only with dim = 3)", " (only with girder = bearing)"."""
+    notes = []
+    if spec.dims != ALL_DIMS:
+        notes.append(f"dim = {' or '.join(map(str, spec.dims))}")
+    if spec.needs is not None:
+        notes.append(" or ".join(f"{spec.needs[0]} = {value}" for value in spec.needs[1]))
+    return f" (only with {', '.join(notes)})" if notes else ""
+
+
+def inapplicable(name: str, params: dict) -> list[str]:
+    """The parameters of `params` that shape nothing in the scene they make (not_shaping)."""
+    return [key for key in params if not_shaping(name, key, params) is not None]
 
 
 def case_parameters(name: str, common: dict, own: dict) -> tuple[dict, list[str]]:
-    """One sweep case's parameters, `common | own`, less the common ones that do not shape
-    a scene of the dimension the case itself sets (a sweep over dim with a 3D span for
-    its 3D cases), and the names so left out. A case that does not set dim keeps every
-    parameter, to be refused as a single run would be."""
+    """One sweep case's parameters, `common | own`, less the common ones that shape nothing
+    in the scene the case's own values make (a sweep over dim with a 3D span for its 3D
+    cases, over girder with a friction for its bearing cases), and the names so left
+    out. A common parameter is left out only where the case itself sets what decides
+    it; elsewhere it stays, to be refused as a single run would be."""
     merged = common | own
-    if "dim" not in own or name not in PRESETS:
+    if name not in PRESETS:
         return merged, []
-    left_out = [key for key in inapplicable(name, merged) if key in common and key not in own]
+    left_out = []
+    for key in common:
+        if key in own:
+            continue
+        why = not_shaping(name, key, merged)
+        if why is not None and why[0] in own:
+            left_out.append(key)
     return {k: v for k, v in merged.items() if k not in left_out}, left_out
 
 
@@ -657,6 +720,13 @@ def _coerce(name: str, kind: type, value: object) -> object:
     raise SceneError(f"parameters.{name}: {value!r} is not a valid {kind.__name__}")
 
 
+def typed_parameters(name: str, values: dict) -> dict:
+    """`values` (strings from a command line, or values) as the preset's declared types,
+    for records such as a sweep's sweep.json; names it does not know are left as given."""
+    specs = {s.name: s for s in preset_parameters(name)}
+    return {k: _coerce(k, specs[k].type, v) if k in specs else v for k, v in values.items()}
+
+
 def build_preset(name: str, **params: object) -> Scene:
     """Build a preset's scene from keyword parameters (strings are converted)."""
     builder = _builder(name)
@@ -672,14 +742,15 @@ def build_preset(name: str, **params: object) -> Scene:
             raise SceneError(f"parameters.{key}: must be a finite number, not {value}")
     if "dx" in values and values["dx"] is not None and not values["dx"] > 0:
         raise SceneError(f"parameters.dx: particle spacing must be > 0 m, not {values['dx']}")
-    misplaced = inapplicable(name, values)
-    if misplaced:
-        key, dim = misplaced[0], values.get("dim", specs["dim"].default if "dim" in specs else None)
-        shapes = " or ".join(f"{d}D" for d in specs[key].dims)
+    if values.get("dt") is not None and values.get("cfl") is not None:
         raise SceneError(
-            f"parameters.{key}: shapes only the {shapes} scenes of preset {name!r}, and this one is "
-            f"{dim}D (dim = {dim}): leave {key} out, or set dim = {specs[key].dims[0]}"
+            f"parameters.cfl: sets the adaptive time step, which the fixed dt = {values['dt']} s replaces: "
+            "give dt or cfl, not both"
         )
+    for key in values:
+        why = not_shaping(name, key, values)
+        if why is not None:
+            raise SceneError(f"parameters.{key}: {why[1]}")
     own = {k: v for k, v in values.items() if k not in COMMON_PARAMETERS}
     try:
         scene = builder(**own)
@@ -700,7 +771,9 @@ def build_preset(name: str, **params: object) -> Scene:
         if last in own:
             reason = str(errors[0].get("msg", "")).removeprefix("Value error, ")
             raise SceneError(f"parameters.{last}: {reason}, not {own[last]!r} (preset {name})") from None
-        raise SceneError(f"preset {name}: {format_validation_error(exc)}") from None
+        raise SceneError(
+            f"parameters: preset {name} cannot be built from these values: {format_validation_error(exc)}"
+        ) from None
     data = scene.model_dump()
     for key in _NUMERICS_KEYS:
         if key in values:
@@ -708,6 +781,19 @@ def build_preset(name: str, **params: object) -> Scene:
     for key in _OUTPUT_KEYS:
         if key in values:
             data["output"][key] = values[key]
-    if "t_end" in values:
+    if values.get("t_end") is not None:  # none: the preset's own
         data["t_end"] = values["t_end"]
-    return load_scene(data)
+    try:
+        return load_scene(data)
+    except SceneError as exc:
+        raise _as_parameter(exc, values) from None
+
+
+def _as_parameter(exc: SceneError, values: dict) -> SceneError:
+    """A common parameter refused at the scene field it sets (numerics.dt, output.*,
+    t_end), renamed as the parameter the user gave (parameters.dt)."""
+    field, _, reason = str(exc).partition(": ")
+    for key in values:
+        if field in (key, f"numerics.{key}", f"output.{key}"):
+            return SceneError(f"parameters.{key}: {reason}, not {values[key]!r}")
+    return exc

@@ -399,7 +399,7 @@ def _run(
         recorder.restore(saved.recorder)
     outputs = _open_outputs(scene, out_dir, flush_seconds, saved)
     writer, loop = outputs.writer, outputs.loop
-    if saved is None and scene.bodies:
+    if saved is None:  # {} for a scene without bodies, as README lists it
         writer.set_attrs(bodies=_body_attributes(scene, state))
     stepper.stage_seconds = dict(loop.stage_seconds)
     output = scene.output

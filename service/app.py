@@ -13,7 +13,7 @@ from engine import __version__
 
 from . import docs_pages, errors
 from .auth import load_tokens
-from .errors import Problem, problem_response
+from .errors import PROBLEM_MEDIA_TYPE, Problem, problem_response
 from .purge import Retention
 from .routes import Services, router
 from .settings import Settings, ignored_variables
@@ -62,6 +62,29 @@ class BodySizeLimit:
             more = message.get("more_body", False)
         whole = {"type": "http.request", "body": b"".join(chunks), "more_body": False}
         return await self.app(scope, _once(whole, receive), send)
+
+
+class HeadAsGet:
+    """ASGI middleware: HEAD answers as GET would, without the body (RFC 9110 9.3.2), so
+    that `curl -I` finds a store's size and entity tag; FastAPI routes GET only."""
+
+    def __init__(self, app) -> None:
+        self.app = app
+
+    async def __call__(self, scope, receive, send):
+        if scope["type"] != "http" or scope["method"] != "HEAD":
+            return await self.app(scope, receive, send)
+        ended = False
+
+        async def headers_only(message):
+            nonlocal ended
+            if message["type"] == "http.response.start":
+                return await send(message)
+            if message["type"] == "http.response.body" and not ended:
+                ended = True  # the rest of a streamed body is dropped
+                return await send({"type": "http.response.body", "body": b"", "more_body": False})
+
+        return await self.app(dict(scope, method="GET"), receive, headers_only)
 
 
 def _executor(settings: Settings, store: JobStore):
@@ -127,6 +150,7 @@ def create_app(settings: Settings | None = None, start_executor: bool = True) ->
     docs_pages.install(app)
     app.include_router(router)
     app.add_middleware(BodySizeLimit, limit=settings.max_request_bytes)
+    app.add_middleware(HeadAsGet)
     return app
 
 
@@ -144,7 +168,7 @@ def _openapi(app: FastAPI) -> dict:
             for operation in operations.values():
                 answer = operation.get("responses", {}).get("422")
                 if answer is not None:
-                    answer["content"] = {"application/json": {"schema": problem}}
+                    answer["content"] = {PROBLEM_MEDIA_TYPE: {"schema": problem}}
                     answer["description"] = "Unprocessable content: the field at fault and the reason"
         components = schema.setdefault("components", {}).setdefault("schemas", {})
         components.setdefault(

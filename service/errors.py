@@ -64,13 +64,45 @@ class ApiError(Exception):
         self.headers = headers
 
 
+# RFC 9457's media type for problem details.
+PROBLEM_MEDIA_TYPE = "application/problem+json"
+PROBLEM_CONTENT = {PROBLEM_MEDIA_TYPE: {"schema": {"$ref": "#/components/schemas/Problem"}}}
+
+
 def problem_response(problem: Problem, headers: dict | None = None) -> JSONResponse:
-    return JSONResponse(problem.model_dump(exclude_none=True), status_code=problem.status, headers=headers)
+    return JSONResponse(
+        problem.model_dump(exclude_none=True),
+        status_code=problem.status,
+        headers=headers,
+        media_type=PROBLEM_MEDIA_TYPE,
+    )
 
 
 def error_responses(*codes: int) -> dict:
-    """OpenAPI `responses` entries for the given status codes."""
-    return {code: {"model": Problem, "description": TITLES.get(code, "Error")} for code in codes}
+    """OpenAPI `responses` entries for the given status codes (the Problem schema is added
+    to the components by service.app._openapi)."""
+    return {code: {"description": TITLES.get(code, "Error"), "content": PROBLEM_CONTENT} for code in codes}
+
+
+# What pydantic names each member of a union it tried, as the last part of an error's loc.
+_UNION_MEMBERS = {"float": "a number", "int": "a number", "bool": "true/false", "str": "text", "none": "null"}
+_JSON_TYPES = {dict: "an object", list: "a list", str: "text", bool: "true/false", int: "a number"}
+
+
+def _union_as_one(errors: list[dict]) -> list[dict]:
+    """The errors of a value refused by every member of a union (a preset parameter: a
+    number, true or false, text or null) as one error at the value's own field, saying
+    what it may be, rather than one per member at `parameters.dx.float` and so on."""
+    if len(errors) < 2:
+        return errors
+    locs = [tuple(error.get("loc", ())) for error in errors]
+    head = locs[0][:-1]
+    if not head or any(loc[:-1] != head or str(loc[-1]) not in _UNION_MEMBERS for loc in locs):
+        return errors
+    allowed = list(dict.fromkeys(_UNION_MEMBERS[str(loc[-1])] for loc in locs))
+    sent = _JSON_TYPES.get(type(errors[0].get("input")), type(errors[0].get("input")).__name__)
+    reason = f"must be {', '.join(allowed[:-1])} or {allowed[-1]}, not {sent}"
+    return [{"loc": head, "msg": reason, "type": "union_refused", "input": errors[0].get("input")}]
 
 
 def split_field(message: str) -> tuple[str | None, str]:
@@ -102,7 +134,7 @@ def install(app: FastAPI) -> None:
 
     @app.exception_handler(RequestValidationError)
     async def _validation(request: Request, exc: RequestValidationError):
-        errors = exc.errors()
+        errors = _union_as_one(list(exc.errors()))
         first = errors[0] if errors else {"loc": (), "msg": "invalid request"}
         kind = first.get("type")
         loc = [str(p) for p in first.get("loc", ())]

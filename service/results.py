@@ -7,6 +7,7 @@ appends `time` last), so a store can be read while its job still runs.
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import math
@@ -218,6 +219,17 @@ def store_version(job_dir: Path) -> tuple[int, int] | None:
         return (store / "time" / "zarr.json").stat().st_mtime_ns, (store / "zarr.json").stat().st_mtime_ns
     except FileNotFoundError:
         return None
+
+
+def store_etag(job_dir: Path) -> tuple[str, float] | None:
+    """An entity tag of the store's zip, and the store's last change (epoch s), from its
+    version (store_version): the zip of an unchanged store is the same bytes (zipfile
+    takes each entry's time from its file), so a client's copy stays good while it is."""
+    version = store_version(job_dir)
+    if version is None:
+        return None
+    digest = hashlib.sha1(repr(version).encode(), usedforsecurity=False).hexdigest()[:20]
+    return f'"zip-{digest}"', max(version) / 1e9
 
 
 class ResponseCache:

@@ -9,6 +9,7 @@ import shutil
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from email.utils import formatdate
 from pathlib import Path
 from typing import Annotated, Literal
 
@@ -18,7 +19,7 @@ from starlette.background import BackgroundTask
 
 from engine import __version__
 from engine.estimate import format_seconds
-from engine.presets import ALL_DIMS, PRESETS, case_parameters, preset_parameters
+from engine.presets import PRESETS, applies_note, case_parameters, preset_parameters
 from engine.workers import busy_machine_note
 
 from . import results, sweeps
@@ -110,6 +111,11 @@ def job_info(job: Job, base: str = "", queue: QueueView | None = None) -> JobInf
     links = [
         Link(href=href, rel="self", title="this job"),
         Link(href=f"{href}/events", rel="monitor", type="text/event-stream", title="progress events"),
+        Link(
+            href=f"{href}/scene",
+            rel="describedby",
+            title="the scene it runs (POST it to /jobs to run it again)",
+        ),
     ]
     if job.purged is None:
         links += _result_links(job, href)
@@ -366,9 +372,15 @@ def dismiss_job(
 
 
 def _dismiss(svc: Services, job: Job, how: str = "by its owner") -> None:
-    if job.status != "dismissed":
+    """Dismiss a job; a finished one keeps how it had ended in its message."""
+    if job.status == "dismissed":
+        return
+    if job.active:
         where = f" at t = {job.sim_time:.4g} s" if job.status == "running" else ""
-        svc.store.dismiss(job.id, f"dismissed {how} while {job.status}{where}")
+        message = f"dismissed {how} while {job.status}{where}"
+    else:
+        message = f"dismissed {how} after it had ended {job.status}: {job.message}"
+    svc.store.dismiss(job.id, message)
 
 
 @router.get(
@@ -407,13 +419,26 @@ def _job_dir(svc: Services, job_id: str, who: str) -> Path:
     """The job's folder; a purged job's results are gone (410, saying when)."""
     job = find_job(svc, job_id, who)
     if job.purged is not None:
+        when = iso(job.purged).isoformat()
+        gone = (
+            f"job {job.id} never ran and was purged at {when}: it has no results"
+            if job.started is None
+            else f"job {job.id}'s results were removed at {when} (purged)"
+        )
+        again = f'GET /jobs/{job.id}/scene and POST it to /jobs as {{"scene": ...}} to compute them again'
         raise ApiError(
-            410,
-            f"job_id: job {job.id}'s results were removed at {iso(job.purged).isoformat()} (purged); its "
-            "record, summary and scene are kept: submit the scene again to recompute them",
-            field="job_id",
+            410, f"job_id: {gone}; its record, summary and scene are kept: {again}", field="job_id"
         )
     return svc.settings.job_dir(job.id)
+
+
+@router.get(
+    "/jobs/{job_id}/scene",
+    responses=error_responses(404, *AUTH),
+    summary="The scene the job runs (engine.scene.Scene as JSON), kept when its results are purged",
+)
+def job_scene(job_id: str, svc: Svc, who: Owner) -> dict:
+    return find_job(svc, job_id, who).scene
 
 
 @router.get(
@@ -633,18 +658,33 @@ def get_report(job_id: str, svc: Svc, who: Owner) -> Response:
     "/jobs/{job_id}/results/store.zip",
     response_class=FileResponse,
     responses={200: {"content": {"application/zip": {"schema": {"type": "string", "format": "binary"}}}}}
+    | {304: {"description": "the copy the client holds (If-None-Match) is the current one"}}
     | error_responses(404, 410, *AUTH),
     summary="The job's whole Zarr store, zipped",
 )
-def store_zip(job_id: str, svc: Svc, who: Owner):
+def store_zip(
+    job_id: str,
+    svc: Svc,
+    who: Owner,
+    if_none_match: Annotated[str | None, Header(description="an ETag of a copy the client holds")] = None,
+):
+    """Zipped on each request that needs it; the entity tag follows the store's version, so
+    a client holding the current copy gets 304 without a zip being made."""
+    job_dir = _job_dir(svc, job_id, who)
+    tag = results.store_etag(job_dir)
+    if tag is not None and if_none_match is not None:
+        if tag[0] in [t.strip().removeprefix("W/") for t in if_none_match.split(",")] or if_none_match == "*":
+            return Response(status_code=304, headers={"ETag": tag[0]})
     try:
-        path = results.zip_store(_job_dir(svc, job_id, who))
+        path = results.zip_store(job_dir)
     except results.ResultsNotFound as exc:
         raise _results_error(exc) from None
+    headers = {} if tag is None else {"ETag": tag[0], "Last-Modified": formatdate(tag[1], usegmt=True)}
     return FileResponse(
         path,
         media_type="application/zip",
         filename=f"{job_id}-results.zarr.zip",
+        headers=headers,
         background=BackgroundTask(path.unlink, missing_ok=True),
     )
 
@@ -784,14 +824,18 @@ def _plan_sweep(body: SweepRequest, settings) -> list[tuple[sweeps.Case, JobRequ
             limit="max_sweep_cases",
             limit_value=settings.max_sweep_cases,
         )
-    planned = []
+    planned, left_out = [], []
     for case in sweeps.expand(body.grid, body.cases):
-        values, _ = case_parameters(body.preset, body.parameters, case.parameters)
+        values, dropped = case_parameters(body.preset, body.parameters, case.parameters)
+        left_out.append(dropped)
         request = JobRequest(preset=body.preset, parameters=values)
         try:
             planned.append((case, request, resolve(request, settings)))
         except ApiError as exc:
             raise _sweep_refusal(exc, case, source, body) from None
+    unused = sweeps.unused_by_every_case(body.parameters, left_out)
+    if unused is not None:
+        raise ApiError(422, unused, field=split_field(unused)[0])
     return planned
 
 
@@ -914,11 +958,6 @@ def list_presets() -> PresetList:
     )
 
 
-def _only_in(dims: list[int]) -> str:
-    """The note a dimension-specific parameter's description ends with."""
-    return "" if tuple(dims) == ALL_DIMS else f" (only with dim = {' or '.join(map(str, dims))})"
-
-
 @router.get(
     "/presets/{name}",
     response_model=PresetInfo,
@@ -936,9 +975,11 @@ def get_preset(name: str) -> PresetInfo:
             units=s.units,
             description=s.description,
             dims=list(s.dims),
+            needs=None if s.needs is None else {"parameter": s.needs[0], "values": list(s.needs[1])},
         )
         for s in preset_parameters(name)
     ]
+    notes = {s.name: applies_note(s) for s in preset_parameters(name)}
     schema = {
         "type": "object",
         "additionalProperties": False,
@@ -946,8 +987,7 @@ def get_preset(name: str) -> PresetInfo:
             p.name: {
                 "type": [p.type, "null"] if p.default is None else p.type,
                 "default": p.default,
-                "description": (f"{p.description} [{p.units}]" if p.units else p.description)
-                + _only_in(p.dims),
+                "description": (f"{p.description} [{p.units}]" if p.units else p.description) + notes[p.name],
             }
             for p in params
         },
@@ -958,10 +998,11 @@ def get_preset(name: str) -> PresetInfo:
 @router.post(
     "/estimate",
     response_model=EstimateResponse,
-    responses=error_responses(400, 413, 422),
+    responses=error_responses(400, 413, 422, *AUTH),
     summary="Particles, steps, wall time and memory a job would take, from the engine's cost figures",
 )
-def post_estimate(body: JobRequest, svc: Svc) -> EstimateResponse:
+def post_estimate(body: JobRequest, svc: Svc, _who: Owner) -> EstimateResponse:
+    # behind a token like /jobs: it builds the scene (work) and tells the queue's state
     scene = build_scene(body)
     cost, refusal = assess(scene, svc.settings, body)
     limits = {

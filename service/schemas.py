@@ -174,6 +174,11 @@ class ParameterInfo(BaseModel):
     dims: list[int] = Field(
         description="the dimensions (2, 3) whose scenes the parameter shapes; given for another it is refused"
     )
+    needs: dict | None = Field(
+        None,
+        description="the values of another parameter it needs, {parameter, values} (a bearing's friction: "
+        "girder = bearing); given without them it is refused",
+    )
 
 
 class PresetSummary(BaseModel):

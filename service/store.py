@@ -469,8 +469,33 @@ class JobStore:
         if self._update_if(job_id, ("running",), **fields):
             return True
         if summary is not None:
-            self._update_if(job_id, ("dismissed",), summary=summary)
+            self._stopped_after_dismissal(job_id, summary, sim_time, step)
         return False
+
+    def _stopped_after_dismissal(self, job_id: str, summary: dict, sim_time: float | None, step: int | None):
+        """A dismissed job's run has stopped: its record follows the rows it wrote (it went
+        on for a moment after the dismissal), and its message says where it stopped."""
+        with self._connect() as db:
+            if sim_time is None:
+                db.execute(
+                    "UPDATE jobs SET summary = ? WHERE id = ? AND status = 'dismissed'",
+                    (json.dumps(summary), job_id),
+                )
+                return
+            db.execute(
+                "UPDATE jobs SET summary = ?, sim_time = ?, step = ?, "
+                "progress = MIN(100.0, 100.0 * ? / t_end), message = message || ?, updated = ? "
+                "WHERE id = ? AND status = 'dismissed'",
+                (
+                    json.dumps(summary),
+                    sim_time,
+                    step or 0,
+                    sim_time,
+                    f"; its run stopped at t = {sim_time:.4g} s (step {step or 0}), keeping its rows",
+                    time.time(),
+                    job_id,
+                ),
+            )
 
     def mark_resuming(self, job_id: str, t: float) -> bool:
         return self._update_if(

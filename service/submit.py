@@ -71,10 +71,10 @@ def limit_fields(request: JobRequest | None) -> dict[str, str]:
     """Where a request gives the spacing and the end time, the fields a limit's refusal
     names: parameters.dx for a preset, scene.numerics.dx for a scene (bare for none)."""
     if request is not None and request.scene is not None:
-        return {"dx": "scene.numerics.dx", "t_end": "scene.t_end"}
+        return {"dx": "scene.numerics.dx", "t_end": "scene.t_end", "dt": "scene.numerics.dt"}
     if request is not None:
-        return {"dx": "parameters.dx", "t_end": "parameters.t_end"}
-    return {"dx": "dx", "t_end": "t_end"}
+        return {"dx": "parameters.dx", "t_end": "parameters.t_end", "dt": "parameters.dt"}
+    return {"dx": "dx", "t_end": "t_end", "dt": "dt"}
 
 
 def _particle_refusal(n: str, settings, fields: dict[str, str]) -> ApiError:
@@ -85,6 +85,29 @@ def _particle_refusal(n: str, settings, fields: dict[str, str]) -> ApiError:
         field=fields["dx"],
         limit="max_particles",
         limit_value=settings.max_particles,
+    )
+
+
+def _steps_refusal(scene: Scene, cost: Estimate, settings, fields: dict[str, str]) -> ApiError:
+    """Too many steps: from a fixed dt, name it; from the CFL rule, the spacing."""
+    head = (
+        f"steps: the scene needs about {cost.steps} time steps of {cost.dt:.3g} s to t_end = "
+        f"{scene.t_end:g} s, above this service's limit of {settings.max_steps}"
+    )
+    if scene.numerics.dt is not None:
+        return ApiError(
+            422,
+            f"{head}; its fixed dt sets them: use a larger dt (or leave it out for the CFL rule's)",
+            field=fields["dt"],
+            limit="max_steps",
+            limit_value=settings.max_steps,
+        )
+    return ApiError(
+        422,
+        f"{head}; check its speeds and forces, or use a larger dx",
+        field=fields["dx"],
+        limit="max_steps",
+        limit_value=settings.max_steps,
     )
 
 
@@ -105,15 +128,6 @@ def assess(scene: Scene, settings, request: JobRequest | None = None) -> tuple[E
         raise ApiError(422, str(exc), field=field) from None
     if cost.n_particles > settings.max_particles:
         return cost, _particle_refusal(str(cost.n_particles), settings, fields)
-    if cost.steps > settings.max_steps:
-        return cost, ApiError(
-            422,
-            f"steps: the scene needs about {cost.steps} time steps of {cost.dt:.3g} s, above this "
-            f"service's limit of {settings.max_steps}; check its speeds and forces, or use a larger dx",
-            field=fields["t_end"],
-            limit="max_steps",
-            limit_value=settings.max_steps,
-        )
     if scene.t_end > settings.max_t_end:
         return cost, ApiError(
             422,
@@ -122,6 +136,8 @@ def assess(scene: Scene, settings, request: JobRequest | None = None) -> tuple[E
             limit="max_t_end",
             limit_value=settings.max_t_end,
         )
+    if cost.steps > settings.max_steps:
+        return cost, _steps_refusal(scene, cost, settings, fields)
     # Last: what the inflow adds grows with t_end, so a t_end above its own limit says so first.
     if cost.n_particles_end > settings.max_particles:
         return cost, ApiError(

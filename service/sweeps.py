@@ -236,11 +236,23 @@ def _run_case(scene: dict, out: str, name: str, report_seconds: float, threads: 
     }
 
 
-def left_out_note(names: list[str], dim: int) -> str:
-    """What a case of a sweep over dim says of the common parameters it left out."""
+def left_out_note(names: list[str]) -> str:
+    """What a case says of the common parameters it left out (presets.case_parameters: a
+    3D span in a 2D case of a sweep over dim, a bearing's friction in a fixed-girder case)."""
     listed = ", ".join(names)
     verb = "shapes" if len(names) == 1 else "shape"
-    return f"{listed} left out: {verb} no {dim}D scene (given for the sweep's other dimension)"
+    return f"{listed} left out: {verb} nothing in this case's scene (given for the sweep's other cases)"
+
+
+def unused_by_every_case(common: dict, left_out: list[list[str]]) -> str | None:
+    """A common parameter left out of every case shapes nothing in the sweep: the refusal
+    (field first) of the first such name, as a single run refuses it; None if there is none."""
+    key = next((key for key in common if left_out and all(key in case for case in left_out)), None)
+    if key is None:
+        return None
+    return (
+        f"parameters.{key}: shapes nothing in any case of this sweep (each case leaves it out); leave it out"
+    )
 
 
 def build_cases(preset: str, grid: dict[str, list], parameters: dict) -> list[tuple[Case, object]]:
@@ -249,13 +261,17 @@ def build_cases(preset: str, grid: dict[str, list], parameters: dict) -> list[tu
     from engine.presets import build_preset, case_parameters
     from engine.scene import SceneError
 
-    built = []
+    built, left_out = [], []
     for case in expand(grid=grid):
         try:
-            values, _ = case_parameters(preset, parameters, case.parameters)
+            values, dropped = case_parameters(preset, parameters, case.parameters)
             built.append((case, build_preset(preset, **values)))
+            left_out.append(dropped)
         except SceneError as exc:
             raise SceneError(f"case {case.index} ({case.label}): {exc}") from None
+    unused = unused_by_every_case(parameters, left_out)
+    if unused is not None:
+        raise SceneError(unused)
     return built
 
 
@@ -302,20 +318,26 @@ def run_local(
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     from engine.estimate import estimate
-    from engine.presets import case_parameters
+    from engine.presets import case_parameters, typed_parameters
+    from engine.scene import SceneError
     from engine.workers import checked_threads, share_of_cores
 
     built = build_cases(preset, grid, parameters)
     left_out = {case.index: case_parameters(preset, parameters, case.parameters)[1] for case, _ in built}
     at_once = min(len(built), max(1, workers))
     threads = share_of_cores(at_once) if threads is None else checked_threads(threads)
-    out.mkdir(parents=True, exist_ok=True)
-    plan = {
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # a place where nothing can be made, such as /proc
+        raise SceneError(f"--out: cannot make {out} ({exc.strerror})") from None
+    plan = {  # the values as the preset types them (a command line gives strings)
         "preset": preset,
-        "parameters": parameters,
-        "grid": grid,
+        "parameters": typed_parameters(preset, parameters),
+        "grid": {
+            key: list(typed_parameters(preset, {key: v})[key] for v in values) for key, values in grid.items()
+        },
         "cases": [
-            {"case": c.index, "name": c.name, "parameters": c.parameters}
+            {"case": c.index, "name": c.name, "parameters": typed_parameters(preset, c.parameters)}
             | ({"left_out": left_out[c.index]} if left_out[c.index] else {})
             for c, _ in built
         ],
@@ -325,7 +347,7 @@ def run_local(
         cost = estimate(scene)
         echo(f"{case.name}: {cost.describe()}")
         if left_out[case.index]:
-            echo(f"{case.name}: {left_out_note(left_out[case.index], scene.dim)}")
+            echo(f"{case.name}: {left_out_note(left_out[case.index])}")
         for warning in cost.warnings:
             echo(f"{case.name}: warning: {warning}")
     outcomes: dict[int, dict] = {}

@@ -28,7 +28,12 @@ def test_tokens_are_required_and_jobs_are_private(make_settings):
             == 401
         )
         assert anonymous.get("/health").json()["tokens_required"] is True
+        # open: the health probe, the presets, the schema and the docs; the estimate is not
+        for path in ("/health", "/presets", "/presets/bridge_washout", "/openapi.json", "/docs"):
+            assert anonymous.get(path).status_code == 200, path
+        assert anonymous.post("/estimate", json=SHORT_JOB).status_code == 401
     with client_for(settings, ALICE) as alice, client_for(settings, BOB) as bob:
+        assert alice.post("/estimate", json=SHORT_JOB).status_code == 200
         job_id = alice.post("/jobs", json=SHORT_JOB).json()["id"]
         assert alice.get(f"/jobs/{job_id}").status_code == 200
         for method, path in (
@@ -373,3 +378,42 @@ def test_a_store_caught_while_its_job_makes_it_is_no_results_yet_not_a_500(make_
             answer = client.get(path)
             assert answer.status_code == 404, (path, answer.text)
             assert "being written" in answer.json()["detail"]
+
+
+def test_a_common_parameter_is_refused_at_the_parameter_the_client_gave(make_settings):
+    """dt, cfl, t_end and the output intervals set scene fields (numerics.dt, output.*):
+    a refusal names the parameter sent, parameters.dt, not the scene's field."""
+    with client_for(make_settings(workers=0)) as client:
+        for name, value in (("dt", -1.0), ("cfl", 5.0), ("t_end", -1.0), ("history_interval", -1.0)):
+            answer = client.post("/jobs", json={"preset": "bridge_washout", "parameters": {name: value}})
+            body = answer.json()
+            assert answer.status_code == 422 and body["field"] == f"parameters.{name}", body
+            assert body["detail"].startswith(f"parameters.{name}: ") and repr(value) in body["detail"], body
+        listed = client.post(
+            "/estimate", json={"preset": "bridge_washout", "parameters": {"dx": [0.5]}}
+        ).json()
+        assert listed["field"] == "parameters.dx", listed
+        assert listed["detail"] == "parameters.dx: must be a number, true/false or text, not a list", listed
+        # null is the documented default of t_end: the preset's own end time
+        default = client.post("/estimate", json={"preset": "bridge_washout", "parameters": {"t_end": None}})
+        assert default.status_code == 200 and default.json()["t_end"] == 3.0, default.text
+
+
+def test_too_many_steps_from_a_fixed_dt_names_dt(make_settings):
+    with client_for(make_settings(workers=0)) as client:
+        answer = client.post(
+            "/jobs", json={"preset": "bridge_washout", "parameters": {"dx": 0.5, "dt": 1e-9}}
+        )
+        body = answer.json()
+        assert answer.status_code == 422 and body["limit"] == "max_steps", body
+        assert body["field"] == "parameters.dt" and "use a larger dt" in body["detail"], body
+
+
+def test_head_answers_as_get_without_the_body(make_settings):
+    with client_for(make_settings(workers=0)) as client:
+        for path in ("/health", "/presets/bridge_washout", "/jobs/nope"):
+            head, get = client.head(path), client.get(path)
+            assert head.status_code == get.status_code and head.content == b"", path
+            assert head.headers["content-length"] == get.headers["content-length"] == str(len(get.content))
+        refused = client.request("PATCH", "/jobs")
+        assert refused.status_code == 405 and "HEAD" in refused.headers["allow"]

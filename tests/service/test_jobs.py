@@ -136,6 +136,14 @@ def test_csv_time_window_store_zip_gauges_and_probes(make_settings):
         assert archive.status_code == 200 and archive.headers["content-type"] == "application/zip"
         names = zipfile.ZipFile(io.BytesIO(archive.content)).namelist()
         assert "results.zarr/zarr.json" in names and "results.zarr/bodies/girder/force/zarr.json" in names
+        # a finished store's zip keeps its entity tag, and a client holding it gets 304
+        again = client.get(f"/jobs/{job_id}/results/store.zip")
+        assert again.headers["etag"] == archive.headers["etag"] and again.content == archive.content
+        tag = archive.headers["etag"]
+        held = client.get(f"/jobs/{job_id}/results/store.zip", headers={"If-None-Match": tag})
+        assert held.status_code == 304 and held.headers["etag"] == tag and held.content == b""
+        stale = client.get(f"/jobs/{job_id}/results/store.zip", headers={"If-None-Match": '"zip-old"'})
+        assert stale.status_code == 200 and stale.content == archive.content
 
         # the report: one page with the job's verdict and its plots
         report = client.get(f"/jobs/{job_id}/results/report.html")
@@ -187,6 +195,22 @@ def test_histories_read_while_running_then_cancel(make_settings):
         # what it wrote is kept, and the store says why it stopped
         kept = client.get(f"/jobs/{job_id}/results/bodies/girder", params={"quantity": "force"}).json()
         assert len(kept["time"]) >= len(live["time"]) and kept["status"] == "failed"
+        # its record follows the rows its run wrote after the dismissal, not the moment of it
+        assert final["sim_time"] == pytest.approx(kept["time"][-1], rel=1e-9, abs=1e-9)
+        assert f"its run stopped at t = {kept['time'][-1]:.4g} s" in final["message"], final["message"]
+
+
+def test_dismissing_a_finished_job_keeps_how_it_ended(make_settings):
+    with client_for(make_settings(workers=1)) as client:
+        job_id = client.post("/jobs", json=SHORT_JOB).json()["id"]
+        done = wait_for(client, job_id, finished)
+        assert done["status"] == "successful", done["message"]
+        dismissed = client.delete(f"/jobs/{job_id}").json()
+        assert dismissed["status"] == "dismissed"
+        assert (
+            dismissed["message"] == f"dismissed by its owner after it had ended successful: {done['message']}"
+        )
+        assert client.get(f"/jobs/{job_id}/results/diagnostics").status_code == 200  # results kept
 
 
 def test_dismiss_a_queued_job_it_never_runs(make_settings):

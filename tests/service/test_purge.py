@@ -50,6 +50,11 @@ def test_the_owner_purges_a_finished_job_whose_record_stays_and_whose_results_ar
             body = gone.json()
             assert gone.status_code == 410, (path, body)
             assert body["field"] == "job_id" and "were removed at" in body["detail"], body
+        # its scene is kept, to run it again
+        scene = client.get(f"/jobs/{job_id}/scene")
+        assert scene.status_code == 200 and scene.json()["t_end"] == SHORT_JOB["parameters"]["t_end"]
+        rerun = client.post("/jobs", json={"scene": scene.json()})
+        assert rerun.status_code == 201 and rerun.json()["id"] != job_id, rerun.text
         again = client.delete(f"/jobs/{job_id}", params={"purge": "true"})
         assert again.status_code == 200 and again.json()["purged"] == job["purged"]
         assert client.get(f"/jobs/{job_id}").json()["purged"] == job["purged"]
@@ -63,6 +68,11 @@ def test_a_queued_job_is_not_purged_but_refused_naming_what_to_do(make_settings)
         assert answer.status_code == 409 and body["field"] == "job_id", body
         assert "is accepted: dismiss it first" in body["detail"]
         assert client.get(f"/jobs/{job_id}").json()["status"] == "accepted"
+        # dismissed, it never ran: purged, it says it has no results rather than that they went
+        assert client.delete(f"/jobs/{job_id}").json()["status"] == "dismissed"
+        assert client.delete(f"/jobs/{job_id}", params={"purge": "true"}).status_code == 200
+        gone = client.get(f"/jobs/{job_id}/results/diagnostics").json()
+        assert gone["status"] == 410 and "never ran and was purged at" in gone["detail"], gone
 
 
 def test_retention_purges_at_start_the_jobs_finished_longer_ago_than_keep_days(make_settings):

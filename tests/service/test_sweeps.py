@@ -18,6 +18,7 @@ import zarr
 from service_helpers import ALICE, BOB, client_for, wait_for, wait_for_sweep
 
 from engine.forces import held_force_mean, running_mean_peak
+from engine.scene import SceneError
 from engine.workers import share_of_cores
 from service import sweeps
 from service.auth import digest
@@ -429,6 +430,13 @@ def test_isph_sweep_runs_every_case_and_writes_the_summary(tmp_path):
         assert float(row["girder_peak_uplift"]) == force[:, 2].max()
         assert float(row["girder_final_displacement_x"]) == store["bodies/girder/displacement"][-1, 0]
     assert float(rows[1]["girder_peak_force_x"]) > float(rows[0]["girder_peak_force_x"])
+    plan = json.loads((out / "sweep.json").read_text())  # the values typed, not the command line's text
+    assert plan["grid"] == {"inflow_velocity": [8.0, 12.0]}
+    assert [case["parameters"] for case in plan["cases"]] == [
+        {"inflow_velocity": 8.0},
+        {"inflow_velocity": 12.0},
+    ]
+    assert all(not isinstance(value, str) or key == "girder" for key, value in plan["parameters"].items())
 
     # The same --out again is refused, touching nothing; --overwrite replaces the sweep.
     again = subprocess.run(
@@ -483,6 +491,39 @@ def test_a_sweep_over_dim_leaves_a_3d_span_out_of_its_2d_cases(make_settings):
     assert [scene.dim for _, scene in built] == [2, 3]
     assert built[1][1].domain.hi[1] - built[1][1].domain.lo[1] > 0.05
     assert (
-        sweeps.left_out_note(["span"], 2)
-        == "span left out: shapes no 2D scene (given for the sweep's other dimension)"
+        sweeps.left_out_note(["span"])
+        == "span left out: shapes nothing in this case's scene (given for the sweep's other cases)"
     )
+
+
+def test_a_sweep_over_girder_leaves_the_bearings_out_of_its_fixed_case(make_settings):
+    """friction shapes only a girder on bearings: a fixed case leaves the common one out,
+    a single fixed run given one is refused, and a sweep none of whose cases it shapes too."""
+    body = {
+        "preset": "bridge_washout",
+        "parameters": {"dx": 1.0, "t_end": 0.1, "friction": 0.3},
+        "grid": {"girder": ["fixed", "bearing"]},
+    }
+    with client_for(make_settings(workers=0)) as client:
+        answer = client.post("/sweeps", json=body)
+        assert answer.status_code == 201, answer.json()
+        assert [c["left_out"] for c in answer.json()["cases"]] == [["friction"], []]
+        single = client.post(
+            "/jobs", json={"preset": "bridge_washout", "parameters": {"girder": "free", "friction": 0.3}}
+        )
+        problem = single.json()
+        assert single.status_code == 422 and problem["field"] == "parameters.friction", problem
+        assert "with girder = bearing, and this one has girder = free" in problem["detail"], problem
+        none = client.post("/sweeps", json=body | {"grid": {"girder": ["fixed", "free"]}})
+        problem = none.json()
+        assert none.status_code == 422 and problem["field"] == "parameters.friction", problem
+        assert "shapes nothing in any case of this sweep" in problem["detail"], problem
+        info = client.get("/presets/bridge_washout").json()
+        friction = next(p for p in info["parameters"] if p["name"] == "friction")
+        assert friction["needs"] == {"parameter": "girder", "values": ["bearing"]}
+        assert info["parameters_schema"]["properties"]["friction"]["description"].endswith(
+            "(only with girder = bearing)"
+        )
+
+    with pytest.raises(SceneError, match="parameters.span: shapes nothing in any case of this sweep"):
+        sweeps.build_cases("dam_break", {"dim": [2]}, {"dx": 0.146 / 4, "span": 0.05})

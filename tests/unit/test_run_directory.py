@@ -16,6 +16,7 @@ from engine.results import open_store, read_series
 from engine.run_directory import RUN_ENTRIES, clear_run, run_entries
 
 TINY = ["--set", "dx=0.02", "--set", "t_end=0.01", "--quiet"]
+LONGER = ["--set", "dx=0.02", "--set", "t_end=0.02", "--quiet"]
 
 
 def _isph(*args: str) -> subprocess.CompletedProcess:
@@ -79,7 +80,7 @@ def test_isph_run_refuses_a_directory_holding_a_run_unless_told(tmp_path):
     (out / "plots" / "old.png").write_bytes(b"old")
     rows = read_series(open_store(out), "time").size
 
-    again = _isph("run", "dam_break", *TINY, "--set", "t_end=0.02", "--out", str(out))
+    again = _isph("run", "dam_break", *LONGER, "--out", str(out))
     _one_line_error(again, "--out", "already holds a run", "results.zarr", "plots", "--overwrite", "--resume")
     assert read_series(open_store(out), "time").size == rows  # untouched
     assert (out / "plots" / "old.png").exists()
@@ -87,7 +88,7 @@ def test_isph_run_refuses_a_directory_holding_a_run_unless_told(tmp_path):
     both = _isph("run", "dam_break", *TINY, "--resume", "--overwrite", "--out", str(out))
     _one_line_error(both, "--overwrite", "--resume")
 
-    replaced = _isph("run", "dam_break", *TINY, "--set", "t_end=0.02", "--overwrite", "--out", str(out))
+    replaced = _isph("run", "dam_break", *LONGER, "--overwrite", "--out", str(out))
     assert replaced.returncode == 0, replaced.stderr
     time = read_series(open_store(out), "time")
     assert time.size > rows and np.isclose(time[-1], 0.02, atol=1e-3)

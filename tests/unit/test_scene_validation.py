@@ -676,3 +676,44 @@ def test_a_polygon_of_more_vertices_than_the_check_affords_is_refused_saying_so(
         f"walls.{len(data['walls']) - 1}.shape.polygon.vertices: {n} vertices, more than the"
     ), msg
     assert "simplify it" in msg
+
+
+def test_cli_refuses_an_out_or_a_scene_it_cannot_use_before_any_work(tmp_path):
+    (tmp_path / "afile").write_text("mine")
+    (tmp_path / "folder").mkdir()
+    sweep_dir = tmp_path / "sweep"
+    sweep_dir.mkdir()
+    (sweep_dir / "sweep.json").write_text("{}")
+    run_dir = tmp_path / "run"
+    (run_dir / "results.zarr").mkdir(parents=True)
+    cases = [
+        (("run", "dam_break", "--out", "afile"), ("--out: afile is a file, not a directory",)),
+        (
+            ("run", "dam_break", "--out", "afile/sub"),
+            ("--out: afile is a file, so afile/sub cannot be made",),
+        ),
+        (("run", "dam_break", "--out", ""), ("--out: an empty path",)),
+        (("run", "dam_break", "--out", str(sweep_dir)), ("holds a sweep (sweep.json)",)),
+        (("sweep", "dam_break", "--grid", "dx=0.05", "--out", str(run_dir)), ("holds a run (results.zarr)",)),
+        (("sweep", "dam_break", "--grid", "dx=0.05", "--out", "afile"), ("--out: afile is a file",)),
+        (("estimate", "--scene", "folder"), ("--scene: folder is a directory, not a scene file",)),
+        (
+            ("estimate", "dam_break", "--set", "dx=0.1", "--set", "dx=0.2"),
+            ("--set dx: given twice (0.1, 0.2)",),
+        ),
+        (("estimate", "dam_break", "--set", "=3"), ("no name before '='",)),
+        (("estimate", "dam_break", "--set", "dt=1e-4", "--set", "cfl=0.1"), ("parameters.cfl", "not both")),
+        (
+            ("sweep", "dam_break", "--grid", "dx=0.05,0.1", "--set", "dx=0.1", "--out", "s"),
+            ("--set dx: also swept by --grid",),
+        ),
+        (
+            ("estimate", "bridge_washout", "--set", "girder=fixed", "--set", "uplift_capacity=1e5"),
+            ("parameters.uplift_capacity", "with girder = bearing", "girder = fixed"),
+        ),
+    ]
+    for args, needles in cases:
+        _assert_one_line_error(_isph(*args, cwd=tmp_path), *needles)
+    assert (tmp_path / "afile").read_text() == "mine"
+    assert sorted(p.name for p in sweep_dir.iterdir()) == ["sweep.json"]
+    assert sorted(p.name for p in run_dir.iterdir()) == ["results.zarr"]
