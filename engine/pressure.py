@@ -424,13 +424,36 @@ class Hierarchy:
         shared."""
         return v_cycle(self, sweeps=("symmetric", "symmetric"))
 
+    @property
+    def rows(self) -> int:
+        """The finest level's rows (also once its matrix is let go, `without_finest`)."""
+        if self.prolongations:
+            return self.prolongations[0].shape[0]
+        return self.matrices[0].shape[0]
+
+    def without_finest(self) -> Hierarchy:
+        """The same levels with the finest matrix let go (None), for a hierarchy that will
+        take a new one (with_finest, galerkin) before it is used again; the coarsest solve
+        is shared. Only for two or more levels: a single level's finest is its coarsest."""
+        if len(self.matrices) < 2:
+            raise ValueError("Hierarchy.without_finest: a single level keeps its matrix")
+        kept = Hierarchy(
+            (None,) + self.matrices[1:],
+            self.restrictions,
+            self.prolongations,
+            self.presmoothers,
+            self.postsmoothers,
+        )
+        kept.__dict__["coarse_solve"] = self.coarse_solve
+        return kept
+
     def _check_finest(self, matrix: sp.csr_matrix, caller: str) -> None:
         """A new finest matrix must have the old one's rows, and the smoothers must keep
         nothing of the matrices they were set up with."""
         if not self.galerkin_ready:
             raise ValueError(f"Hierarchy.{caller} needs plain Gauss-Seidel smoothers on every level")
-        if matrix.shape != self.matrices[0].shape:
-            shapes = f"matrix {matrix.shape}, hierarchy {self.matrices[0].shape}"
+        if matrix.shape != (self.rows, self.rows):
+            shapes = f"matrix {matrix.shape}, hierarchy {(self.rows, self.rows)}"
             raise ValueError(f"Hierarchy.{caller}: {shapes}")
 
     def with_finest(self, matrix: sp.csr_matrix) -> Hierarchy:
@@ -613,6 +636,37 @@ class PressureSolver:
         self._hierarchy = self._hierarchy.galerkin(matrix)
         self._preconditioner = v_cycle(self._hierarchy)
 
+    def release_finest(self) -> None:
+        """Let go of the last system's matrix, which the kept hierarchy holds as its finest
+        level, before the next system is assembled: assembly is the step's peak of memory,
+        and that matrix was 0.23 KB a particle of it in 2D (docs/performance.md, tenth
+        round). The next solve follows the hierarchy to its own matrix, as it would have.
+        Kept: a hierarchy set up for a system with pinned rows (it is used as it was set
+        up, class doc), a single-level one (its finest level is its coarsest), and the
+        set-up matrix that `keep_setup_matrix` holds anyway."""
+        hierarchy = self._hierarchy
+        if (
+            hierarchy is None
+            or self._built_pinned
+            or len(hierarchy.matrices) < 2
+            or hierarchy.matrices[0] is None
+            or hierarchy.matrices[0] is self._built_from
+        ):
+            return
+        self._hierarchy = hierarchy.without_finest()
+        self._preconditioner = None  # its cycle holds the matrix too; _follow makes the next
+
+    def _needs_setup(self, system: PPESystem) -> bool:
+        """A new hierarchy for this system: none yet, another size, old enough, or a
+        pinned system after the finest level was let go (release_finest), which a
+        hierarchy set up without pins cannot take as its finest (class doc)."""
+        return (
+            self._hierarchy is None
+            or self._size != system.matrix.shape[0]
+            or self._age >= self.rebuild_interval
+            or (system.pinned > 0 and self._hierarchy.matrices[0] is None)
+        )
+
     def _follow(self, system: PPESystem) -> None:
         """Bring the kept hierarchy to this step's matrix: its coarse operators too once
         it has fallen behind, else its finest level only; neither for a system with
@@ -682,11 +736,7 @@ class PressureSolver:
         known = np.zeros_like(b) if system.dirichlet_value is None else system.dirichlet_value
         x0 = known.copy() if x0 is None else np.where(system.dirichlet, known, x0)
         rebuilt = False
-        if (
-            self._preconditioner is None
-            or self._size != system.matrix.shape[0]
-            or self._age >= self.rebuild_interval
-        ):
+        if self._needs_setup(system):
             self._build(system.matrix, system.pinned > 0)
             rebuilt = True
         else:
@@ -725,7 +775,8 @@ class PressureSolver:
         0.3-1.4 times the rate alpha sets, for the cost of one CG iteration; solving
         it exactly took 12-15 iterations a step, as many as the whole system."""
         b = system.density_rhs
-        if self._preconditioner is None or self._size != system.matrix.shape[0]:
+        released = self._hierarchy is not None and self._hierarchy.matrices[0] is None
+        if self._hierarchy is None or self._size != system.matrix.shape[0] or (released and system.pinned):
             self._build(system.matrix, system.pinned > 0)
         else:
             self._follow(system)  # solve() returned early (zero right-hand side)

@@ -627,6 +627,7 @@ class Stepper:
         return ctx.lap_coefficients * (1.0 + jump), boundary + known
 
     def _pressure(self, ctx: StepContext) -> None:
+        self.solver.release_finest()  # before this step's matrix is made (PressureSolver)
         state = ctx.state
         pk = ctx.pk
         unknown = ~state.wall

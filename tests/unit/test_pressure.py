@@ -535,3 +535,41 @@ def test_components_are_scipys():
     assert count == expected_count > 25
     # the same partition: each label of one is one label of the other
     assert len(set(zip(label.tolist(), expected.tolist()))) == count
+
+
+def test_releasing_the_finest_matrix_between_solves_frees_it_and_changes_nothing():
+    """release_finest lets the last system's matrix go before the next is assembled (the
+    step's peak of memory) and the next solve is the same, to the last bit, as without
+    it: the hierarchy then takes the new matrix as its finest level as it would have, and
+    its coarse operators too once recomputed. A pinned system after a release gets a set-up."""
+    import gc
+    import weakref
+
+    surface, system_with = _moving_surface()
+    rng = np.random.default_rng(3)
+    systems = [
+        system_with(surface ^ (rng.random(surface.size) < fraction)) for fraction in (0, 0.01, 0.1, 0.1, 0.01)
+    ]
+    plain = PressureSolver(method="ruge_stuben", rtol=1e-8, keep_setup_matrix=False)
+    lean = PressureSolver(method="ruge_stuben", rtol=1e-8, keep_setup_matrix=False)
+    for number, system in enumerate(systems):
+        p_plain, report_plain = plain.solve(system)
+        lean.release_finest()
+        if number > 0:
+            previous = weakref.ref(systems[number - 1].matrix)
+            gc.disable()
+            try:
+                systems[number - 1] = None
+                assert previous() is None  # nothing of the solver holds it
+            finally:
+                gc.enable()
+        p_lean, report_lean = lean.solve(system)
+        assert np.array_equal(p_lean, p_plain) and report_lean == report_plain
+    assert plain._recompute and lean._recompute  # the 10% steps fell behind: coarse operators recomputed
+
+    pinned = systems[-1]
+    pinned = type(pinned)(
+        pinned.matrix, pinned.rhs, pinned.index, pinned.dirichlet, 1, pinned.dirichlet_value
+    )
+    lean.release_finest()
+    assert lean.solve(pinned)[1].rebuilt_hierarchy
