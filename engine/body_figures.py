@@ -11,7 +11,7 @@ import numpy as np
 
 from .advice import BODY_MEASURE_TOLERANCE
 from .effects.bodies import sliding_capacity
-from .forces import DESIGN_WINDOW, force_figures, held_force_mean
+from .forces import DESIGN_WINDOW, IMPACT_FRACTION, IMPACT_WEIGHT_FLOOR, force_figures, held_force_mean
 from .results import COMPONENT_LABELS, stored_scene, written_time
 
 
@@ -135,8 +135,10 @@ def body_figures(root) -> dict[str, dict]:
             released = np.flatnonzero(np.asarray(root[f"{base}/released"][:n]) == 1.0)
             release_time = float(time[released[0]]) if released.size else None
             stood = rows_stood(released, n)
-            streamwise = force_figures(time[:stood], force[:stood, 0])
             bearing, mass = bearings.get(name), masses.get(name)
+            streamwise = force_figures(
+                time[:stood], force[:stood, 0], threshold=_impact_threshold(force[:stood, 0], mass, g)
+            )
             if motions.get(name) == "bearing" and bearing is not None and mass is not None:
                 settled = settled_bearing_force(time[:stood], force[:stood], bearing)
                 held = slice(1, stood - 1) if released.size else slice(1, n)
@@ -257,6 +259,15 @@ def bearing_utilisation(force: np.ndarray, weight: float, bearing: dict, labels)
     if force.shape[0] == 0:
         return None
     return _finite_or_inf(float(np.nanmax(bearing_shares(force, weight, bearing, labels))))
+
+
+def _impact_threshold(force_x: np.ndarray, mass: float | None, g: float) -> float:
+    """Where an impact starts: IMPACT_FRACTION of the largest |force|, but not below
+    IMPACT_WEIGHT_FLOOR of the body's weight (round-off on a dry body is no impact)."""
+    finite = np.abs(force_x[np.isfinite(force_x)])
+    largest = float(finite.max()) if finite.size else 0.0
+    floor = IMPACT_WEIGHT_FLOOR * mass * g if mass is not None else 0.0
+    return max(IMPACT_FRACTION * largest, floor)
 
 
 def _finite_or_inf(value: float) -> float | None:

@@ -43,6 +43,9 @@ import numpy as np
 
 DESIGN_WINDOW = 0.1  # s, the running mean's window for the smoothed peak
 IMPACT_FRACTION = 0.05  # the impact starts where |f| first exceeds this share of its largest value
+# A force below this share of the body's weight is no impact, whatever its share of the largest:
+# a body the water never reached carries round-off (1e-13 N/m) that would otherwise make one.
+IMPACT_WEIGHT_FLOOR = 1e-3
 
 
 def running_mean(t: np.ndarray, f: np.ndarray, window: float) -> tuple[np.ndarray, np.ndarray]:

@@ -731,6 +731,8 @@ class PressureSolver:
         """Pressures of the system's rows; x0 (same rows) warm-starts CG."""
         b = system.rhs
         b_norm = float(np.linalg.norm(b))
+        if not np.isfinite(b_norm):  # NaN or inf upstream: CG would spend maxiter on it
+            return np.full_like(b, np.nan), SolveReport(0, float("nan"), False, False)
         if b_norm == 0.0:
             return np.zeros_like(b), SolveReport(0, 0.0, True, False)
         known = np.zeros_like(b) if system.dirichlet_value is None else system.dirichlet_value

@@ -21,11 +21,10 @@ from .body_figures import FIGURE_UNITS, body_figures, describe
 from .estimate import estimate
 from .plots import plot_run
 from .results import open_store, stored_scene, written_time
+from .run_directory import REPORT_NAME
 from .run_quality import describe as describe_quality
 from .run_quality import run_quality
 from .scene import load_scene
-
-REPORT_NAME = "report.html"
 
 _STYLE = """
 body { font-family: system-ui, sans-serif; max-width: 62rem; margin: 2rem auto; padding: 0 1rem;

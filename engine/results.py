@@ -92,7 +92,7 @@ class ResultsWriter:
                 dimension_names=("time",) + s.dims,
                 fill_value=np.nan,
             )
-            arr.attrs["units"] = s.units
+            arr.attrs["units"] = units_for(s.units, dimension)  # this store's own: N/m in 2D
             self.arrays[s.path] = arr
         self.buffer: dict[str, list] = {s.path: [] for s in self.series}
         self.flush_rows = flush_rows

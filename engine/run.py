@@ -360,6 +360,28 @@ def run(
         )
 
 
+def _close(writer, status: str, error: str | None, state, stepper: Stepper, start: float):
+    """End the run's store (its rows flushed, status and the run's root attributes set)
+    and its threads; (wall seconds, threads, stage seconds, peak memory)."""
+    wall = time.perf_counter() - start
+    threads = stepper.workers.threads  # the last count, where a thread source changed it
+    stepper.workers.close()
+    stage_seconds = dict(stepper.stage_seconds)
+    peak_memory = peak_resident_bytes()
+    writer.close(
+        status,
+        error,
+        stage_seconds=stage_seconds,
+        wall_seconds=wall,
+        peak_memory_bytes=peak_memory,
+        steps=state.step,
+        n_particles=state.n,
+        threads=threads,
+        release_times={b.name: b.release_time for b in state.bodies if b.mode == "bearing"},
+    )
+    return wall, threads, stage_seconds, peak_memory
+
+
 def _run(
     scene: Scene | dict,
     out: str | Path | None,
@@ -372,7 +394,9 @@ def _run(
     overwrite: bool = False,
     checkpoint_wall_seconds: float | None = None,
 ) -> RunSummary:
-    scene = scene if isinstance(scene, Scene) else load_scene(scene)
+    # A Scene is checked again: frozen models are edited with model_copy(update=...),
+    # which pydantic does not validate (a t_end of -1 ran as a run of no steps).
+    scene = load_scene(scene.model_dump() if isinstance(scene, Scene) else scene)
     out_dir = Path(out) if out is not None else None
     if resume and out_dir is None:
         raise ResumeError("resume: give the output directory of the run to resume (out=...)")
@@ -480,23 +504,18 @@ def _run(
         if output.checkpoint_interval is not None:
             save_checkpoint()  # a clean stop: resume from exactly here
     except KeyboardInterrupt:
-        writer.close("failed", f"interrupted by the user at t = {state.t:.6g} s")
+        # Ctrl-C may land inside a step, whose state is then half made: no checkpoint
+        # from it (`isph run` turns SIGINT into RunStopped between steps instead).
+        _close(writer, "failed", f"interrupted by the user at t = {state.t:.6g} s", state, stepper, start)
         raise
-    wall = time.perf_counter() - start
-    threads = stepper.workers.threads  # the last count, where a thread source changed it
-    stepper.workers.close()
-    stage_seconds = dict(stepper.stage_seconds)
-    peak_memory = peak_resident_bytes()
-    writer.close(
-        "failed" if status == "stopped" else status,
-        error,
-        stage_seconds=stage_seconds,
-        wall_seconds=wall,
-        peak_memory_bytes=peak_memory,
-        steps=state.step,
-        n_particles=state.n,
-        threads=threads,
-        release_times={b.name: b.release_time for b in state.bodies if b.mode == "bearing"},
+    except Exception as exc:  # a progress callback's own error, MemoryError, a fault in a library
+        where = f"at step {state.step}, t = {state.t:.6g} s"
+        _close(
+            writer, "failed", f"the run stopped {where} on {type(exc).__name__}: {exc}", state, stepper, start
+        )
+        raise
+    wall, threads, stage_seconds, peak_memory = _close(
+        writer, "failed" if status == "stopped" else status, error, state, stepper, start
     )
     memory = isinstance(writer, _MemoryWriter)
     figures, quality = _summary_figures(scene, writer.as_group() if memory else open_store(out_dir))

@@ -852,14 +852,7 @@ class Stepper:
     def _checks(self, ctx: StepContext) -> None:
         state = ctx.state
         where = f"step {state.step + 1}, t = {state.t + ctx.dt:.6g} s"
-        if not ctx.report.get("ppe_converged", True):
-            raise SimulationError(
-                f"pressure solve did not converge at {where}: relative residual "
-                f"{ctx.report['ppe_residual']:.3g} after {ctx.report['ppe_iterations']} iterations "
-                f"(tolerance {self.solver.rtol:g}); try a smaller dt or cfl, a larger "
-                "ppe_maxiter, or a looser ppe_rtol",
-                retryable=True,
-            )
+        # non-finite values first: a NaN makes the pressure solve fail too, not the other way
         if not (np.isfinite(state.x).all() and np.isfinite(state.u).all() and np.isfinite(state.p).all()):
             bad = ~np.isfinite(state.x).all(axis=1) | ~np.isfinite(state.u).all(axis=1)
             bad |= ~np.isfinite(state.p)
@@ -867,6 +860,14 @@ class Stepper:
             raise SimulationError(
                 f"non-finite value at {where}: particle {k} ({bad.sum()} in all); "
                 "try a smaller dt or cfl or a smaller dx",
+                retryable=True,
+            )
+        if not ctx.report.get("ppe_converged", True):
+            raise SimulationError(
+                f"pressure solve did not converge at {where}: relative residual "
+                f"{ctx.report['ppe_residual']:.3g} after {ctx.report['ppe_iterations']} iterations "
+                f"(tolerance {self.solver.rtol:g}); try a smaller dt or cfl, a larger "
+                "ppe_maxiter, or a looser ppe_rtol",
                 retryable=True,
             )
         fastest = self._fastest(ctx.state)

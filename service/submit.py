@@ -90,22 +90,17 @@ def _particle_refusal(n: str, settings, fields: dict[str, str]) -> ApiError:
 
 def _steps_refusal(scene: Scene, cost: Estimate, settings, fields: dict[str, str]) -> ApiError:
     """Too many steps: from a fixed dt, name it; from the CFL rule, the spacing."""
-    head = (
-        f"steps: the scene needs about {cost.steps} time steps of {cost.dt:.3g} s to t_end = "
-        f"{scene.t_end:g} s, above this service's limit of {settings.max_steps}"
+    fixed = scene.numerics.dt is not None
+    advice = (
+        "its fixed dt sets them: use a larger dt (or leave it out for the CFL rule's)"
+        if fixed
+        else "check its speeds and forces, or use a larger dx"
     )
-    if scene.numerics.dt is not None:
-        return ApiError(
-            422,
-            f"{head}; its fixed dt sets them: use a larger dt (or leave it out for the CFL rule's)",
-            field=fields["dt"],
-            limit="max_steps",
-            limit_value=settings.max_steps,
-        )
     return ApiError(
         422,
-        f"{head}; check its speeds and forces, or use a larger dx",
-        field=fields["dx"],
+        f"steps: the scene needs about {cost.steps} time steps of {cost.dt:.3g} s to t_end = "
+        f"{scene.t_end:g} s, above this service's limit of {settings.max_steps}; {advice}",
+        field=fields["dt" if fixed else "dx"],
         limit="max_steps",
         limit_value=settings.max_steps,
     )

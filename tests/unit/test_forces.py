@@ -78,3 +78,18 @@ def test_the_centred_mean_of_a_linear_force_is_the_force_itself():
     times, means = centred_running_mean(t, 5.0 + 2.0 * t, 0.2)
     np.testing.assert_allclose(means, 5.0 + 2.0 * times, rtol=1e-12)
     assert times[0] == pytest.approx(0.1) and times[-1] == pytest.approx(0.9)
+
+
+def test_round_off_on_a_dry_body_is_no_impact():
+    """A body the water never reaches carries round-off (1e-13 N/m): 5% of its largest
+    value made an "impact" of 0 kN/m; below a thousandth of the body's weight none starts."""
+
+    from engine.body_figures import _impact_threshold
+
+    t = np.linspace(0.0, 1.0, 201)
+    noise = 1e-13 * np.sin(37.0 * t)
+    figures = force_figures(t, noise, threshold=_impact_threshold(noise, 22500.0, 9.81))
+    assert math.isnan(figures.impact_time) and math.isnan(figures.impact_mean)
+    wet = np.where(t > 0.5, 2e5, noise)  # a real load is found as before
+    figures = force_figures(t, wet, threshold=_impact_threshold(wet, 22500.0, 9.81))
+    assert figures.impact_time == pytest.approx(t[t > 0.5][0]) and figures.impact_mean == pytest.approx(2e5)

@@ -573,3 +573,16 @@ def test_releasing_the_finest_matrix_between_solves_frees_it_and_changes_nothing
     )
     lean.release_finest()
     assert lean.solve(pinned)[1].rebuilt_hierarchy
+
+
+def test_a_non_finite_right_hand_side_is_not_iterated_on(tank):
+    """A NaN upstream (a velocity, a density) reaches the right-hand side: CG would spend
+    its maxiter on it, four times with the step's retries, before the step's checks say
+    the value is not finite; the solve returns at once, not converged."""
+    *_, system = tank
+    poisoned = type(system)(
+        system.matrix, np.where(np.arange(system.rhs.size) == 3, np.nan, system.rhs), system.index,
+        system.dirichlet, system.pinned, system.dirichlet_value,
+    )  # fmt: skip
+    p, report = PressureSolver().solve(poisoned)
+    assert report.iterations == 0 and not report.converged and np.isnan(p).all()

@@ -90,6 +90,7 @@ def test_every_array_has_units_and_time_first(complete):
         seen.add(name)
         assert "units" in arr.attrs, name
         assert isinstance(arr.attrs["units"], str) and arr.attrs["units"], name
+        assert " in 2D" not in arr.attrs["units"] and " in 3D" not in arr.attrs["units"], (name, arr.attrs)
         dims = arr.metadata.dimension_names
         assert dims is not None and len(dims) == arr.ndim, name
         if name in COORDINATES:
@@ -254,3 +255,19 @@ def test_a_reader_of_a_running_store_sees_only_the_rows_written_whole(tmp_path):
 def test_units_for_gives_a_histories_units_in_the_stores_dimension(units, dim, expected):
     """What the plots label and the service's histories report: a 3D job's force is in N."""
     assert units_for(units, dim) == expected
+
+
+@pytest.mark.parametrize("dim, force, energy", [(2, "N/m", "J/m"), (3, "N", "J")])
+def test_a_store_gives_its_own_dimensions_units(tmp_path, dim, force, energy):
+    """A 2D store says N/m, a 3D one N (DESIGN.md section 4), not "N/m in 2D, N in 3D"."""
+    scene = (
+        build_preset("floating_box", dx=0.05, t_end=0.01)
+        if dim == 2
+        else build_preset("hydrostatic_tank", dim=3, dx=0.1, t_end=0.005)
+    )
+    run(scene, out=tmp_path)
+    root = zarr.open_group(store=str(tmp_path / "results.zarr"), mode="r")
+    assert root["diagnostics/kinetic_energy"].attrs["units"] == energy
+    if dim == 2:
+        assert root["bodies/box/force"].attrs["units"] == force
+        assert root["bodies/box/moment"].attrs["units"] == "N m/m"

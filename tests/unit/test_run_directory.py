@@ -44,6 +44,7 @@ def _an_earlier_run(directory: Path) -> None:
     (directory / "snapshots" / "snapshots.h5").write_bytes(b"old")
     (directory / "plots").mkdir()
     (directory / "plots" / "snapshot.png").write_bytes(b"old")
+    (directory / "report.html").write_text("<h1>the old run</h1>")
     (directory / "notes.txt").write_text("mine")
 
 
