@@ -271,3 +271,9 @@ def test_a_store_gives_its_own_dimensions_units(tmp_path, dim, force, energy):
     if dim == 2:
         assert root["bodies/box/force"].attrs["units"] == force
         assert root["bodies/box/moment"].attrs["units"] == "N m/m"
+
+
+def test_a_store_without_bodies_lists_none(complete):
+    """The root attribute `bodies` is there, empty, for a scene without bodies (README)."""
+    _scene, _summary, path = complete
+    assert zarr.open_group(store=str(path), mode="r").attrs["bodies"] == {}

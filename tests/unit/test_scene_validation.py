@@ -717,3 +717,16 @@ def test_cli_refuses_an_out_or_a_scene_it_cannot_use_before_any_work(tmp_path):
     assert (tmp_path / "afile").read_text() == "mine"
     assert sorted(p.name for p in sweep_dir.iterdir()) == ["sweep.json"]
     assert sorted(p.name for p in run_dir.iterdir()) == ["results.zarr"]
+
+
+def test_isph_presets_shows_one_preset_by_name(tmp_path):
+    one = _isph("presets", "floating_box", cwd=tmp_path)
+    assert (
+        one.returncode == 0 and one.stdout.startswith("floating_box: ") and "bridge_washout" not in one.stdout
+    )
+    _assert_one_line_error(_isph("presets", "nope", cwd=tmp_path), "preset: unknown preset 'nope'")
+
+
+def test_a_floating_box_has_no_bearings_to_offer():
+    with pytest.raises(SceneError, match=r"parameters.motion: 'bearing' is not one of free, fixed"):
+        build_preset("floating_box", motion="bearing")
