@@ -139,7 +139,8 @@ def load(directory: Path, scene_json: str | None = None) -> Checkpoint:
     if not path.exists():
         raise ResumeError(
             f"resume: no checkpoint in {directory} (there is no {CHECKPOINT_NAME}); nothing to resume. "
-            "Run without --resume to start afresh, or set checkpoint_interval so that runs can resume"
+            "Start afresh without resuming (isph run without --resume; run() without resume=True), or set "
+            "checkpoint_interval so that runs can resume"
         )
     try:
         with h5py.File(path, "r") as f:

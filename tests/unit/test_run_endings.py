@@ -68,3 +68,10 @@ def test_a_scene_edited_with_model_copy_is_checked_before_any_work(tmp_path, edi
     with pytest.raises(SceneError, match=field):
         run(edit(_scene()), out=tmp_path)
     assert not (tmp_path / "results.zarr").exists()
+
+
+def test_resuming_without_a_checkpoint_says_how_to_start_afresh_from_python_too(tmp_path):
+    from engine.errors import ResumeError
+
+    with pytest.raises(ResumeError, match=r"no checkpoint in .*run\(\) without resume=True"):
+        run(_scene(), out=tmp_path, resume=True)
