@@ -617,12 +617,15 @@ def _dim_of(specs: dict, params: dict) -> int | None:
     return dim
 
 
-def not_shaping(name: str, key: str, params: dict) -> tuple[str, str] | None:
+def not_shaping(
+    name: str, key: str, params: dict, specs: dict[str, ParamSpec] | None = None
+) -> tuple[str, str] | None:
     """Why parameter `key` shapes nothing in the scene `params` make, as (the parameter
     that decides it, a sentence naming both), or None where it does: a 3D span given to
     a 2D section, a bearing's friction given to a fixed girder. Values as given or
-    coerced."""
-    specs = {s.name: s for s in preset_parameters(name)}
+    coerced. `specs` ({name: ParamSpec} of the preset) saves reading its signature again
+    (about 1 ms) when a caller asks for several keys."""
+    specs = _specs(name) if specs is None else specs
     spec = specs.get(key)
     if spec is None:
         return None
@@ -658,9 +661,14 @@ def applies_note(spec: ParamSpec) -> str:
     return f" (only with {', '.join(notes)})" if notes else ""
 
 
+def _specs(name: str) -> dict[str, ParamSpec]:
+    return {s.name: s for s in preset_parameters(name)}
+
+
 def inapplicable(name: str, params: dict) -> list[str]:
     """The parameters of `params` that shape nothing in the scene they make (not_shaping)."""
-    return [key for key in params if not_shaping(name, key, params) is not None]
+    specs = _specs(name)
+    return [key for key in params if not_shaping(name, key, params, specs) is not None]
 
 
 def case_parameters(name: str, common: dict, own: dict) -> tuple[dict, list[str]]:
@@ -672,11 +680,11 @@ def case_parameters(name: str, common: dict, own: dict) -> tuple[dict, list[str]
     merged = common | own
     if name not in PRESETS:
         return merged, []
-    left_out = []
+    left_out, specs = [], _specs(name)
     for key in common:
         if key in own:
             continue
-        why = not_shaping(name, key, merged)
+        why = not_shaping(name, key, merged, specs)
         if why is not None and why[0] in own:
             left_out.append(key)
     return {k: v for k, v in merged.items() if k not in left_out}, left_out
@@ -723,14 +731,14 @@ def _coerce(name: str, kind: type, value: object) -> object:
 def typed_parameters(name: str, values: dict) -> dict:
     """`values` (strings from a command line, or values) as the preset's declared types,
     for records such as a sweep's sweep.json; names it does not know are left as given."""
-    specs = {s.name: s for s in preset_parameters(name)}
+    specs = _specs(name)
     return {k: _coerce(k, specs[k].type, v) if k in specs else v for k, v in values.items()}
 
 
 def build_preset(name: str, **params: object) -> Scene:
     """Build a preset's scene from keyword parameters (strings are converted)."""
     builder = _builder(name)
-    specs = {s.name: s for s in preset_parameters(name)}
+    specs = _specs(name)
     unknown = [k for k in params if k not in specs]
     if unknown:
         raise SceneError(
@@ -748,7 +756,7 @@ def build_preset(name: str, **params: object) -> Scene:
             "give dt or cfl, not both"
         )
     for key in values:
-        why = not_shaping(name, key, values)
+        why = not_shaping(name, key, values, specs)
         if why is not None:
             raise SceneError(f"parameters.{key}: {why[1]}")
     own = {k: v for k, v in values.items() if k not in COMMON_PARAMETERS}
