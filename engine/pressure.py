@@ -138,20 +138,23 @@ def assemble_ppe(
         held, held_value = prescribed
         dirichlet |= held[index]
         value = np.where(held[index], held_value[index] - offset, value)
-    known_i, known_j, free_pair = _pair_ends(li, lj, dirichlet)
     diag = np.bincount(li, c, minlength=m) + np.bincount(lj, c, minlength=m)
     ghost_diag = ghost_rhs = None
     if surface_ghost is not None:
         ghost_diag, ghost_rhs = (np.where(dirichlet, 0.0, part[index]) for part in surface_ghost)
         diag = diag + ghost_diag
 
-    matrix = _matrix(li, lj, c, free_pair, diag, dirichlet)
+    known, triplets = _split_pairs(li, lj, c, dirichlet, diag)
+    # The pairs between unknowns are let go before the conversion to CSR, the step's peak
+    # of memory (0.22 KB a particle in 2D); a scene that needs pins gathers them again.
+    del li, lj, c
+    matrix = _matrix(triplets, m)
+    del triplets
 
     # Every connected set of unknowns needs a Dirichlet neighbour, else pin one of it.
     # Dirichlet rows have no off-diagonal entries, so the matrix's own graph gives the
     # components of the free rows (each Dirichlet row is a component of its own).
     n_comp, label = _components(matrix)
-    known = _known_pairs(li, lj, c, known_i, known_j)
     toucher = np.concatenate([free_rows for free_rows, _, _ in known])  # has a Dirichlet neighbour
     anchored = np.zeros(n_comp, dtype=bool)
     anchored[label[toucher]] = True
@@ -167,10 +170,10 @@ def assemble_ppe(
         dirichlet[first[floating]] = True
         value[first[floating]] = -offset[first[floating]]  # the pinned pressure is 0
         pinned = int(floating.size)
-        known_i, known_j, free_pair = _pair_ends(li, lj, dirichlet)
-        matrix = _matrix(li, lj, c, free_pair, diag, dirichlet)
-        known = _known_pairs(li, lj, c, known_i, known_j)
-    del known_i, known_j, free_pair
+        del matrix
+        known, triplets = _split_pairs(*_unknown_pairs(pk, coefficients, unknown, index), dirichlet, diag)
+        matrix = _matrix(triplets, m)
+        del triplets
 
     in_floating = np.zeros(n_comp, dtype=bool)
     in_floating[floating] = True
@@ -216,6 +219,19 @@ def assemble_ppe(
     )
 
 
+def _split_pairs(
+    li: np.ndarray, lj: np.ndarray, c: np.ndarray, dirichlet: np.ndarray, diag: np.ndarray
+) -> tuple[list[tuple[np.ndarray, np.ndarray, np.ndarray]], tuple]:
+    """The pairs of rows split by their Dirichlet ends: the known pressures' shares in the
+    free rows' equations (_known_pairs), and the COO triplets of -L (_triplets) from the
+    pairs with neither end Dirichlet, with the diagonal `diag` (Dirichlet rows scaled)."""
+    known_i, known_j, free_pair = _pair_ends(li, lj, dirichlet)
+    known = _known_pairs(li, lj, c, known_i, known_j)
+    del known_i, known_j
+    scale = _dirichlet_scale(diag, dirichlet)
+    return known, _triplets(li, lj, c, free_pair, np.where(dirichlet | (diag <= 0.0), scale, diag))
+
+
 def _pair_ends(
     li: np.ndarray, lj: np.ndarray, dirichlet: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -252,13 +268,14 @@ def _components(matrix: sp.csr_matrix) -> tuple[int, np.ndarray]:
 def _unknown_pairs(
     pk: PairKernel, coefficients: np.ndarray, unknown: np.ndarray, index: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Row numbers (positions in `index`) of both ends of the pairs between two unknowns,
-    and their coefficients; the pairs' selection is let go on return, before the matrix
-    is made (the step's peak of memory)."""
-    local = np.full(pk.n, -1)
-    local[index] = np.arange(index.size)
-    both = np.flatnonzero(unknown.take(pk.i) & unknown.take(pk.j))
-    return local.take(pk.i.take(both)), local.take(pk.j.take(both)), coefficients.take(both)
+    """Row numbers (positions in `index`, int32: what the matrix's indices are) of both
+    ends of the pairs between two unknowns, and their coefficients. Gathered as int32 and
+    selected by a mask, they and their temporaries take half the bytes of int64 pair
+    indices: this is held until the matrix is made, the step's peak of memory."""
+    local = np.full(pk.n, -1, dtype=np.int32)
+    local[index] = np.arange(index.size, dtype=np.int32)
+    both = unknown.take(pk.i) & unknown.take(pk.j)
+    return local.take(pk.i).compress(both), local.take(pk.j).compress(both), coefficients.compress(both)
 
 
 def _dirichlet_scale(diag: np.ndarray, dirichlet: np.ndarray) -> float:
@@ -268,20 +285,11 @@ def _dirichlet_scale(diag: np.ndarray, dirichlet: np.ndarray) -> float:
     return float(positive.mean()) if positive.size and positive.mean() > 0 else 1.0
 
 
-def _matrix(
-    li: np.ndarray,
-    lj: np.ndarray,
-    c: np.ndarray,
-    free_pair: np.ndarray,
-    diag: np.ndarray,
-    dirichlet: np.ndarray,
-) -> sp.csr_matrix:
-    """-L over the unknowns: off-diagonals -c_ij between free rows, the diagonal sum of
-    c, and scaled identity rows (and zero columns) for Dirichlet rows."""
-    m = diag.size
-    scale = _dirichlet_scale(diag, dirichlet)
-    diag = np.where(dirichlet | (diag <= 0.0), scale, diag)
-    coo = sp.coo_matrix(_triplets(li, lj, c, free_pair, diag), shape=(m, m))
+def _matrix(triplets: tuple[np.ndarray, tuple[np.ndarray, np.ndarray]], m: int) -> sp.csr_matrix:
+    """-L over the m unknowns from its COO triplets (_triplets): off-diagonals -c_ij
+    between free rows, the diagonal sum of c, and scaled identity rows (and zero
+    columns) for Dirichlet rows."""
+    coo = sp.coo_matrix(triplets, shape=(m, m))
     # Pairs are unique, so there are no duplicates to sum: skipping that pass (a sort of
     # every row) halves the conversion. Rows stay unsorted; pyamg sorts what it needs.
     coo.has_canonical_format = True
@@ -292,18 +300,22 @@ def _triplets(
     li: np.ndarray, lj: np.ndarray, c: np.ndarray, free_pair: np.ndarray, diag: np.ndarray
 ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray]]:
     """(values, (rows, cols)) of -L: -c_ij at (i, j) and (j, i) of the free pairs, then the
-    diagonal. Rows and columns are int32 (what scipy would convert them to), written as
-    they are joined; the pairs' gathered parts are let go before the conversion to CSR
-    that follows, which is the step's peak of memory (0.29 KB a particle in 2D)."""
-    keep = np.flatnonzero(free_pair)
-    diagonal = np.arange(diag.size)
-    ci, cj = li.take(keep), lj.take(keep)
-    rows = np.concatenate([ci, cj, diagonal], dtype=np.int32, casting="same_kind")
-    cols = np.concatenate([cj, ci, diagonal], dtype=np.int32, casting="same_kind")
-    del ci, cj
-    cv = c.take(keep)
-    np.negative(cv, out=cv)
-    values = np.concatenate([cv, cv, diag])
+    diagonal. Rows and columns are int32 (what scipy would convert them to); the free
+    pairs are written into them in place, without a gathered copy, since this is held
+    through the conversion to CSR that follows, the step's peak of memory."""
+    free, m = int(np.count_nonzero(free_pair)), diag.size
+    rows = np.empty(2 * free + m, dtype=np.int32)
+    cols = np.empty_like(rows)
+    values = np.empty(rows.size)
+    ends_i, ends_j = slice(0, free), slice(free, 2 * free)
+    np.compress(free_pair, li, out=rows[ends_i])
+    np.compress(free_pair, lj, out=rows[ends_j])
+    cols[ends_i], cols[ends_j] = rows[ends_j], rows[ends_i]
+    rows[2 * free :] = cols[2 * free :] = np.arange(m, dtype=np.int32)
+    np.compress(free_pair, c, out=values[ends_i])
+    np.negative(values[ends_i], out=values[ends_i])
+    values[ends_j] = values[ends_i]
+    values[2 * free :] = diag
     return values, (rows, cols)
 
 

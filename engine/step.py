@@ -670,6 +670,9 @@ class Stepper:
             p_rows = np.maximum(p_rows, 0.0)
         state.p = np.zeros(state.n)
         state.p[rows] = p_rows
+        # The rest of the step and the next one's first stages need no PPE matrix: held by
+        # the hierarchy, this one was 0.23 KB a particle of their peaks in 2D.
+        self.solver.release_finest()
         ctx.report.update(
             ppe_iterations=report.iterations,
             ppe_residual=report.residual,
