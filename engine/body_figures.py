@@ -10,9 +10,10 @@ import math
 import numpy as np
 
 from .advice import BODY_MEASURE_TOLERANCE
-from .effects.bodies import sliding_capacity
+from .effects.bodies import bearing_gives_way, lift_share, sliding_capacity
 from .forces import DESIGN_WINDOW, IMPACT_FRACTION, IMPACT_WEIGHT_FLOOR, force_figures, held_force_mean
 from .results import COMPONENT_LABELS, stored_scene, written_time
+from .scene import Bearing
 
 
 def _finite(value) -> float | None:
@@ -40,8 +41,10 @@ FIGURES = (
     "peak_uplift",
     "release_time",
     "release_force_x",
+    "release_cause",
     "bearing_utilisation",
     "bearing_utilisation_time",
+    "bearing_lift_utilisation",
     "peak_force_x_after_release",
     "unseated_time",
     "final_speed",
@@ -58,8 +61,10 @@ FIGURE_UNITS = {
     "peak_uplift": "N/m in 2D, N in 3D",
     "release_time": "s",
     "release_force_x": "N/m in 2D, N in 3D",
+    "release_cause": "sliding, lifting or overturning",
     "bearing_utilisation": "1",
     "bearing_utilisation_time": "s",
+    "bearing_lift_utilisation": "1",
     "peak_force_x_after_release": "N/m in 2D, N in 3D",
     "unseated_time": "s",
     "final_speed": "m/s",
@@ -150,13 +155,35 @@ def body_figures(root) -> dict[str, dict]:
                 if shares.size and np.isfinite(shares).any() and np.nanmax(shares) > 0.0:
                     closest = int(np.nanargmax(np.where(np.isfinite(shares), shares, -np.inf)))
                     row["bearing_utilisation_time"] = float(time[held][closest])
+                lever = bearing_lever(measures.get(name, {}))
+                pitch = settled_bearing_pitch(root, base, time[:stood], bearing)
                 shape_mass = shape_masses.get(name)
                 if weighs_off_its_shape(mass, shape_mass):
                     row["shape_weight"] = shape_weight_check(
-                        time[:stood], settled, mass / shape_mass, shape_mass * g, bearing, labels
+                        time[:stood],
+                        settled,
+                        mass / shape_mass,
+                        shape_mass * g,
+                        bearing,
+                        labels,
+                        pitch,
+                        lever,
                     )
+                lifts = lift_shares(settled, pitch, mass * g, bearing, lever)
+                row["bearing_lift_utilisation"] = (
+                    _finite(float(np.nanmax(lifts[held]))) if lifts[held].size else None
+                )
                 if released.size:
                     row["release_force_x"] = _finite(settled[-1, 0])
+                    row["release_cause"] = release_cause(
+                        settled[-1],
+                        pitch[-1],
+                        mass * g,
+                        bearing,
+                        lever,
+                        float(bearing_shares(settled[-1:], mass * g, bearing, labels)[0]),
+                        float(lifts[-1]),
+                    )
                     row["peak_force_x_after_release"] = _finite_max(force[stood:, 0])
                     drop = -np.asarray(root[f"{base}/displacement"][stood:n, COMPONENT_LABELS.index("z")])
                     row["unseated_time"] = unseated_time(time[stood:n], drop, dx)
@@ -184,6 +211,22 @@ def body_figures(root) -> dict[str, dict]:
     return figures
 
 
+# How a verdict line names the criterion the bearings gave way by (release_cause).
+RELEASE_CAUSES = {
+    "sliding": " by sliding",
+    "lifting": " by lifting (both lines of bearings, or their net hold-down)",
+    "overturning": " by overturning (the force's moment lifted one line of bearings)",
+}
+
+
+def _lift_text(share: float | None, joint: str) -> str:
+    """The verdict's words for the bearings' largest lift share (bearing_lift_utilisation),
+    joined to what comes before by `joint`; nothing where there is no share or no uplift."""
+    if share is None or share <= 0.0:
+        return ""
+    return f" {joint} {share:.0%} of their hold-down against lifting"
+
+
 def unseated_time(time: np.ndarray, drop: np.ndarray, dx: float) -> float | None:
     """The first of the rows after a release (times `time`, s) where the body's centre had
     dropped (`drop`, m, downward positive) more than one particle spacing `dx` (m) below
@@ -200,7 +243,14 @@ def weighs_off_its_shape(mass: float | None, shape_mass: float | None) -> bool:
 
 
 def shape_weight_check(
-    time: np.ndarray, settled: np.ndarray, ratio: float, shape_weight: float, bearing: dict, labels
+    time: np.ndarray,
+    settled: np.ndarray,
+    ratio: float,
+    shape_weight: float,
+    bearing: dict,
+    labels,
+    pitch: np.ndarray | None = None,
+    lever: float = 0.0,
 ) -> dict:
     """{weight_ratio, utilisation, crossing_time} of a body on bearings whose particles'
     mass is `ratio` times its shape's: the bearings' verdict had the body its shape's weight
@@ -210,8 +260,14 @@ def shape_weight_check(
     None if it never did). The run's release criterion and its bearing_utilisation use the
     particles' mass, so at a coarse dx (1.9 times the washout girder's weight at dx 1 m) its
     verdict is against a capacity off by as much; this says what the shape's weight would
-    have given up to the run's release (after it the histories part)."""
-    shares = bearing_shares(settled[1:], shape_weight, bearing, labels)
+    have given up to the run's release (after it the histories part). The share is the larger
+    of the sliding one and the lifting one (lift_shares, with the settled moment about y
+    `pitch` and the centre's height `lever` above the seat; none: no moment)."""
+    pitch = np.zeros(settled.shape[0]) if pitch is None else pitch
+    shares = np.maximum(
+        bearing_shares(settled[1:], shape_weight, bearing, labels),
+        lift_shares(settled[1:], pitch[1:], shape_weight, bearing, lever),
+    )
     over = np.flatnonzero(shares >= 1.0)
     return {
         "weight_ratio": float(ratio),
@@ -236,6 +292,65 @@ def settled_bearing_force(time: np.ndarray, force: np.ndarray, bearing: dict) ->
     mean over their release_window (engine.forces.held_force_mean), each row's own force
     for a store written before the bearings had a window."""
     return held_force_mean(time, force, bearing.get("release_window", 0.0))
+
+
+def settled_bearing_pitch(root, base: str, time: np.ndarray, bearing: dict) -> np.ndarray:
+    """The moment about y (N m or N m/m, the store's moment y) the bearings answered to at
+    each of the rows at `time`, its mean over their release window as settled_bearing_force
+    takes the force's; zeros for a store without a moment history."""
+    if f"{base}/moment" not in root:
+        return np.zeros(time.size)
+    moment = np.asarray(root[f"{base}/moment"][: time.size, 1:2])
+    return held_force_mean(time, moment, bearing.get("release_window", 0.0))[:, 0]
+
+
+def bearing_lever(measures: dict) -> float:
+    """The height of a body's centre of mass above its bearings' seat (m), from the store's
+    `bodies` attribute (its centre and seat z); 0 where a store has no seat (one written
+    before bearings had a spacing, when the moment did not enter the criterion)."""
+    centre, seat = measures.get("centre"), measures.get("seat")
+    return float(centre[2] - seat) if centre is not None and seat is not None else 0.0
+
+
+def lift_shares(
+    settled: np.ndarray, pitch: np.ndarray, weight: float, bearing: dict, lever: float
+) -> np.ndarray:
+    """engine.effects.bodies.lift_share of each row: the share of a line of bearings'
+    hold-down the settled load took off it (1: the line lifts), for settled forces (rows x
+    x, y, z) and moments about y."""
+    return np.asarray(
+        lift_share(
+            weight,
+            settled[:, 0],
+            settled[:, 2],
+            pitch,
+            lever,
+            bearing.get("uplift_capacity", 0.0),
+            bearing.get("spacing"),
+        ),
+        dtype=float,
+    )
+
+
+def release_cause(
+    settled: np.ndarray,
+    pitch: float,
+    weight: float,
+    bearing: dict,
+    lever: float,
+    sliding: float,
+    lifting: float,
+) -> str:
+    """Which criterion the settled load of the release row broke (engine.effects.bodies.
+    bearing_gives_way: sliding, lifting or overturning). Rows taken at an interval longer
+    than the step can miss the step that broke it; the larger of the two shares at that row
+    (`sliding`, `lifting`) then names it."""
+    cause = bearing_gives_way(settled, weight, Bearing.model_validate(bearing), pitch, lever)
+    if cause is not None:
+        return cause
+    if sliding >= lifting:
+        return "sliding"
+    return "overturning" if bearing.get("spacing") is not None else "lifting"
 
 
 def horizontal_force(force: np.ndarray, labels) -> np.ndarray:
@@ -322,6 +437,10 @@ def describe(
         if not gave_way:
             used = row["bearing_utilisation"]
             share = f", at most {used:.0%} of their sliding capacity" if used is not None else ""
+            share += _lift_text(row.get("bearing_lift_utilisation"), "and")
+            used = max(
+                (u for u in (used, row.get("bearing_lift_utilisation")) if u is not None), default=None
+            )
             if used is not None and used >= 1.0 - MARGINAL:
                 share += (
                     f" (a marginal verdict: within {MARGINAL:.0%} of it, about what the solver's "
@@ -348,9 +467,12 @@ def describe(
         else:
             under, used = row["release_force_x"], row["bearing_utilisation"]
             force = f" under a settled streamwise force of {kilo(under)}" if under is not None else ""
-            before = f" (before it: at most {used:.0%} of their sliding capacity)" if used is not None else ""
+            before = f"at most {used:.0%} of their sliding capacity" if used is not None else ""
+            before += _lift_text(row.get("bearing_lift_utilisation"), "and" if before else "at most")
+            before = f" (before it: {before.lstrip(', ')})" if before else ""
             before += _shape_weight_text(weight_check, gave_way=True)
-            parts.append(f"bearings gave way at t = {row['release_time']:.3f} s{force}{before}")
+            cause = RELEASE_CAUSES.get(row.get("release_cause"), "")
+            parts.append(f"bearings gave way at t = {row['release_time']:.3f} s{cause}{force}{before}")
             # Up to the release the figures are bounded by the bearings' capacity, not by the water.
             parts.append(
                 "the force figures above stop at the release, where the settled force has just reached the "

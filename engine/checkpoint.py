@@ -31,7 +31,7 @@ from .state import PER_PARTICLE, BodyState, ParticleState
 CHECKPOINT_NAME = "checkpoint.h5"
 # bump when the saved state changes shape (2: bodies keep no lagged acceleration;
 # 3: particles keep the density part of their pressure, p_density)
-LAYOUT = 3
+LAYOUT = 4  # 4: the bearings' force window holds the moment about y too
 
 
 def scene_differences(old, new, path: str = "") -> list[tuple[str, object, object]]:

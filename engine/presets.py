@@ -444,6 +444,14 @@ def bridge_washout(
     uplift_capacity: Annotated[
         float, Param("net uplift the bearings hold", "N/m (2D), N (3D)", needs=("girder", ("bearing",)))
     ] = 0.0,
+    overturning: Annotated[
+        bool,
+        Param(
+            "bearings in two lines under the main girders' webs (girder_width - web apart), each "
+            "checked for lifting under the force's moment; false: the net uplift only",
+            needs=("girder", ("bearing",)),
+        ),
+    ] = True,
     span: Annotated[float, Param("span (y extent)", "m", dims=(3,))] = 12.2,
     length: Annotated[float, Param("domain length", "m")] = 95.0,
 ) -> Scene:
@@ -512,7 +520,12 @@ def bridge_washout(
         ]
     velocity = [inflow_velocity] + ([0.0] if dim == 3 else []) + [0.0]
     girder_shape = Polygon(vertices=section, span=(0.0, span) if dim == 3 else None)
-    bearing = Bearing(friction=friction, shear_capacity=shear_capacity, uplift_capacity=uplift_capacity)
+    bearing = Bearing(
+        friction=friction,
+        shear_capacity=shear_capacity,
+        uplift_capacity=uplift_capacity,
+        spacing=girder_width - web if overturning else None,
+    )
     mid = soffit + 0.5 * girder_height
     return Scene(
         name="bridge_washout",

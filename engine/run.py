@@ -19,7 +19,7 @@ from .effects import build_effects
 from .effects.bodies import init_bodies
 from .errors import ResumeError, RunDirectoryError, RunStopped, SimulationError
 from .estimate import counts_over_the_run
-from .geometry import FLUID, WALL, build_particles, lattice
+from .geometry import FLUID, WALL, build_particles, lattice, lowest_z
 from .kernels import Kernel
 from .memory import peak_resident_bytes
 from .results import ResultsWriter, Series, open_store
@@ -232,9 +232,10 @@ def _body_attributes(scene: Scene, state: ParticleState) -> dict:
     its shape's, and the area (2D) or volume (3D) of both (engine/advice.py), and its
     centre of mass at t = 0 (x, y, z; y = 0 in 2D): its `moment` is about that centre as the
     body carries it (`centre` + `displacement`), so a moment about a bearing or a pier's
-    top is found from it."""
+    top is found from it; and the z of its underside (`seat`), where bearings seat it."""
     mass_units, measure_units = ("kg/m", "m^2") if scene.dim == 2 else ("kg", "m^3")
     centres = {body.name: to_xyz(body.centre0, scene.dim).tolist() for body in state.bodies}
+    seats = {body.name: lowest_z(body.shape) for body in scene.bodies}
     return {
         name: {
             "mass": mass,
@@ -242,7 +243,8 @@ def _body_attributes(scene: Scene, state: ParticleState) -> dict:
             "particle_measure": covered,
             "shape_measure": exact,
             "centre": centres[name],
-            "units": {"mass": mass_units, "measure": measure_units, "centre": "m"},
+            "seat": seats[name],
+            "units": {"mass": mass_units, "measure": measure_units, "centre": "m", "seat": "m"},
         }
         for name, covered, exact, mass in body_measures(scene, state)
     }

@@ -212,7 +212,13 @@ class Bearing(_Model):
     F_uplift - W <= uplift_capacity, with W the girder's weight and F the fluid force's
     trailing mean over `release_window` (engine/effects/bodies.py): a bearing answers to the
     force over a time like the structure's response, not to a one-step spike of the
-    sampled force, whose height follows dt and the solver's tolerance (engine/forces.py)."""
+    sampled force, whose height follows dt and the solver's tolerance (engine/forces.py).
+
+    With `spacing`, the bearings stand in two lines across the flow, `spacing` apart along
+    x and centred under the girder's centre of mass, at its underside; the uplift criterion
+    is then each line's own: the fluid force's moment about the lines unloads the upstream
+    line and loads the downstream one (overturning), and a line lifts when its reaction
+    pulls more than half the uplift_capacity (engine/effects/bodies.py, line_reactions)."""
 
     friction: float = Field(0.6, ge=0, description="friction coefficient mu, 1")
     shear_capacity: float = Field(0.0, ge=0, description="shear resistance beyond friction, N (N/m in 2D)")
@@ -222,6 +228,14 @@ class Bearing(_Model):
         ge=0,
         description="s: the criterion is applied to the fluid force's mean over the last release_window "
         "seconds (0: to each step's force)",
+    )
+    spacing: float | None = Field(
+        None,
+        gt=0,
+        description="m: distance along x between the upstream and the downstream line of bearings, "
+        "centred under the girder; given, each line answers to its own reaction, which the force's "
+        "moment shifts from one line to the other (overturning); none: the uplift criterion takes "
+        "the net force",
     )
 
 

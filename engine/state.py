@@ -44,11 +44,12 @@ class BodyState:
     omega: np.ndarray  # (1,) in 2D, (3,) in 3D
     released: bool = False
     release_time: float | None = None
+    release_cause: str | None = None  # sliding | lifting | overturning (bearing_gives_way)
     force: np.ndarray | None = None
     force_surface: np.ndarray | None = None
     moment: np.ndarray | None = None
-    # While the bearings hold: one row [t, force...] per step over the bearings' release
-    # window (engine/effects/bodies.py, settled_force); None otherwise.
+    # While the bearings hold: one row [t, force..., tau_y] per step over the bearings'
+    # release window (engine/effects/bodies.py, settled_force); None otherwise.
     force_window: np.ndarray | None = None
 
     @property

@@ -322,6 +322,12 @@ class BodyPeaks(BaseModel):
         description="the settled force x the bearings gave way under: its mean over the bearing's "
         "release_window up to the release, N/m in 2D, N in 3D; null if they held",
     )
+    release_cause: Literal["sliding", "lifting", "overturning"] | None = Field(
+        None,
+        description="the criterion the settled load broke at the release: sliding (the horizontal force "
+        "beat friction and shear capacity), lifting (the net uplift, or both lines of bearings), "
+        "overturning (the force's moment lifted one line of bearings); null if they held",
+    )
     bearing_utilisation: float | None = Field(
         None,
         description="the bearings' largest |F_h| / (mu max(W - F_z, 0) + shear capacity) over the rows "
@@ -332,6 +338,13 @@ class BodyPeaks(BaseModel):
         None,
         description="when the bearings came closest to their capacity while they held, s: at the end of "
         "a run whose bearings held, their load was still rising",
+    )
+    bearing_lift_utilisation: float | None = Field(
+        None,
+        description="the bearings' largest share of a line's hold-down the load took off it over the rows "
+        "recorded while they held: (W/2 - R)/((W + U)/2), R the line's reaction under the settled force "
+        "and, where the bearing has a spacing, its moment about y; U the uplift capacity (1: a line "
+        "lifts; without a spacing F_z/(W + U)); null for a body without bearings",
     )
     peak_force_x_after_release: float | None = Field(
         None,

@@ -36,13 +36,14 @@ import math
 import numpy as np
 
 from ..forces import held_force_mean
-from ..geometry import contains, grown, push_outside
+from ..geometry import contains, grown, lowest_z, push_outside
 from ..rigid import (
     advance_orientation,
     centre_of_mass,
     cross,
     inertia,
     moment_of,
+    moment_to_xyz,
     project_rigid,
     rotation_matrix,
 )
@@ -89,13 +90,64 @@ def sliding_capacity(weight, uplift, friction: float, shear_capacity: float):
     return friction * np.maximum(weight - uplift, 0.0) + shear_capacity
 
 
-def bearing_gives_way(force: np.ndarray, weight: float, bearing) -> bool:
-    """Release criterion: |F_h| > mu max(W - F_up, 0) + shear capacity, or F_up - W > uplift
-    capacity, for the force F the bearings answer to (settled_force)."""
+def line_reactions(weight, force_x, force_z, pitch, lever: float, spacing: float):
+    """The vertical reactions (upward on the body; N, or N/m in 2D) of the upstream line of
+    bearings, at x_c - B/2, and the downstream one, at x_c + B/2, under a body of weight W
+    whose centre of mass x_c stands `lever` h (m) above their seat, loaded by the fluid
+    force (F_x, F_z) and its moment tau_y about +y through the centre (right-handed, as the
+    store's moment; N m or N m/m), the horizontal force held at the seat:
+
+        R_up = (W - F_z)/2 - (tau_y + h F_x)/B,    R_down = (W - F_z)/2 + (tau_y + h F_x)/B
+
+    (vertical balance and moments about the centre of a body on two supports B = `spacing`
+    apart). A streamwise push above the seat or a lift under the upstream edge unloads the
+    upstream line: the girder tips about its downstream bearings. Numbers or arrays."""
+    share = 0.5 * (weight - force_z)
+    shift = (pitch + lever * force_x) / spacing
+    return share - shift, share + shift
+
+
+def lift_share(weight, force_x, force_z, pitch, lever: float, uplift_capacity: float, spacing: float | None):
+    """The largest share, over the lines of bearings, of what holds a line down that the
+    fluid's load takes off it: (W/2 - R)/((W + U)/2) for each line's reaction R
+    (line_reactions), U the uplift capacity the two lines share; 0 with no load, 1 where a
+    line lifts (R = -U/2), 0 also where the load presses a line down harder, inf where a
+    lifting load meets no hold at all. Without a bearing `spacing` both lines carry half
+    the load, and this is F_z/(W + U), the net uplift criterion. Numbers or arrays (N, or
+    N/m in 2D)."""
+    if spacing is None:
+        demand = np.asarray(force_z, dtype=float)
+    else:
+        upstream, downstream = line_reactions(weight, force_x, force_z, pitch, lever, spacing)
+        demand = weight - 2.0 * np.minimum(upstream, downstream)
+    hold = weight + uplift_capacity
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(demand > 0, demand / hold, 0.0)
+
+
+def bearing_gives_way(
+    force: np.ndarray, weight: float, bearing, pitch: float = 0.0, lever: float = 0.0
+) -> str | None:
+    """Release criterion for the force F the bearings answer to (settled_force) and its
+    moment tau_y about +y through the centre (`pitch`, N m or N m/m): "sliding" where
+    |F_h| > mu max(W - F_up, 0) + shear capacity, "lifting" where F_up - W > uplift capacity
+    (without a bearing spacing) or both lines of bearings lift, "overturning" where one line
+    lifts (line_reactions: its reaction pulls more than half the uplift capacity); None while
+    they hold. `lever`: the centre's height above the bearings' seat (m)."""
     horizontal = float(np.linalg.norm(force[:-1]))
     uplift = float(force[-1])
     holding = float(sliding_capacity(weight, uplift, bearing.friction, bearing.shear_capacity))
-    return horizontal > holding or uplift - weight > bearing.uplift_capacity
+    if horizontal > holding:
+        return "sliding"
+    if bearing.spacing is None:
+        return "lifting" if uplift - weight > bearing.uplift_capacity else None
+    lifted = [
+        reaction < -0.5 * bearing.uplift_capacity
+        for reaction in line_reactions(weight, float(force[0]), uplift, pitch, lever, bearing.spacing)
+    ]
+    if all(lifted):
+        return "lifting"
+    return "overturning" if any(lifted) else None
 
 
 # A body within this many spacings of a wall (beyond the half spacing its particles stand
@@ -107,10 +159,11 @@ CONTACT_BAND = 2e-3
 
 
 def settled_force(window_rows: np.ndarray, window: float) -> np.ndarray:
-    """The force the bearings answer to at the last of `window_rows` (one row [t, F...] per
-    step, oldest first; N or N/m): the mean of the fluid force over the last `window` seconds,
-    the force taken linear between steps (engine.forces.held_force_mean, which the body's
-    figures read from its history rows with the same window); the last force for window 0."""
+    """The load the bearings answer to at the last of `window_rows` (one row [t, F..., tau_y]
+    per step, oldest first; N or N/m, N m or N m/m): the mean of the fluid force and its
+    moment over the last `window` seconds, both taken linear between steps
+    (engine.forces.held_force_mean, which the body's figures read from its history rows with
+    the same window); the last row's for window 0."""
     return held_force_mean(window_rows[:, 0], window_rows[:, 1:], window)[-1]
 
 
@@ -168,6 +221,8 @@ class RigidBodies:
         self.contact_bands = [grown(w.shape, (0.5 + CONTACT_BAND) * scene.numerics.dx) for w in scene.walls]
         self.shapes = [b.shape for b in scene.bodies]
         self.bearings = [b.bearing for b in scene.bodies]
+        # Where a held body's bearings seat it: its shape's underside (it does not move while held).
+        self.seats = [lowest_z(b.shape) for b in scene.bodies]
         self.contact_friction = [contact_friction(b) for b in scene.bodies]
         self.dx = scene.numerics.dx
 
@@ -186,7 +241,7 @@ class RigidBodies:
             body.moment = moment_of(r, forces)
             body.force_surface = surface[b]
             if body.mode == "bearing" and not body.released:
-                self._hold_or_release(state, body, self.bearings[b], dt)
+                self._hold_or_release(state, body, self.bearings[b], body.centre[-1] - self.seats[b], dt)
             if body.moves:
                 self._move(state, body, idx, forces, ctx.u_start[idx], dt, self.contact_friction[b])
                 self._keep_out_of_walls(state, body, idx)
@@ -194,18 +249,22 @@ class RigidBodies:
                 state.u[idx] = 0.0
             self.keep_water_out(state, b, body)
 
-    def _hold_or_release(self, state, body: BodyState, bearing, dt: float) -> None:
-        """Add this step's force to the bearings' window and release the body when the
-        settled force breaks the criterion."""
-        if body.force_window is None:  # from the force the history's first row holds: none
-            body.force_window = np.concatenate([[state.t], np.zeros_like(body.force)])[None, :]
-        row = np.concatenate([[state.t + dt], body.force])[None, :]
+    def _hold_or_release(self, state, body: BodyState, bearing, lever: float, dt: float) -> None:
+        """Add this step's force and moment about y to the bearings' window and release the
+        body when the settled load breaks the criterion (`lever`: the centre's height above
+        the bearings' seat, m)."""
+        if body.force_window is None:  # from the load the history's first row holds: none
+            body.force_window = np.zeros((1, body.force.size + 2))
+            body.force_window[0, 0] = state.t
+        pitch = moment_to_xyz(body.moment, self.dim)[1]
+        row = np.concatenate([[state.t + dt], body.force, [pitch]])[None, :]
         body.force_window = trimmed_window(np.vstack([body.force_window, row]), bearing.release_window)
-        if bearing_gives_way(
-            settled_force(body.force_window, bearing.release_window), body.mass * self.g, bearing
-        ):
+        settled = settled_force(body.force_window, bearing.release_window)
+        cause = bearing_gives_way(settled[:-1], body.mass * self.g, bearing, float(settled[-1]), lever)
+        if cause is not None:
             body.released = True
             body.release_time = state.t + dt
+            body.release_cause = cause
             body.force_window = None
 
     def _surface_forces(self, ctx) -> list[np.ndarray]:

@@ -155,7 +155,7 @@ def test_release_happens_when_the_settled_force_first_breaks_the_criterion(windo
     h = summary.history
     weight = 500.0 * G * 0.4 * 0.2
     settled = held_force_mean(h["time"], h["bodies/box/force"][:, [0, 2]], window)
-    broken = np.array([bearing_gives_way(f, weight, bearing) for f in settled])
+    broken = np.array([bearing_gives_way(f, weight, bearing) is not None for f in settled])
     broken[0] = False  # the first row is the start, before any step
     released = h["bodies/box/released"] > 0
     assert broken.any(), "the force never reached the criterion"
@@ -180,7 +180,7 @@ def test_a_one_step_spike_does_not_release_bearings_that_the_settled_force_leave
         for k in range(1, steps + 1):
             rows = trimmed_window(np.vstack([rows, np.concatenate([[t[k]], history[k]])]), window)
             settled.append(settled_force(rows, window))
-            gave_way |= bearing_gives_way(settled[-1], weight, bearing)
+            gave_way |= bearing_gives_way(settled[-1], weight, bearing) is not None
         assert gave_way is expected, window
         np.testing.assert_allclose(settled, held_force_mean(t, history, window)[1:], rtol=1e-12)
     # the spike, linear to its neighbours, adds 1200 N/m over 2 x 5 ms / 2 to the 0.1 s mean

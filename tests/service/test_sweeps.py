@@ -162,8 +162,10 @@ def test_an_explicit_list_of_cases_and_the_list_of_sweeps(make_settings):
                 "peak_uplift": None,
                 "release_time": None,
                 "release_force_x": None,
+                "release_cause": None,
                 "bearing_utilisation": None,
                 "bearing_utilisation_time": None,
+                "bearing_lift_utilisation": None,
                 "peak_force_x_after_release": None,
                 "unseated_time": None,
                 "final_speed": None,
@@ -175,7 +177,7 @@ def test_an_explicit_list_of_cases_and_the_list_of_sweeps(make_settings):
         text = client.get(f"/sweeps/{sweep['id']}", params={"format": "csv"}).text
         header, first, _ = text.strip().splitlines()
         assert header.startswith("case,name,inflow_velocity,friction,status,sim_time,girder_peak_force_x")
-        assert first == "0,case00-inflow_velocity=8,8.0,,accepted,0.0,,,,,,,,,,,,,,,,"
+        assert first == "0,case00-inflow_velocity=8,8.0,,accepted,0.0,,,,,,,,,,,,,,,,,,"
 
         ids = [sweep["id"]] + [client.post("/sweeps", json=LISTED).json()["id"] for _ in range(2)]
         page = client.get("/sweeps", params={"limit": 2}).json()
@@ -406,8 +408,10 @@ def test_isph_sweep_runs_every_case_and_writes_the_summary(tmp_path):
         "girder_peak_uplift",
         "girder_release_time",
         "girder_release_force_x",
+        "girder_release_cause",
         "girder_bearing_utilisation",
         "girder_bearing_utilisation_time",
+        "girder_bearing_lift_utilisation",
         "girder_peak_force_x_after_release",
         "girder_unseated_time",
         "girder_final_speed",

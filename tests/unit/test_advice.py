@@ -121,8 +121,10 @@ def test_isph_run_prints_each_bodys_figures_and_the_store_keeps_its_mass(tmp_pat
     masses = root.attrs["bodies"]["girder"]
     assert masses["mass"] == pytest.approx(14 * 2500.0)  # 14 particles of 1 m^2
     assert masses["shape_mass"] == pytest.approx(7.36 * 2500.0)
-    assert masses["units"] == {"mass": "kg/m", "measure": "m^2", "centre": "m"}
+    assert masses["units"] == {"mass": "kg/m", "measure": "m^2", "centre": "m", "seat": "m"}
     assert len(masses["centre"]) == 3 and masses["centre"][1] == 0.0  # x, y, z; y = 0 in 2D
+    # the girder's underside, the soffit at its default 5 m, below its centre of mass
+    assert masses["seat"] == pytest.approx(5.0) and masses["centre"][2] > masses["seat"]
 
 
 class _Store(dict):

@@ -98,12 +98,12 @@ def test_bearing_criterion():
     bearing = Bearing(friction=0.5, shear_capacity=100.0, uplift_capacity=50.0)
     weight = 1000.0
     # holding capacity 0.5 * (1000 - 200) + 100 = 500 N
-    assert not bearing_gives_way(np.array([500.0, 200.0]), weight, bearing)
-    assert bearing_gives_way(np.array([500.1, 200.0]), weight, bearing)
-    assert bearing_gives_way(np.array([-500.1, 200.0]), weight, bearing)  # either direction
+    assert bearing_gives_way(np.array([500.0, 200.0]), weight, bearing) is None
+    assert bearing_gives_way(np.array([500.1, 200.0]), weight, bearing) == "sliding"
+    assert bearing_gives_way(np.array([-500.1, 200.0]), weight, bearing) == "sliding"  # either direction
     # uplift: released once F_up - W exceeds the uplift capacity, whatever the shear
-    assert not bearing_gives_way(np.array([0.0, 1050.0]), weight, bearing)
-    assert bearing_gives_way(np.array([0.0, 1050.1]), weight, bearing)
+    assert bearing_gives_way(np.array([0.0, 1050.0]), weight, bearing) is None
+    assert bearing_gives_way(np.array([0.0, 1050.1]), weight, bearing) == "lifting"
     # 3D: horizontal magnitude
-    assert bearing_gives_way(np.array([400.0, 300.1, 200.0]), weight, bearing)
-    assert not bearing_gives_way(np.array([300.0, 400.0, 200.0]), weight, bearing)
+    assert bearing_gives_way(np.array([400.0, 300.1, 200.0]), weight, bearing) == "sliding"
+    assert bearing_gives_way(np.array([300.0, 400.0, 200.0]), weight, bearing) is None
