@@ -6,7 +6,9 @@ The plots a run can have (`available_plots`) are, by name:
 
 - `<body>_force`: fluid force on the body (kN/m in 2D, kN in 3D), with the streamwise
   force's running mean over engine.forces.DESIGN_WINDOW, and its moment
-  (kN m/m about y in 2D, kN m for x, y, z in 3D) against time;
+  (kN m/m about y in 2D, kN m for x, y, z in 3D) against time; for a body on bearings,
+  their sliding capacity beside the force, and a third panel with each line of bearings'
+  reaction while they hold and the pull at which a line lifts;
 - `<body>_motion`: displacement (m) and rotation (degrees) of the body against time;
 - `diagnostics`: time step, PPE iterations and residual, density error, kinetic
   energy and number of fluid particles against time;
@@ -40,6 +42,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from .body_figures import (
+    bearing_lever,
     horizontal_force,
     rows_stood,
     scene_gravity,
@@ -47,8 +50,8 @@ from .body_figures import (
     unseated_time,
     weighs_off_its_shape,
 )
-from .effects.bodies import sliding_capacity
-from .forces import DESIGN_WINDOW, centred_running_mean
+from .effects.bodies import line_reactions, sliding_capacity
+from .forces import DESIGN_WINDOW, centred_running_mean, held_force_mean
 from .results import COMPONENT_LABELS, open_store, read_series, units_for
 from .run_directory import PLOTS_DIR
 
@@ -298,8 +301,10 @@ def _force_figure(run: _Run, body: str) -> Figure:
     force = _columns(run.series(f"bodies/{body}/force"), n) / 1e3
     moment = _columns(run.series(f"bodies/{body}/moment"), n) / 1e3
     per = "/m" if run.dim == 2 else ""
-    fig = Figure(figsize=(8, 6.5))
-    top, bottom = fig.subplots(2, 1, sharex=True)
+    held = _held_bearing(run, body)
+    fig = Figure(figsize=(8, 9.0 if held else 6.5))
+    axes = fig.subplots(3 if held else 2, 1, sharex=True)
+    top, bottom = axes[0], axes[1]
     _lines(top, run.time, force, _shown_components(run.dim, False), "F")
     finite = np.isfinite(force[:, 0])
     t_mean, f_mean = centred_running_mean(run.time[finite], force[finite, 0])
@@ -309,8 +314,11 @@ def _force_figure(run: _Run, body: str) -> Figure:
     top.set_ylabel(f"force (kN{per})")
     _lines(bottom, run.time, moment, _shown_components(run.dim, True), "M")
     bottom.set_ylabel(("moment about y" if run.dim == 2 else "moment") + f" (kN m{per})")
+    if held:
+        _reaction_lines(axes[2], run, body, held, force * 1e3, moment * 1e3)
+        axes[2].set_ylabel(f"bearing reactions (kN{per})")
     released = _release_time(run, body)
-    _mark_release([top, bottom], released)
+    _mark_release(list(axes), released)
     # as the body's figures (engine/body_figures.py): up to the release, the load it stood
     stood = run.time <= released if released is not None else np.ones(n, dtype=bool)
     peak = _peak(run.time[stood], force[stood, 0])
@@ -321,7 +329,7 @@ def _force_figure(run: _Run, body: str) -> Figure:
     if held_mean.size:
         peak_text += f"; {DESIGN_WINDOW:g} s mean {held_mean.max():.4g} kN{per}"
     top.set_title(f"{body}: fluid force and moment\n(peak streamwise force {peak_text})", fontsize=10)
-    _finish([top, bottom])
+    _finish(list(axes))
     fig.tight_layout()
     return fig
 
@@ -348,6 +356,14 @@ def _bearing_lines(ax, run: _Run, body: str, force: np.ndarray) -> None:
     label = f"|F_h|, last {bearing.get('release_window', 0.0):g} s mean"
     ax.plot(run.time[:held], horizontal_force(settled, labels) / 1e3, color="tab:red", lw=1.2, label=label)
     ax.plot(run.time[:held], capacity / 1e3, color="tab:red", ls="--", lw=1.2, label="bearing capacity")
+    # A capacity far above every force (a shear key) would flatten the forces onto the axis.
+    largest = np.nanmax(np.abs(force[:, [0, 2]])) / 1e3 if np.isfinite(force[:, [0, 2]]).any() else 0.0
+    if largest > 0 and np.min(capacity) / 1e3 > OFF_SCALE * largest:
+        ax.set_ylim(-1.2 * largest, 1.2 * largest)
+        per = "/m" if run.dim == 2 else ""
+        ax.lines[-1].set_label(
+            f"bearing capacity, at least {np.min(capacity) / 1e3:.3g} kN{per}: off the scale"
+        )
     # The run's capacity is that of its particles' weight; where that is more than 5% off the
     # shape's (the estimate's warning), the shape's capacity on the same force is drawn too.
     shape_mass = dict(run.root.attrs.get("bodies", {})).get(body, {}).get("shape_mass")
@@ -360,6 +376,71 @@ def _bearing_lines(ax, run: _Run, body: str, force: np.ndarray) -> None:
         )
         label = f"capacity with the shape's weight (the run's is {mass / shape_mass:.2f} times it)"
         ax.plot(run.time[:held], shape_capacity / 1e3, color="tab:red", ls=":", lw=1.2, label=label)
+
+
+# A bearing capacity this many times the largest force is drawn off the scale of the forces.
+OFF_SCALE = 4.0
+
+
+@dataclass(frozen=True)
+class _HeldBearing:
+    """What the reaction panel needs of a body on bearings: its bearing's fields (the
+    stored scene's), its weight (N or N/m), its centre's height above the seat (m) and how
+    many rows show it where it stood (engine.body_figures.rows_stood)."""
+
+    bearing: dict
+    weight: float
+    lever: float
+    rows: int
+
+
+def _held_bearing(run: _Run, body: str) -> _HeldBearing | None:
+    """A body held by bearings for at least two rows, or None."""
+    spec = next((b for b in run.scene.get("bodies", []) if b["name"] == body), None)
+    measures = dict(run.root.attrs.get("bodies", {})).get(body, {})
+    if (
+        spec is None
+        or spec.get("motion") != "bearing"
+        or not spec.get("bearing")
+        or measures.get("mass") is None
+    ):
+        return None
+    released = run.series(f"bodies/{body}/released")
+    gave_way = np.flatnonzero(released > 0.5) if released is not None else np.empty(0, int)
+    rows = rows_stood(gave_way, run.time.size)
+    if rows < 2:
+        return None
+    weight = measures["mass"] * scene_gravity(run.scene)
+    return _HeldBearing(spec["bearing"], weight, bearing_lever(measures), rows)
+
+
+def _reaction_lines(
+    ax, run: _Run, body: str, held: _HeldBearing, force: np.ndarray, moment: np.ndarray
+) -> None:
+    """While the bearings hold: the vertical reaction of each line of them under the settled
+    force and moment (engine.effects.bodies.line_reactions; kN/m in 2D, kN in 3D), or of each
+    of two lines sharing the net load where the bearing has no spacing, and the pull at which
+    a line lifts, minus half the uplift capacity."""
+    rows, bearing = held.rows, held.bearing
+    time = run.time[:rows]
+    settled = settled_bearing_force(time, force[:rows], bearing)
+    spacing = bearing.get("spacing")
+    if spacing is None:
+        ax.plot(
+            time, 0.5 * (held.weight - settled[:, 2]) / 1e3, color="tab:blue", label="each line, (W - F_z)/2"
+        )
+    else:
+        pitch = held_force_mean(time, moment[:rows, 1:2], bearing.get("release_window", 0.0))[:, 0]
+        upstream, downstream = line_reactions(
+            held.weight, settled[:, 0], settled[:, 2], pitch, held.lever, spacing
+        )
+        ax.plot(time, upstream / 1e3, color="tab:blue", label=f"upstream line (x_c - {spacing / 2:g} m)")
+        ax.plot(
+            time, downstream / 1e3, color="tab:orange", label=f"downstream line (x_c + {spacing / 2:g} m)"
+        )
+    ax.axhline(
+        -0.5 * bearing.get("uplift_capacity", 0.0) / 1e3, color="k", ls=":", lw=1.0, label="a line lifts"
+    )
 
 
 def _motion_figure(run: _Run, body: str) -> Figure:

@@ -182,3 +182,39 @@ def test_the_bearing_plot_draws_the_shapes_capacity_where_the_particles_weigh_mo
     labels = [line.get_label() for line in _makers(_open(washout))["girder_force"]().axes[0].get_lines()]
     assert "bearing capacity" in labels
     assert "capacity with the shape's weight (the run's is 1.22 times it)" in labels
+
+
+def test_the_bearing_plot_gives_each_line_of_bearings_its_reaction_while_they_hold(washout):
+    from engine.body_figures import body_figures
+    from engine.plots import _makers
+    from engine.results import open_store
+
+    figure = _makers(_open(washout))["girder_force"]()
+    assert len(figure.axes) == 3  # force, moment, and the lines' reactions
+    lines = {line.get_label(): line for line in figure.axes[2].get_lines()}
+    upstream, downstream = (
+        lines[f"{end} line (x_c {sign} 4.6 m)"] for end, sign in (("upstream", "-"), ("downstream", "+"))
+    )
+    assert "a line lifts" in lines
+    root = open_store(washout)
+    attrs = root.attrs["bodies"]["girder"]
+    weight = attrs["mass"] * 9.81 / 1e3  # kN/m
+    # at rest both lines carry half the weight; held, the two always share the net load
+    assert upstream.get_ydata()[0] == pytest.approx(weight / 2) == downstream.get_ydata()[0]
+    times = upstream.get_xdata()
+    release = body_figures(root)["girder"]["release_time"]
+    assert times[-1] == pytest.approx(release)  # drawn while the bearings held, to the release
+    # the lowest reaction is the largest lift share: (W/2 - R)/(W/2), no uplift capacity
+    lowest = np.minimum(upstream.get_ydata(), downstream.get_ydata())[1:-1]
+    share = body_figures(root)["girder"]["bearing_lift_utilisation"]
+    assert (weight / 2 - lowest.min()) / (weight / 2) == pytest.approx(share, rel=1e-9)
+
+
+def test_a_fixed_girder_has_no_reaction_panel(tmp_path):
+    from engine.plots import _makers
+
+    assert (
+        run(build_preset("bridge_washout", dx=1.0, girder="fixed", t_end=0.2), out=tmp_path).status
+        == "complete"
+    )
+    assert len(_makers(_open(tmp_path))["girder_force"]().axes) == 2
