@@ -61,7 +61,7 @@ FIGURE_UNITS = {
     "peak_uplift": "N/m in 2D, N in 3D",
     "release_time": "s",
     "release_force_x": "N/m in 2D, N in 3D",
-    "release_cause": "sliding, lifting or overturning",
+    "release_cause": "",  # text: sliding, lifting or overturning
     "bearing_utilisation": "1",
     "bearing_utilisation_time": "s",
     "bearing_lift_utilisation": "1",
@@ -473,11 +473,16 @@ def describe(
             before += _shape_weight_text(weight_check, gave_way=True)
             cause = RELEASE_CAUSES.get(row.get("release_cause"), "")
             parts.append(f"bearings gave way at t = {row['release_time']:.3f} s{cause}{force}{before}")
-            # Up to the release the figures are bounded by the bearings' capacity, not by the water.
+            # Up to the release the figures are bounded by what the bearings hold, not by the water.
+            reached = (
+                "the settled force has just reached the bearings' sliding capacity"
+                if row.get("release_cause") in (None, "sliding")
+                else "the settled load has just lifted a line of bearings (their hold-down, not their "
+                "sliding capacity, was reached)"
+            )
             parts.append(
-                "the force figures above stop at the release, where the settled force has just reached the "
-                "bearings' capacity: the water's load on a girder that stays put is at least that (a run "
-                "with it fixed gives it)"
+                f"the force figures above stop at the release, where {reached}: the water's load on a "
+                "girder that stays put is at least that (a run with it fixed gives it)"
             )
             if row.get("peak_force_x_after_release") is not None:
                 parts.append(f"force peak after the release {kilo(row['peak_force_x_after_release'])}")
@@ -509,7 +514,11 @@ def _shape_weight_text(check: dict | None, gave_way: bool) -> str:
     against = f"; against the shape's weight (the run's is {ratio:.2f} times it)"
     if crossed is not None:
         return f"{against} they would have given way at t = {crossed:.3f} s"
-    share = f"at most {used:.0%} of their capacity" if used is not None else "below their capacity"
+    share = (
+        f"at most {used:.0%} of their capacity against sliding or lifting, whichever came nearer"
+        if used is not None
+        else "below their capacity"
+    )
     if gave_way:
         held = f"{against} they would still have held up to the release ({share})"
         return f"{held}; this run cannot say for how long"

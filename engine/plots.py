@@ -313,7 +313,7 @@ def _force_figure(run: _Run, body: str) -> Figure:
     _bearing_lines(top, run, body, force * 1e3)
     top.set_ylabel(f"force (kN{per})")
     _lines(bottom, run.time, moment, _shown_components(run.dim, True), "M")
-    bottom.set_ylabel(("moment about y" if run.dim == 2 else "moment") + f" (kN m{per})")
+    bottom.set_ylabel(("moment about y" if run.dim == 2 else "moment") + f" at the centre (kN m{per})")
     if held:
         _reaction_lines(axes[2], run, body, held, force * 1e3, moment * 1e3)
         axes[2].set_ylabel(f"bearing reactions (kN{per})")

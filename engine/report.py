@@ -190,6 +190,8 @@ def _bodies_section(figures: dict, dim: int, t_reached: float | None, complete: 
                 unit, value = ("kN/m" if dim == 2 else "kN"), None if value is None else value / 1e3
             if isinstance(value, dict):
                 shown = ", ".join(f"{c} = {_number(v)}" for c, v in value.items())
+            elif isinstance(value, str):  # a named outcome (release_cause)
+                shown = value
             else:
                 shown = _number(value)
             cells.append([_text(figure), _text(shown), _text(unit)])

@@ -239,6 +239,16 @@ class Bearing(_Model):
     )
 
 
+def _x_extent(shape: Shape) -> float:
+    """A shape's width along x (m)."""
+    if isinstance(shape, Box):
+        return float(shape.hi[0] - shape.lo[0])
+    if isinstance(shape, Polygon):
+        xs = [vertex[0] for vertex in shape.vertices]
+        return float(max(xs) - min(xs))
+    return float(2.0 * shape.radius)
+
+
 class Body(_Model):
     """A rigid body coupled to the water (seed eqs. 5-7).
 
@@ -265,6 +275,14 @@ class Body(_Model):
     def _bearing_for_bearing_motion(self) -> "Body":
         if self.motion == "bearing" and self.bearing is None:
             raise ValueError("motion 'bearing' needs bearing parameters")
+        width = _x_extent(self.shape)
+        if self.bearing is not None and self.bearing.spacing is not None and self.bearing.spacing > width:
+            raise ValueError(
+                f"bearing.spacing: {self.bearing.spacing:g} m is wider than the body, {width:g} m along x: "
+                "its lines of bearings would stand outside it, and a wider spacing holds a moment the "
+                f"girder's own seat could not (give at most {width:g} m, for example the distance between "
+                "the main girders' webs)"
+            )
         for field in ("velocity", "angular_velocity"):
             if getattr(self, field) is not None and self.motion != "free":
                 raise ValueError(

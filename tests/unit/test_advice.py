@@ -406,7 +406,7 @@ def test_a_bearing_verdict_on_a_body_whose_weight_is_off_says_what_its_shapes_we
     line = describe("girder", held | {"shape_weight": check}, 2, t_end=3.0)
     assert (
         "at most 43% of their sliding capacity; against the shape's weight (the run's is 1.90 times it), "
-        "at most 84% of their capacity" in line
+        "at most 84% of their capacity against sliding or lifting, whichever came nearer" in line
     )
     crossed = describe(
         "girder", held | {"shape_weight": check | {"utilisation": 1.2, "crossing_time": 1.6}}, 2, t_end=3.0
@@ -420,8 +420,8 @@ def test_a_bearing_verdict_on_a_body_whose_weight_is_off_says_what_its_shapes_we
         "the water's load on a girder that stays put is at least that (a run with it fixed gives it)" in line
     )
     assert (
-        "they would still have held up to the release (at most 95% of their capacity); this run cannot say"
-        in line
+        "they would still have held up to the release (at most 95% of their capacity against sliding or "
+        "lifting, whichever came nearer); this run cannot say" in line
     )
     # a body within 5% of its shape's weight has no check, and the line is as before
     assert "shape's weight" not in describe("girder", held, 2, t_end=3.0)

@@ -6,7 +6,8 @@ import pytest
 from engine import build_preset, run
 from engine.body_figures import describe
 from engine.effects.bodies import bearing_gives_way, lift_share, line_reactions
-from engine.scene import Bearing
+from engine.report import render_report
+from engine.scene import Bearing, SceneError, load_scene
 
 
 def test_line_reactions_balance_the_load_and_its_moment():
@@ -67,7 +68,7 @@ def test_lift_share_is_one_where_a_line_lifts():
 
 
 @pytest.mark.parametrize("overturning", [True, False])
-def test_a_keyed_light_girder_overturns_where_the_net_uplift_holds(overturning):
+def test_a_keyed_light_girder_overturns_where_the_net_uplift_holds(overturning, tmp_path):
     """The washout's girder at 500 kg/m^3 with shear keys (no sliding): the bore's moment
     about the downstream bearings lifts the upstream line at t = 2.33 s (measured at dx 0.5 m,
     2026-12-25), while the net uplift stays at a fifth of the weight; the run's cause and
@@ -75,7 +76,7 @@ def test_a_keyed_light_girder_overturns_where_the_net_uplift_holds(overturning):
     scene = build_preset(
         "bridge_washout", dx=0.5, t_end=2.6, girder_density=500.0, shear_capacity=1e9, overturning=overturning
     )
-    summary = run(scene)
+    summary = run(scene, out=tmp_path)
     assert summary.status == "complete", summary.error
     body = summary.state.bodies[0]
     figures = summary.bodies["girder"]
@@ -87,9 +88,28 @@ def test_a_keyed_light_girder_overturns_where_the_net_uplift_holds(overturning):
         # loose, the girder slides off downstream: its friction on the cap holds a fraction of the bore
         assert figures["final_displacement"]["x"] > 0.1
         assert "bearings gave way at t = 2." in describe("girder", figures, 2, t_end=2.6, complete=True)
-        assert "by overturning (the force's moment lifted one line of bearings)" in describe(
-            "girder", figures, 2, t_end=2.6, complete=True
-        )
+        verdict = describe("girder", figures, 2, t_end=2.6, complete=True)
+        assert "by overturning (the force's moment lifted one line of bearings)" in verdict
+        # what was reached is a line's hold-down, not the sliding capacity of 1e9 N/m
+        assert "the settled load has just lifted a line of bearings" in verdict
+        assert "reached the bearings' sliding capacity" not in verdict
     else:
         assert body.release_cause is None and figures["release_time"] is None
         assert figures["bearing_lift_utilisation"] < 0.5
+    # the report gives the verdict and the cause as text among the figures
+    page = render_report(tmp_path)
+    cause = "overturning" if overturning else "n/a"
+    assert f"<td>release_cause</td><td class='num'>{cause}</td>" in page
+
+
+def test_bearings_wider_apart_than_the_body_are_refused():
+    scene = build_preset("bridge_washout", dx=1.0, t_end=0.5).model_dump()
+    bearing = scene["bodies"][0]["bearing"]
+    assert bearing["spacing"] == pytest.approx(9.2)  # under the webs: girder_width - web
+    for spacing, why in ((10.5, "wider than the body, 10 m along x"), (0.0, "greater than 0")):
+        bearing["spacing"] = spacing
+        with pytest.raises(SceneError, match=why) as refused:
+            load_scene(scene)
+        assert "bodies[0]" in str(refused.value) or "bodies.0" in str(refused.value)
+    bearing["spacing"] = 10.0  # at the girder's edges: allowed
+    assert load_scene(scene).bodies[0].bearing.spacing == 10.0
