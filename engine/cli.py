@@ -107,7 +107,10 @@ def _print_presets(only: str | None = None) -> None:
 
 
 def _shown(value) -> str:
-    """A default as a user would type it: floats to 6 significant digits."""
+    """A default as a user would type it: floats to 6 significant digits, true/false as
+    --set takes them."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
     return f"{value:.6g}" if isinstance(value, float) else repr(value)
 
 

@@ -725,7 +725,10 @@ def _coerce(name: str, kind: type, value: object) -> object:
                     raise ValueError(text)
                 return kind(text)
             except ValueError:
-                raise SceneError(f"parameters.{name}: {value!r} is not a valid {kind.__name__}") from None
+                accepted = " (true or false)" if kind is bool else ""
+                raise SceneError(
+                    f"parameters.{name}: {value!r} is not a valid {kind.__name__}{accepted}"
+                ) from None
     if value is None:
         if name in COMMON_PARAMETERS:
             return None
