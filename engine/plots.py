@@ -356,14 +356,7 @@ def _bearing_lines(ax, run: _Run, body: str, force: np.ndarray) -> None:
     label = f"|F_h|, last {bearing.get('release_window', 0.0):g} s mean"
     ax.plot(run.time[:held], horizontal_force(settled, labels) / 1e3, color="tab:red", lw=1.2, label=label)
     ax.plot(run.time[:held], capacity / 1e3, color="tab:red", ls="--", lw=1.2, label="bearing capacity")
-    # A capacity far above every force (a shear key) would flatten the forces onto the axis.
-    largest = np.nanmax(np.abs(force[:, [0, 2]])) / 1e3 if np.isfinite(force[:, [0, 2]]).any() else 0.0
-    if largest > 0 and np.min(capacity) / 1e3 > OFF_SCALE * largest:
-        ax.set_ylim(-1.2 * largest, 1.2 * largest)
-        per = "/m" if run.dim == 2 else ""
-        ax.lines[-1].set_label(
-            f"bearing capacity, at least {np.min(capacity) / 1e3:.3g} kN{per}: off the scale"
-        )
+    capacity_line = ax.lines[-1]
     # The run's capacity is that of its particles' weight; where that is more than 5% off the
     # shape's (the estimate's warning), the shape's capacity on the same force is drawn too.
     shape_mass = dict(run.root.attrs.get("bodies", {})).get(body, {}).get("shape_mass")
@@ -376,6 +369,16 @@ def _bearing_lines(ax, run: _Run, body: str, force: np.ndarray) -> None:
         )
         label = f"capacity with the shape's weight (the run's is {mass / shape_mass:.2f} times it)"
         ax.plot(run.time[:held], shape_capacity / 1e3, color="tab:red", ls=":", lw=1.2, label=label)
+        capacity = np.minimum(capacity, shape_capacity)
+    # A capacity far above every force (a shear key) would flatten the forces onto the axis.
+    largest = np.nanmax(np.abs(force[:, [0, 2]])) / 1e3 if np.isfinite(force[:, [0, 2]]).any() else 0.0
+    if largest > 0 and np.min(capacity) / 1e3 > OFF_SCALE * largest:
+        ax.set_ylim(-1.2 * largest, 1.2 * largest)
+        per = "/m" if run.dim == 2 else ""
+        for line in ax.lines[ax.lines.index(capacity_line) :]:
+            line.set_label(
+                f"{line.get_label()}: at least {np.min(capacity) / 1e3:.3g} kN{per}, off the scale"
+            )
 
 
 # A bearing capacity this many times the largest force is drawn off the scale of the forces.
