@@ -512,6 +512,8 @@ def _stations_figure(run: _Run, key: str) -> Figure:
     kind = "water level at the gauges" if key == "gauges" else "pressure at the probes"
     ax.set_title(f"{run.scene.get('name', run.directory.name)}: {kind}")
     _finish([ax])
+    if ax.get_legend() is None and names:  # a lone station is named too (_finish needs two lines)
+        ax.legend(loc="best", fontsize=8)
     fig.tight_layout()
     return fig
 

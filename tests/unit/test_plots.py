@@ -218,3 +218,12 @@ def test_a_fixed_girder_has_no_reaction_panel(tmp_path):
         == "complete"
     )
     assert len(_makers(_open(tmp_path))["girder_force"]().axes) == 2
+
+
+def test_a_lone_probe_is_named_in_a_legend(tmp_path):
+    from engine.plots import _makers
+
+    scene = build_preset("dam_break", dx=0.02, t_end=0.02)
+    assert len(scene.probes) == 1 and run(scene, out=tmp_path).status == "complete"
+    legend = _makers(_open(tmp_path))["probes"]().axes[0].get_legend()
+    assert legend is not None and [text.get_text() for text in legend.get_texts()] == [scene.probes[0].name]
