@@ -59,6 +59,7 @@ were what made a kept hierarchy need twice the iterations of a fresh one.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from dataclasses import dataclass
 
@@ -449,15 +450,15 @@ class Hierarchy:
         is shared. Only for two or more levels: a single level's finest is its coarsest."""
         if len(self.matrices) < 2:
             raise ValueError("Hierarchy.without_finest: a single level keeps its matrix")
-        kept = Hierarchy(
-            (None,) + self.matrices[1:],
-            self.restrictions,
-            self.prolongations,
-            self.presmoothers,
-            self.postsmoothers,
-        )
-        kept.__dict__["coarse_solve"] = self.coarse_solve
-        return kept
+        return self._under_finest(None)
+
+    def _under_finest(self, matrix: sp.csr_matrix | None) -> Hierarchy:
+        """These levels with `matrix` as the finest level's; the coarsest solve shared where
+        there are coarse levels (the coarsest matrix is then the same object)."""
+        replaced = dataclasses.replace(self, matrices=(matrix,) + self.matrices[1:])
+        if len(self.matrices) > 1:
+            replaced.__dict__["coarse_solve"] = self.coarse_solve  # functools.cached_property's slot
+        return replaced
 
     def _check_finest(self, matrix: sp.csr_matrix, caller: str) -> None:
         """A new finest matrix must have the old one's rows, and the smoothers must keep
@@ -484,16 +485,7 @@ class Hierarchy:
         operator. The coarsest solve is shared, not made again, while there are coarse
         levels."""
         self._check_finest(matrix, "with_finest")
-        followed = Hierarchy(
-            (matrix,) + self.matrices[1:],
-            self.restrictions,
-            self.prolongations,
-            self.presmoothers,
-            self.postsmoothers,
-        )
-        if len(self.matrices) > 1:  # the coarsest matrix is the same object
-            followed.__dict__["coarse_solve"] = self.coarse_solve  # functools.cached_property's slot
-        return followed
+        return self._under_finest(matrix)
 
     def galerkin(self, matrix: sp.csr_matrix) -> Hierarchy:
         """The same transfers over a new finest matrix (same rows), with every coarse
@@ -511,9 +503,7 @@ class Hierarchy:
         matrices = [matrix]
         for restriction, prolongation in zip(self.restrictions, self.prolongations):
             matrices.append(((restriction @ matrices[-1]) @ prolongation).tocsr())
-        return Hierarchy(
-            tuple(matrices), self.restrictions, self.prolongations, self.presmoothers, self.postsmoothers
-        )
+        return dataclasses.replace(self, matrices=tuple(matrices))
 
 
 def v_cycle(
@@ -668,16 +658,19 @@ class PressureSolver:
         self._hierarchy = hierarchy.without_finest()
         self._preconditioner = None  # its cycle holds the matrix too; _follow makes the next
 
-    def _needs_setup(self, system: PPESystem) -> bool:
-        """A new hierarchy for this system: none yet, another size, old enough, or a
-        pinned system after the finest level was let go (release_finest), which a
+    def _cannot_take(self, system: PPESystem) -> bool:
+        """Whether the kept hierarchy cannot serve this system at all: none yet, another
+        size, or a pinned system after the finest level was let go (release_finest), which a
         hierarchy set up without pins cannot take as its finest (class doc)."""
         return (
             self._hierarchy is None
             or self._size != system.matrix.shape[0]
-            or self._age >= self.rebuild_interval
             or (system.pinned > 0 and self._hierarchy.matrices[0] is None)
         )
+
+    def _needs_setup(self, system: PPESystem) -> bool:
+        """A new hierarchy for this system: the kept one cannot take it, or is old enough."""
+        return self._cannot_take(system) or self._age >= self.rebuild_interval
 
     def _follow(self, system: PPESystem) -> None:
         """Bring the kept hierarchy to this step's matrix: its coarse operators too once
@@ -789,8 +782,7 @@ class PressureSolver:
         0.3-1.4 times the rate alpha sets, for the cost of one CG iteration; solving
         it exactly took 12-15 iterations a step, as many as the whole system."""
         b = system.density_rhs
-        released = self._hierarchy is not None and self._hierarchy.matrices[0] is None
-        if self._hierarchy is None or self._size != system.matrix.shape[0] or (released and system.pinned):
+        if self._cannot_take(system):
             self._build(system.matrix, system.pinned > 0)
         else:
             self._follow(system)  # solve() returned early (zero right-hand side)

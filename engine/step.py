@@ -627,7 +627,15 @@ class Stepper:
         return ctx.lap_coefficients * (1.0 + jump), boundary + known
 
     def _pressure(self, ctx: StepContext) -> None:
-        self.solver.release_finest()  # before this step's matrix is made (PressureSolver)
+        try:
+            self._solve_pressure(ctx)
+        finally:
+            # The rest of the step and the next one's first stages, or the step taken again
+            # after a failure, need no PPE matrix: held by the kept hierarchy, the solved one
+            # was 0.23 KB a particle of their peaks in 2D (PressureSolver.release_finest).
+            self.solver.release_finest()
+
+    def _solve_pressure(self, ctx: StepContext) -> None:
         state = ctx.state
         pk = ctx.pk
         unknown = ~state.wall
@@ -670,9 +678,6 @@ class Stepper:
             p_rows = np.maximum(p_rows, 0.0)
         state.p = np.zeros(state.n)
         state.p[rows] = p_rows
-        # The rest of the step and the next one's first stages need no PPE matrix: held by
-        # the hierarchy, this one was 0.23 KB a particle of their peaks in 2D.
-        self.solver.release_finest()
         ctx.report.update(
             ppe_iterations=report.iterations,
             ppe_residual=report.residual,
