@@ -64,15 +64,6 @@ def shape_measure(shape: Box | Polygon | Circle, dim: int) -> float:
     return area if dim == 2 else area * (shape.span[1] - shape.span[0])
 
 
-def lowest_z(shape: Box | Polygon | Circle) -> float:
-    """The lowest z of a shape (m): a body's underside, where its bearings seat it."""
-    if isinstance(shape, Box):
-        return float(shape.lo[-1])
-    if isinstance(shape, Polygon):
-        return float(min(vertex[1] for vertex in shape.vertices))
-    return float(shape.centre[1] - shape.radius)
-
-
 def grown(shape: Box | Polygon | Circle, margin: float) -> Box | Polygon | Circle:
     """The shape with its boundary moved out by `margin` (m): a box's faces, a circle's
     radius, a polygon's edges (each moved along its outward normal and joined to its

@@ -19,13 +19,13 @@ from .effects import build_effects
 from .effects.bodies import init_bodies
 from .errors import ResumeError, RunDirectoryError, RunStopped, SimulationError
 from .estimate import counts_over_the_run
-from .geometry import FLUID, WALL, build_particles, lattice, lowest_z
+from .geometry import FLUID, WALL, build_particles, lattice
 from .kernels import Kernel
 from .memory import peak_resident_bytes
 from .results import ResultsWriter, Series, open_store
 from .rigid import moment_to_xyz, rotation_vector, to_xyz
 from .run_directory import RESULTS_NAME, SNAPSHOTS_DIR, clear_run, run_entries
-from .scene import Scene, SceneError, load_scene
+from .scene import Scene, SceneError, load_scene, shape_bounds
 from .snapshots import SnapshotWriter
 from .state import ParticleState, initial_state
 from .step import Stepper
@@ -235,7 +235,7 @@ def _body_attributes(scene: Scene, state: ParticleState) -> dict:
     top is found from it; and the z of its underside (`seat`), where bearings seat it."""
     mass_units, measure_units = ("kg/m", "m^2") if scene.dim == 2 else ("kg", "m^3")
     centres = {body.name: to_xyz(body.centre0, scene.dim).tolist() for body in state.bodies}
-    seats = {body.name: lowest_z(body.shape) for body in scene.bodies}
+    seats = {body.name: shape_bounds(body.shape, scene.dim)[0][-1] for body in scene.bodies}
     return {
         name: {
             "mass": mass,

@@ -239,16 +239,6 @@ class Bearing(_Model):
     )
 
 
-def _x_extent(shape: Shape) -> float:
-    """A shape's width along x (m)."""
-    if isinstance(shape, Box):
-        return float(shape.hi[0] - shape.lo[0])
-    if isinstance(shape, Polygon):
-        xs = [vertex[0] for vertex in shape.vertices]
-        return float(max(xs) - min(xs))
-    return float(2.0 * shape.radius)
-
-
 class Body(_Model):
     """A rigid body coupled to the water (seed eqs. 5-7).
 
@@ -275,7 +265,8 @@ class Body(_Model):
     def _bearing_for_bearing_motion(self) -> "Body":
         if self.motion == "bearing" and self.bearing is None:
             raise ValueError("motion 'bearing' needs bearing parameters")
-        width = _x_extent(self.shape)
+        lo, hi = shape_bounds(self.shape, 2)  # x first in every dimension's bounds
+        width = hi[0] - lo[0]
         if self.bearing is not None and self.bearing.spacing is not None and self.bearing.spacing > width:
             raise ValueError(
                 f"bearing.spacing: {self.bearing.spacing:g} m is wider than the body, {width:g} m along x: "

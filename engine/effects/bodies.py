@@ -36,7 +36,7 @@ import math
 import numpy as np
 
 from ..forces import held_force_mean
-from ..geometry import contains, grown, lowest_z, push_outside
+from ..geometry import contains, grown, push_outside
 from ..rigid import (
     advance_orientation,
     centre_of_mass,
@@ -47,7 +47,7 @@ from ..rigid import (
     project_rigid,
     rotation_matrix,
 )
-from ..scene import Scene
+from ..scene import Scene, shape_bounds
 from ..state import BodyState, ParticleState
 
 
@@ -222,7 +222,7 @@ class RigidBodies:
         self.shapes = [b.shape for b in scene.bodies]
         self.bearings = [b.bearing for b in scene.bodies]
         # Where a held body's bearings seat it: its shape's underside (it does not move while held).
-        self.seats = [lowest_z(b.shape) for b in scene.bodies]
+        self.seats = [shape_bounds(b.shape, self.dim)[0][-1] for b in scene.bodies]
         self.contact_friction = [contact_friction(b) for b in scene.bodies]
         self.dx = scene.numerics.dx
 
