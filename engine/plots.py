@@ -47,11 +47,12 @@ from .body_figures import (
     rows_stood,
     scene_gravity,
     settled_bearing_force,
+    settled_bearing_pitch,
     unseated_time,
     weighs_off_its_shape,
 )
 from .effects.bodies import line_reactions, sliding_capacity
-from .forces import DESIGN_WINDOW, centred_running_mean, held_force_mean
+from .forces import DESIGN_WINDOW, centred_running_mean
 from .results import COMPONENT_LABELS, open_store, read_series, units_for
 from .run_directory import PLOTS_DIR
 
@@ -301,7 +302,7 @@ def _force_figure(run: _Run, body: str) -> Figure:
     force = _columns(run.series(f"bodies/{body}/force"), n) / 1e3
     moment = _columns(run.series(f"bodies/{body}/moment"), n) / 1e3
     per = "/m" if run.dim == 2 else ""
-    held = _held_bearing(run, body)
+    held = _held_bearing(run, body, force * 1e3)
     fig = Figure(figsize=(8, 9.0 if held else 6.5))
     axes = fig.subplots(3 if held else 2, 1, sharex=True)
     top, bottom = axes[0], axes[1]
@@ -310,12 +311,13 @@ def _force_figure(run: _Run, body: str) -> Figure:
     t_mean, f_mean = centred_running_mean(run.time[finite], force[finite, 0])
     if t_mean.size:
         top.plot(t_mean, f_mean, color="k", lw=1.6, label=f"F_x, {DESIGN_WINDOW:g} s mean")
-    _bearing_lines(top, run, body, force * 1e3)
+    if held:
+        _bearing_lines(top, run, held, force * 1e3)
     top.set_ylabel(f"force (kN{per})")
     _lines(bottom, run.time, moment, _shown_components(run.dim, True), "M")
     bottom.set_ylabel(("moment about y" if run.dim == 2 else "moment") + f" at the centre (kN m{per})")
     if held:
-        _reaction_lines(axes[2], run, body, held, force * 1e3, moment * 1e3)
+        _reaction_lines(axes[2], run, body, held)
         axes[2].set_ylabel(f"bearing reactions (kN{per})")
     released = _release_time(run, body)
     _mark_release(list(axes), released)
@@ -334,41 +336,75 @@ def _force_figure(run: _Run, body: str) -> Figure:
     return fig
 
 
-def _bearing_lines(ax, run: _Run, body: str, force: np.ndarray) -> None:
-    """On a body held by bearings, while they hold: the horizontal force they answer to
-    (its trailing mean over their release_window) and their sliding capacity
-    mu max(W - F_z, 0) + S from the same mean (kN/m in 2D, kN in 3D), as the body's figures
-    read them (engine/body_figures.py)."""
+@dataclass(frozen=True)
+class _HeldBearing:
+    """A body on bearings while they held, as its figures read it (engine/body_figures.py):
+    its bearing's fields (the stored scene's), its mass and its shape's (kg or kg/m; None if
+    unknown), its weight (N or N/m), its centre's height above the seat (m), how many rows
+    show it where it stood (rows_stood) and the force the bearings answered to on those rows
+    (settled_bearing_force, N or N/m)."""
+
+    bearing: dict
+    mass: float
+    shape_mass: float | None
+    weight: float
+    lever: float
+    rows: int
+    settled: np.ndarray
+
+
+def _held_bearing(run: _Run, body: str, force: np.ndarray) -> _HeldBearing | None:
+    """A body held by bearings for at least two rows of its `force` history (N or N/m), or
+    None."""
     spec = next((b for b in run.scene.get("bodies", []) if b["name"] == body), None)
-    mass = dict(run.root.attrs.get("bodies", {})).get(body, {}).get("mass")
-    if spec is None or spec.get("motion") != "bearing" or not spec.get("bearing") or mass is None:
-        return
-    bearing = spec["bearing"]
+    measures = dict(run.root.attrs.get("bodies", {})).get(body, {})
+    if (
+        spec is None
+        or spec.get("motion") != "bearing"
+        or not spec.get("bearing")
+        or measures.get("mass") is None
+    ):
+        return None
     released = run.series(f"bodies/{body}/released")
     gave_way = np.flatnonzero(released > 0.5) if released is not None else np.empty(0, int)
-    held = rows_stood(gave_way, run.time.size)
-    if held < 2:
-        return
-    settled = settled_bearing_force(run.time[:held], force[:held], bearing)
-    weight = mass * scene_gravity(run.scene)
-    capacity = sliding_capacity(weight, settled[:, 2], bearing["friction"], bearing["shear_capacity"])
+    rows = rows_stood(gave_way, run.time.size)
+    if rows < 2:
+        return None
+    bearing, mass = spec["bearing"], measures["mass"]
+    return _HeldBearing(
+        bearing=bearing,
+        mass=mass,
+        shape_mass=measures.get("shape_mass"),
+        weight=mass * scene_gravity(run.scene),
+        lever=bearing_lever(measures),
+        rows=rows,
+        settled=settled_bearing_force(run.time[:rows], force[:rows], bearing),
+    )
+
+
+def _bearing_lines(ax, run: _Run, held: _HeldBearing, force: np.ndarray) -> None:
+    """While the bearings hold: the horizontal force they answer to (its trailing mean over
+    their release_window) and their sliding capacity mu max(W - F_z, 0) + S from the same
+    mean (kN/m in 2D, kN in 3D), as the body's figures read them (engine/body_figures.py).
+    `force`: the whole force history (N or N/m), for the scale."""
+    bearing, settled, time = held.bearing, held.settled, run.time[: held.rows]
+    capacity = sliding_capacity(held.weight, settled[:, 2], bearing["friction"], bearing["shear_capacity"])
     labels = COMPONENT_LABELS if run.dim == 3 else ("x", "z")
     label = f"|F_h|, last {bearing.get('release_window', 0.0):g} s mean"
-    ax.plot(run.time[:held], horizontal_force(settled, labels) / 1e3, color="tab:red", lw=1.2, label=label)
-    ax.plot(run.time[:held], capacity / 1e3, color="tab:red", ls="--", lw=1.2, label="bearing capacity")
+    ax.plot(time, horizontal_force(settled, labels) / 1e3, color="tab:red", lw=1.2, label=label)
+    ax.plot(time, capacity / 1e3, color="tab:red", ls="--", lw=1.2, label="bearing capacity")
     capacity_line = ax.lines[-1]
     # The run's capacity is that of its particles' weight; where that is more than 5% off the
     # shape's (the estimate's warning), the shape's capacity on the same force is drawn too.
-    shape_mass = dict(run.root.attrs.get("bodies", {})).get(body, {}).get("shape_mass")
-    if weighs_off_its_shape(mass, shape_mass):
+    if weighs_off_its_shape(held.mass, held.shape_mass):
         shape_capacity = sliding_capacity(
-            shape_mass * scene_gravity(run.scene),
+            held.shape_mass * scene_gravity(run.scene),
             settled[:, 2],
             bearing["friction"],
             bearing["shear_capacity"],
         )
-        label = f"capacity with the shape's weight (the run's is {mass / shape_mass:.2f} times it)"
-        ax.plot(run.time[:held], shape_capacity / 1e3, color="tab:red", ls=":", lw=1.2, label=label)
+        label = f"capacity with the shape's weight (the run's is {held.mass / held.shape_mass:.2f} times it)"
+        ax.plot(time, shape_capacity / 1e3, color="tab:red", ls=":", lw=1.2, label=label)
         capacity = np.minimum(capacity, shape_capacity)
     # A capacity far above every force (a shear key) would flatten the forces onto the axis.
     largest = np.nanmax(np.abs(force[:, [0, 2]])) / 1e3 if np.isfinite(force[:, [0, 2]]).any() else 0.0
@@ -385,55 +421,19 @@ def _bearing_lines(ax, run: _Run, body: str, force: np.ndarray) -> None:
 OFF_SCALE = 4.0
 
 
-@dataclass(frozen=True)
-class _HeldBearing:
-    """What the reaction panel needs of a body on bearings: its bearing's fields (the
-    stored scene's), its weight (N or N/m), its centre's height above the seat (m) and how
-    many rows show it where it stood (engine.body_figures.rows_stood)."""
-
-    bearing: dict
-    weight: float
-    lever: float
-    rows: int
-
-
-def _held_bearing(run: _Run, body: str) -> _HeldBearing | None:
-    """A body held by bearings for at least two rows, or None."""
-    spec = next((b for b in run.scene.get("bodies", []) if b["name"] == body), None)
-    measures = dict(run.root.attrs.get("bodies", {})).get(body, {})
-    if (
-        spec is None
-        or spec.get("motion") != "bearing"
-        or not spec.get("bearing")
-        or measures.get("mass") is None
-    ):
-        return None
-    released = run.series(f"bodies/{body}/released")
-    gave_way = np.flatnonzero(released > 0.5) if released is not None else np.empty(0, int)
-    rows = rows_stood(gave_way, run.time.size)
-    if rows < 2:
-        return None
-    weight = measures["mass"] * scene_gravity(run.scene)
-    return _HeldBearing(spec["bearing"], weight, bearing_lever(measures), rows)
-
-
-def _reaction_lines(
-    ax, run: _Run, body: str, held: _HeldBearing, force: np.ndarray, moment: np.ndarray
-) -> None:
+def _reaction_lines(ax, run: _Run, body: str, held: _HeldBearing) -> None:
     """While the bearings hold: the vertical reaction of each line of them under the settled
     force and moment (engine.effects.bodies.line_reactions; kN/m in 2D, kN in 3D), or of each
     of two lines sharing the net load where the bearing has no spacing, and the pull at which
     a line lifts, minus half the uplift capacity."""
-    rows, bearing = held.rows, held.bearing
-    time = run.time[:rows]
-    settled = settled_bearing_force(time, force[:rows], bearing)
+    bearing, settled, time = held.bearing, held.settled, run.time[: held.rows]
     spacing = bearing.get("spacing")
     if spacing is None:
         ax.plot(
             time, 0.5 * (held.weight - settled[:, 2]) / 1e3, color="tab:blue", label="each line, (W - F_z)/2"
         )
     else:
-        pitch = held_force_mean(time, moment[:rows, 1:2], bearing.get("release_window", 0.0))[:, 0]
+        pitch = settled_bearing_pitch(run.root, f"bodies/{body}", time, bearing)
         upstream, downstream = line_reactions(
             held.weight, settled[:, 0], settled[:, 2], pitch, held.lever, spacing
         )
