@@ -147,7 +147,8 @@ def body_figures(root) -> dict[str, dict]:
             if motions.get(name) == "bearing" and bearing is not None and mass is not None:
                 settled = settled_bearing_force(time[:stood], force[:stood], bearing)
                 held = slice(1, stood - 1) if released.size else slice(1, n)
-                shares = bearing_shares(settled[held], mass * g, bearing, labels)
+                stood_shares = bearing_shares(settled, mass * g, bearing, labels)  # to the release row
+                shares = stood_shares[held]
                 # None rather than inf (a horizontal force against no capacity): the figures go
                 # into JSON, which has no inf, and a held row cannot have it
                 row["bearing_utilisation"] = _finite(float(np.nanmax(shares))) if shares.size else None
@@ -181,7 +182,7 @@ def body_figures(root) -> dict[str, dict]:
                         mass * g,
                         bearing,
                         lever,
-                        float(bearing_shares(settled[-1:], mass * g, bearing, labels)[0]),
+                        float(stood_shares[-1]),
                         float(lifts[-1]),
                     )
                     row["peak_force_x_after_release"] = _finite_max(force[stood:, 0])
@@ -219,12 +220,15 @@ RELEASE_CAUSES = {
 }
 
 
-def _lift_text(share: float | None, joint: str) -> str:
-    """The verdict's words for the bearings' largest lift share (bearing_lift_utilisation),
-    joined to what comes before by `joint`; nothing where there is no share or no uplift."""
-    if share is None or share <= 0.0:
-        return ""
-    return f" {joint} {share:.0%} of their hold-down against lifting"
+def _shares_text(sliding: float | None, lifting: float | None) -> str:
+    """The verdict's words for the bearings' largest shares while they held, of their
+    sliding capacity (bearing_utilisation) and of a line's hold-down (bearing_lift_utilisation,
+    left out where no load lifted them): "at most 96% of their sliding capacity and 1% of
+    their hold-down against lifting"; empty where there is neither."""
+    parts = [f"{sliding:.0%} of their sliding capacity"] if sliding is not None else []
+    if lifting is not None and lifting > 0.0:
+        parts.append(f"{lifting:.0%} of their hold-down against lifting")
+    return f"at most {' and '.join(parts)}" if parts else ""
 
 
 def unseated_time(time: np.ndarray, drop: np.ndarray, dx: float) -> float | None:
@@ -435,12 +439,10 @@ def describe(
         parts.append(f"no impact recorded{until} (the water did not reach it)")
     if row["motion"] == "bearing":
         if not gave_way:
-            used = row["bearing_utilisation"]
-            share = f", at most {used:.0%} of their sliding capacity" if used is not None else ""
-            share += _lift_text(row.get("bearing_lift_utilisation"), "and")
-            used = max(
-                (u for u in (used, row.get("bearing_lift_utilisation")) if u is not None), default=None
-            )
+            used, lifted = row["bearing_utilisation"], row.get("bearing_lift_utilisation")
+            shares = _shares_text(used, lifted)
+            share = f", {shares}" if shares else ""
+            used = max((u for u in (used, lifted) if u is not None), default=None)
             if used is not None and used >= 1.0 - MARGINAL:
                 share += (
                     f" (a marginal verdict: within {MARGINAL:.0%} of it, about what the solver's "
@@ -467,9 +469,8 @@ def describe(
         else:
             under, used = row["release_force_x"], row["bearing_utilisation"]
             force = f" under a settled streamwise force of {kilo(under)}" if under is not None else ""
-            before = f"at most {used:.0%} of their sliding capacity" if used is not None else ""
-            before += _lift_text(row.get("bearing_lift_utilisation"), "and" if before else "at most")
-            before = f" (before it: {before.lstrip(', ')})" if before else ""
+            shares = _shares_text(used, row.get("bearing_lift_utilisation"))
+            before = f" (before it: {shares})" if shares else ""
             before += _shape_weight_text(weight_check, gave_way=True)
             cause = RELEASE_CAUSES.get(row.get("release_cause"), "")
             parts.append(f"bearings gave way at t = {row['release_time']:.3f} s{cause}{force}{before}")
