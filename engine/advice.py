@@ -193,8 +193,9 @@ def bearing_warnings(scene: Scene) -> list[str]:
             warnings.append(
                 f"bodies[{k}] ({body.name}): its centre (plan {', '.join(f'{c:g}' for c in centre)} m) "
                 f"lies outside the walls it rests on ({where} in {'x' if d == 2 else 'x, y'}): the "
-                "bearings hold it however it is seated (their criterion has the fluid force and the weight, "
-                "not where the bearings are), but seated so it would tip; check the supports under it"
+                "bearings hold it however it is seated (their criterion has the fluid force, its moment and "
+                "the weight, with any lines of bearings centred under the body, not the walls under it), "
+                "but seated so it would tip; check the supports under it"
             )
     return warnings
 

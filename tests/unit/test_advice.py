@@ -470,8 +470,9 @@ def test_the_shape_weight_check_recomputes_the_bearings_shares_with_the_shapes_w
 
 
 def test_a_bearing_body_whose_centre_is_not_over_its_supports_is_warned():
-    """The bearings' criterion has the force and the weight, not where the bearings are, so a
-    girder seated on one pier, its centre beyond it, would be held as on two: warned."""
+    """The bearings' criterion has the force, its moment and the weight, not the walls under
+    the body, so a girder seated on one pier, its centre beyond it, would be held as on two:
+    warned."""
     # 2D: the cap beam (x 61.5-72.5 m) cut back to x 68-72.5 m leaves the centre (x = 67 m) off it
     (warning,) = _washout(_set("walls", 2, "shape", "lo", 0, 68.0))
     assert warning.startswith("bodies[0] (girder): its centre (plan 67 m) lies outside the walls it rests on")
