@@ -7,7 +7,7 @@ grad_i W_ij = dW/dr * r_vec / r.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -63,12 +63,16 @@ class PairList:
     i: np.ndarray  # (m,) int64
     j: np.ndarray  # (m,) int64
     r_vec: np.ndarray  # (m, dim) x_i - x_j, m
-    r: np.ndarray  # (m,) |r_vec|, m
+    r: np.ndarray | None  # (m,) |r_vec|, m; None once no longer needed (without_distances)
     n: int  # number of particles
 
     @property
     def count(self) -> int:
         return int(self.i.size)
+
+    def without_distances(self) -> PairList:
+        """The same pairs without r, for a step that has made its kernel from them."""
+        return replace(self, r=None)
 
 
 def _pair_list(x: np.ndarray, i: np.ndarray, j: np.ndarray, periodicity: Periodicity | None) -> PairList:

@@ -18,7 +18,7 @@ All functions are pure; none loops over particles.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 
 import numpy as np
@@ -55,7 +55,6 @@ class PairKernel:
 
     pairs: PairList
     w: np.ndarray  # (m,) W_ij, 1/m^d
-    grad_w: np.ndarray  # (m, d) grad_i W_ij, 1/m^(d+1)
     eta2: float  # m^2, the Laplacian's regularisation eta^2 = 0.01 h^2
     w0: float
     dwdr_over_r: np.ndarray  # (m,) (dW/dr)/r, 1/m^(d+2): grad_i W_ij = dwdr_over_r (x_i - x_j)
@@ -72,6 +71,21 @@ class PairKernel:
     @property
     def n(self) -> int:
         return self.pairs.n
+
+    @property
+    def dim(self) -> int:
+        return self.pairs.r_vec.shape[1]
+
+    @property
+    def grad_w(self) -> np.ndarray:
+        """(m, d) grad_i W_ij = ((dW/dr)/r) (x_i - x_j), 1/m^(d+1), made at each use: held
+        through the step it was 16 bytes a pair (0.15 KB a particle in 2D) of every stage's
+        peak, and a sum over the parts (over_parts) makes only its part's."""
+        return self.pairs.r_vec * self.dwdr_over_r[:, None]
+
+    def grad_w_at(self, k: np.ndarray) -> np.ndarray:
+        """grad_W of the pairs k only, (len(k), d)."""
+        return self.pairs.r_vec.take(k, axis=0) * self.dwdr_over_r.take(k)[:, None]
 
     @cached_property
     def _ends(self) -> tuple[np.ndarray, np.ndarray]:
@@ -96,13 +110,11 @@ class PairKernel:
 
     def _part(self, span: slice) -> PairKernel:
         whole = self.pairs
-        pairs = PairList(
-            i=whole.i[span], j=whole.j[span], r_vec=whole.r_vec[span], r=whole.r[span], n=whole.n
-        )
+        r = None if whole.r is None else whole.r[span]
+        pairs = PairList(i=whole.i[span], j=whole.j[span], r_vec=whole.r_vec[span], r=r, n=whole.n)
         return PairKernel(
             pairs=pairs,
             w=self.w[span],
-            grad_w=self.grad_w[span],
             eta2=self.eta2,
             w0=self.w0,
             dwdr_over_r=self.dwdr_over_r[span],
@@ -156,25 +168,22 @@ def over_parts(pk: PairKernel, task):
 
 
 def pair_kernel(pairs: PairList, kernel: Kernel, workers: Workers | None = None) -> PairKernel:
-    """W, (dW/dr)/r and grad W on every pair; with workers, half the pairs in each thread."""
+    """W and (dW/dr)/r on every pair (grad W from them where used: PairKernel.grad_w;
+    coincident particles, r = 0, have no direction and a zero grad W through r_vec); with
+    workers, half the pairs in each thread."""
     spans = _spans(pairs.i.size, workers)
     if len(spans) == 1:
         w, dwdr_over_r = kernel.w_and_dwdr_over_r(pairs.r)
-        # Coincident particles (r = 0) have no direction: their grad W is zero through r_vec.
-        grad_w = pairs.r_vec * dwdr_over_r[:, None]
     else:
         w, dwdr_over_r = np.empty(pairs.i.size), np.empty(pairs.i.size)
-        grad_w = np.empty_like(pairs.r_vec)
 
         def fill(span: slice) -> None:
             w[span], dwdr_over_r[span] = kernel.w_and_dwdr_over_r(pairs.r[span])
-            np.multiply(pairs.r_vec[span], dwdr_over_r[span, None], out=grad_w[span])
 
         workers.map(fill, spans)
     return PairKernel(
         pairs=pairs,
         w=w,
-        grad_w=grad_w,
         eta2=eta_squared(kernel),
         w0=kernel.w0(),
         dwdr_over_r=dwdr_over_r,
@@ -310,7 +319,7 @@ def kernel_sum_gradient(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
 def moment_matrix(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
     """M_i = sum_j V_j (x_j - x_i) (x) grad_i W_ij, (n, d, d), symmetric: the difference-form
     gradient of a linear f is M_i grad f (gradient_correction inverts it)."""
-    d = pk.grad_w.shape[1]
+    d = pk.dim
     upper = [(a, b) for a in range(d) for b in range(a, d)]
     summed = over_parts(pk, lambda part, _span: _moment_sums(part, volume))
     moment = np.empty((pk.n, d, d))
@@ -321,7 +330,7 @@ def moment_matrix(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
 
 def _moment_sums(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
     """(n, d(d+1)/2): the upper triangle of moment_matrix, row by row."""
-    d = pk.grad_w.shape[1]
+    d = pk.dim
     # grad_i W_ij is parallel to x_i - x_j, so the moment matrix is symmetric:
     # M_ab = -sum_j V_j (dW/dr / r) r_a r_b; only its upper triangle is summed.
     vol_i, vol_j = end_volumes(pk, volume)
@@ -349,7 +358,7 @@ def gradient_correction(
     smallest eigenvalue below `min_eigenvalue`, e.g. spray with few neighbours) the
     identity is used instead. `moment`: the pairs' moment_matrix where already made.
     """
-    d = pk.grad_w.shape[1]
+    d = pk.dim
     moment = moment_matrix(pk, volume) if moment is None else moment
     if d == 2:
         a, b, c, e = moment[:, 0, 0], moment[:, 0, 1], moment[:, 1, 0], moment[:, 1, 1]
@@ -412,6 +421,17 @@ def laplacian_coefficients(pk: PairKernel, volume: np.ndarray) -> np.ndarray:
     return weight
 
 
+def step_kernel(
+    pairs: PairList, kernel: Kernel, volume: np.ndarray, workers: Workers | None = None
+) -> tuple[PairKernel, np.ndarray]:
+    """The step's pair kernel and its laplacian_coefficients, the kernel over the pairs
+    without their distances: nothing after the coefficients needs them, and held through
+    the step they were 8 bytes a pair (0.07 KB a particle in 2D) of every stage's peak."""
+    pk = pair_kernel(pairs, kernel, workers)
+    coefficients = laplacian_coefficients(pk, volume)
+    return replace(pk, pairs=pairs.without_distances()), coefficients
+
+
 def laplacian(pk: PairKernel, coefficients: np.ndarray, f: np.ndarray) -> np.ndarray:
     """lap f_i = sum_j c_ij (f_j - f_i) for scalar (n,) or vector (n, d) fields."""
 
@@ -431,7 +451,9 @@ def pressure_pair_forces(pk: PairKernel, p_i: np.ndarray, p_j: np.ndarray, volum
     the pressures seen at each end of the pair given per pair."""
     v_i, v_j = end_volumes(pk, volume)
     coef = -(v_i * v_j) * (p_i + p_j)
-    return coef[:, None] * pk.grad_w
+    force = pk.grad_w
+    force *= coef[:, None]
+    return force
 
 
 def scatter_pair_forces(pk: PairKernel, pair_force: np.ndarray) -> np.ndarray:

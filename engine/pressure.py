@@ -620,6 +620,10 @@ class PressureSolver:
         self._built_pinned = False  # the hierarchy was set up for a system with pinned rows
 
     def _build(self, matrix: sp.csr_matrix, pinned: bool = False) -> None:
+        # The set-up is a peak of the step's memory (pyamg's strength and interpolation
+        # copy the matrix): the hierarchy it replaces, and the matrix that one was set up
+        # from, are let go first (0.15 KB a particle in 2D, 0.23 more with checkpoints).
+        self._hierarchy = self._preconditioner = self._built_from = None
         smoothers = dict(presmoother=PRESMOOTHER, postsmoother=POSTSMOOTHER)
         if self.method == "smoothed_aggregation":
             ml = pyamg.smoothed_aggregation_solver(matrix, symmetry="symmetric", max_coarse=200, **smoothers)

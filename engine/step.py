@@ -84,13 +84,12 @@ from .neighbours import PairList, PairSearch, Periodicity, column_bounds
 from .operators import (
     divergence,
     kernel_sum,
-    laplacian_coefficients,
     max_speed,
     pair_gradient,
-    pair_kernel,
     plain_and_corrected_divergence,
     pressure_pair_forces,
     scatter_pair_forces,
+    step_kernel,
     touching,
 )
 from .pressure import PressureSolver, assemble_ppe
@@ -338,8 +337,7 @@ class Stepper:
     def _neighbours(self, ctx: StepContext) -> None:
         state = ctx.state
         pairs, ctx.body_pairs = self._pair_filter(state, self._pair_search.pairs(state.x, state.wall))
-        ctx.pk = pair_kernel(pairs, self.kernel, self.workers)
-        ctx.lap_coefficients = laplacian_coefficients(ctx.pk, state.volume)
+        ctx.pk, ctx.lap_coefficients = step_kernel(pairs, self.kernel, state.volume, self.workers)
         wall = state.wall
         # The pairs with a wall end, where the pressure seen is a ghost's (_pair_pressures):
         # exactly one end, as the search finds no wall-wall pairs (neighbours.PairSearch).
@@ -536,7 +534,7 @@ class Stepper:
         k, water = ctx.wall_pairs[pick], ctx.wall_pair_water[pick]
         # What the offsets along the walls add to the sums, on the water end.
         pair = -(state.volume[ctx.wall_pair_wall[pick]] * ctx.tangential_hydrostatic[pick])[:, None]
-        pair = pair * pk.grad_w.take(k, axis=0)
+        pair = pair * pk.grad_w_at(k)
         along = np.stack([np.bincount(water, pair[:, d], minlength=n) for d in range(self.dim)], axis=1)
         rows = np.flatnonzero(np.bincount(water, minlength=n))
         correction = ctx.gradient_correction().take(rows, axis=0)

@@ -274,7 +274,7 @@ class RigidBodies:
         k = ctx.body_pairs  # only pairs with a body end can be body-fluid pairs
         i, j = pk.i.take(k), pk.j.take(k)
         coef = -state.volume.take(i) * state.volume.take(j) * (state.p.take(i) + state.p.take(j))
-        pair = coef[:, None] * pk.grad_w.take(k, axis=0)  # force on i from j
+        pair = coef[:, None] * pk.grad_w_at(k)  # force on i from j
         body_i, body_j, fluid_i, fluid_j = body_of.take(i), body_of.take(j), fluid.take(i), fluid.take(j)
         out = []
         for b in range(len(state.bodies)):

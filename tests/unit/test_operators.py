@@ -22,6 +22,7 @@ from engine.operators import (
     plain_and_corrected_divergence,
     pressure_pair_forces,
     scatter_pair_forces,
+    step_kernel,
 )
 from engine.presets import build_preset
 from engine.run import lattice_kernel_sum
@@ -272,6 +273,32 @@ def test_operators_match_direct_sums(cloud):
     # pair_gradient with the particles' own values is the ordinary gradient
     pair_grad = pair_gradient(pk, f[pk.i], f[pk.j], volume)
     np.testing.assert_allclose(pair_grad, grad_f, rtol=1e-10, atol=1e-10)
+
+
+def test_the_steps_kernel_holds_no_distances_and_gives_the_same_sums(cloud):
+    """step_kernel: the kernel over the pairs without r (8 bytes a pair less through the
+    step) and no grad W array (made at each use), with the Laplacian coefficients made
+    before r went, and every sum the same to the last bit."""
+    x, kernel, pk, volume, rng = cloud
+    stepped, coefficients = step_kernel(find_pairs(x, kernel.support), kernel, volume)
+    assert stepped.pairs.r is None and pk.pairs.r is not None
+    assert "grad_w" not in vars(stepped)
+    assert np.array_equal(coefficients, laplacian_coefficients(pk, volume))
+    assert np.array_equal(stepped.grad_w, pk.grad_w)
+    k = rng.choice(pk.i.size, size=25, replace=False)
+    assert np.array_equal(stepped.grad_w_at(k), pk.grad_w[k])
+    u = rng.normal(size=x.shape)
+    p = rng.uniform(0.0, 10.0, size=x.shape[0])
+    for a, b in [
+        (divergence(stepped, u, volume), divergence(pk, u, volume)),
+        (kernel_sum_gradient(stepped, volume), kernel_sum_gradient(pk, volume)),
+        (gradient_correction(stepped, volume), gradient_correction(pk, volume)),
+        (
+            pressure_pair_forces(stepped, p[pk.i], p[pk.j], volume),
+            pressure_pair_forces(pk, p[pk.i], p[pk.j], volume),
+        ),
+    ]:
+        assert np.array_equal(a, b)
 
 
 def test_kernel_sum_gradient_is_derivative_of_kernel_sum(cloud):

@@ -375,6 +375,38 @@ def test_the_set_up_matrix_is_kept_only_for_checkpoints(tank):
         lean.export()
 
 
+def test_a_new_set_up_lets_go_of_the_hierarchy_it_replaces_first(tank, monkeypatch):
+    """The set-up is a peak of the step's memory: the hierarchy it replaces, its cycle and
+    the matrix it was set up from (kept for checkpoints) are let go before pyamg starts,
+    and the old coarse levels are freed then, not after."""
+    import gc
+    import weakref
+
+    import pyamg
+
+    *_, system = tank
+    solver = PressureSolver(method="ruge_stuben", rebuild_interval=1)
+    solver.solve(system)
+    assert solver._built_from is system.matrix
+    old_coarse = weakref.ref(solver._hierarchy.matrices[1])
+    seen = []
+    set_up = pyamg.ruge_stuben_solver
+
+    def watched(matrix, **options):
+        seen.append((solver._hierarchy, solver._preconditioner, solver._built_from, old_coarse()))
+        return set_up(matrix, **options)
+
+    monkeypatch.setattr(pyamg, "ruge_stuben_solver", watched)
+    gc.disable()
+    try:
+        _p, report = solver.solve(system)
+    finally:
+        gc.enable()
+    assert report.rebuilt_hierarchy and report.converged
+    assert seen == [(None, None, None, None)]
+    assert solver._built_from is system.matrix
+
+
 def test_galerkin_levels_are_the_hierarchys_own_and_follow_a_new_matrix():
     """Hierarchy.galerkin over the matrix the hierarchy was built from gives pyamg's own
     coarse operators; over a changed matrix (same rows) each coarse operator is
