@@ -258,20 +258,14 @@ def _release_time(run: _Run, body: str) -> float | None:
 
 
 def _mark_release(axes: list, t_release: float | None) -> None:
-    """A dashed vertical line at the release time on each axes, labelled on the first."""
+    """A dashed vertical line at the release time on each axes, labelled on the first: its
+    legend names the time (a note beside the line said it again, and ran into the legend
+    where the legend's box reached the line)."""
     if t_release is None:
         return
     for k, ax in enumerate(axes):
         label = f"bearing release, t = {t_release:.3g} s" if k == 0 else None
         ax.axvline(t_release, color="k", ls="--", lw=1.0, label=label)
-    axes[0].annotate(
-        f"released\nt = {t_release:.3g} s ",
-        xy=(t_release, 0.97),
-        xycoords=axes[0].get_xaxis_transform(),
-        ha="right",
-        va="top",
-        fontsize=8,
-    )
 
 
 def _finish(axes: list, xlabel: str = "time (s)") -> None:
@@ -303,7 +297,7 @@ def _force_figure(run: _Run, body: str) -> Figure:
     moment = _columns(run.series(f"bodies/{body}/moment"), n) / 1e3
     per = "/m" if run.dim == 2 else ""
     held = _held_bearing(run, body, force * 1e3)
-    fig = Figure(figsize=(8, 9.0 if held else 6.5))
+    fig = Figure(figsize=(11, 9.0 if held else 6.5))
     axes = fig.subplots(3 if held else 2, 1, sharex=True)
     top, bottom = axes[0], axes[1]
     _lines(top, run.time, force, _shown_components(run.dim, False), "F")
@@ -332,6 +326,11 @@ def _force_figure(run: _Run, body: str) -> Figure:
         peak_text += f"; {DESIGN_WINDOW:g} s mean {held_mean.max():.4g} kN{per}"
     top.set_title(f"{body}: fluid force and moment\n(peak streamwise force {peak_text})", fontsize=10)
     _finish(list(axes))
+    # Beside the axes, not in them: inside, the force's legend covered the capacity lines it
+    # names (horizontal lines, which loc="best" does not see as lines under it).
+    for ax in axes:
+        if ax.get_legend() is not None:
+            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
     fig.tight_layout()
     return fig
 

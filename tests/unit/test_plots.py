@@ -173,6 +173,34 @@ def test_station_plots_have_a_line_per_gauge_and_probe_named_as_in_the_scene(was
         assert any(label.startswith("bearing release") for label in labels)  # the washout's girder gave way
 
 
+def test_the_release_time_is_named_once_in_the_legend_and_nowhere_else_on_the_axes(washout):
+    """The release line's legend entry gives its time; no note beside the line repeats it
+    (it ran into the legend's box)."""
+    from engine.plots import _makers
+
+    for name in ("girder_force", "girder_motion"):
+        top = _makers(_open(washout))[name]().axes[0]
+        legend = [text.get_text() for text in top.get_legend().get_texts()]
+        assert sum(text.startswith("bearing release, t = ") for text in legend) == 1, (name, legend)
+        assert not [text.get_text() for text in top.texts if "t = " in text.get_text()], name
+
+
+def test_the_force_plots_legends_stand_beside_their_axes_not_over_the_capacity_lines(washout):
+    """Inside the axes, loc="best" put the force's legend over the bearing capacity lines
+    (horizontal lines it does not see): the legends stand to the right of the axes."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from engine.plots import _makers
+
+    figure = _makers(_open(washout))["girder_force"]()
+    renderer = FigureCanvasAgg(figure).get_renderer()
+    figure.draw(renderer)
+    legends = [ax for ax in figure.axes if ax.get_legend() is not None]
+    assert figure.axes[0] in legends
+    for ax in legends:
+        assert ax.get_legend().get_window_extent(renderer).x0 >= ax.get_window_extent(renderer).x1
+
+
 def test_the_bearing_plot_draws_the_shapes_capacity_where_the_particles_weigh_more_than_5_percent_off(
     washout,
 ):
