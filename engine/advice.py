@@ -93,7 +93,8 @@ def history_warnings(scene: Scene, dt: float) -> list[str]:
     if interval is None:
         return []
     warnings = []
-    rows = math.ceil(scene.t_end / interval - 1e-9)  # one each interval, the last at t_end
+    per_interval = scene.t_end / interval  # inf for an interval of 1e-308 s: a row every step
+    rows = math.ceil(per_interval - 1e-9) if math.isfinite(per_interval) else math.inf
     if rows < MIN_HISTORY_ROWS:
         warnings.append(
             f"output.history_interval: {interval:g} s gives {rows} history row(s) over t_end = "

@@ -234,8 +234,8 @@ def cmd_run(args) -> int:
     scene = _resume_scene(args) if args.resume else _scene_from_args(args)
     out = usable_directory(args.out)
     _check_out(out, args)
+    cost = estimate(scene)  # refuses a scene too large for the machine: then nothing is made
     make_directory(out)
-    cost = estimate(scene)
     print(f"estimate: {cost.describe()}", file=sys.stderr)
     for warning in [*cost.warnings, *_machine_warnings()]:
         print(f"warning: {warning}", file=sys.stderr)

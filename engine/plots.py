@@ -74,6 +74,12 @@ DIAGNOSTIC_PANELS = (
     ("kinetic_energy", "kinetic energy", False),
     ("n_fluid", "fluid particles", False),
 )
+# Panels that draw a second series with the first: {series: (its companion, the first's
+# label, the companion's)}. The largest density error is set by the rows just below the
+# surface, whose kernel sums are cut; the run's quality line gives the bulk's median.
+DIAGNOSTIC_COMPANIONS = {
+    "density_error": ("density_error_median", "largest (the rows under the surface)", "median (the bulk)"),
+}
 
 
 @dataclass(frozen=True)
@@ -303,8 +309,22 @@ def _force_figure(run: _Run, body: str) -> Figure:
     _lines(top, run.time, force, _shown_components(run.dim, False), "F")
     finite = np.isfinite(force[:, 0])
     t_mean, f_mean = centred_running_mean(run.time[finite], force[finite, 0])
+    released = _release_time(run, body)
     if t_mean.size:
-        top.plot(t_mean, f_mean, color="k", lw=1.6, label=f"F_x, {DESIGN_WINDOW:g} s mean")
+        # A window across the release mixes the force the bearings held with the free
+        # girder's: the line breaks there, and its held part is what the title's mean reads.
+        across = (
+            np.abs(t_mean - released) < 0.5 * DESIGN_WINDOW
+            if released is not None
+            else np.zeros(t_mean.size, bool)
+        )
+        top.plot(
+            t_mean,
+            np.where(across, np.nan, f_mean),
+            color="k",
+            lw=1.6,
+            label=f"F_x, {DESIGN_WINDOW:g} s mean",
+        )
     if held:
         _bearing_lines(top, run, held, force * 1e3)
     top.set_ylabel(f"force (kN{per})")
@@ -313,7 +333,6 @@ def _force_figure(run: _Run, body: str) -> Figure:
     if held:
         _reaction_lines(axes[2], run, body, held)
         axes[2].set_ylabel(f"bearing reactions (kN{per})")
-    released = _release_time(run, body)
     _mark_release(list(axes), released)
     # as the body's figures (engine/body_figures.py): up to the release, the load it stood
     stood = run.time <= released if released is not None else np.ones(n, dtype=bool)
@@ -475,17 +494,37 @@ def _motion_figure(run: _Run, body: str) -> Figure:
 def _diagnostics_panel(ax, run: _Run, key: str, label: str, log: bool) -> None:
     """One diagnostics history against time; log y if asked and some values are > 0."""
     path = f"diagnostics/{key}"
-    values = run.series(path)
-    if values is None or values.shape != run.time.shape:
-        values = np.full(run.time.shape, np.nan)
-    positive = np.isfinite(values) & (values > 0)
-    if log and positive.any():
-        values = np.where(positive, values, np.nan)
+    companion, own_label, companion_label = DIAGNOSTIC_COMPANIONS.get(key, (None, None, None))
+    shown = [(_diagnostic(run, key), own_label)]
+    if companion is not None and run.series(f"diagnostics/{companion}") is not None:
+        shown.append((_diagnostic(run, companion), companion_label))
+    everything = np.concatenate([values for values, _ in shown])
+    use_log = log and bool(np.any(np.isfinite(everything) & (everything > 0)))
+    if use_log:
         ax.set_yscale("log")
-    ax.plot(run.time, values, marker="o" if run.time.size < 3 else None, ms=4, lw=1.0)
+    for values, series_label in shown:
+        if use_log:
+            values = np.where(np.isfinite(values) & (values > 0), values, np.nan)
+        label_of_line = series_label if len(shown) > 1 else None
+        ax.plot(
+            run.time, values, marker="o" if run.time.size < 3 else None, ms=4, lw=1.0, label=label_of_line
+        )
+    if len(shown) > 1:
+        ax.legend(loc="best", fontsize=8)
+        if use_log:  # the bulk's first rows, still at rest (1e-16), would take the axis's decades
+            positive = everything[np.isfinite(everything) & (everything > 0)]
+            ax.set_ylim(bottom=0.5 * max(float(positive.min()), 1e-6 * float(positive.max())))
     units = units_for(run.units(path), run.dim)
     ax.set_ylabel(f"{label} ({units})" if units else label)
     ax.grid(True, alpha=0.4)
+
+
+def _diagnostic(run: _Run, key: str) -> np.ndarray:
+    """diagnostics/<key> over the run's rows, NaN where it is missing or of another length."""
+    values = run.series(f"diagnostics/{key}")
+    if values is None or values.shape != run.time.shape:
+        return np.full(run.time.shape, np.nan)
+    return values
 
 
 # The scene's stations: {scene key: (history, axis label, factor from its SI unit)}.

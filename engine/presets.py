@@ -752,7 +752,43 @@ def typed_parameters(name: str, values: dict) -> dict:
 
 
 def build_preset(name: str, **params: object) -> Scene:
-    """Build a preset's scene from keyword parameters (strings are converted)."""
+    """Build a preset's scene from keyword parameters (strings are converted). A scene the
+    values cannot make is refused at the parameter given that makes it fail (_blamed)."""
+    try:
+        return _build_preset(name, params)
+    except SceneError as exc:
+        raise _blamed(name, params, exc) from None
+
+
+def _blamed(name: str, params: dict, exc: SceneError) -> SceneError:
+    """The refusal `exc` of preset `name` built from `params`, named at the parameter the
+    user gave that it comes from where its own field is not one: a scene field (a block
+    outside the domain), a model's (a box's density) or a parameter left at its default
+    (pier_cap against the soffit given). The culprits are the parameters given without
+    which, at the preset's default, the scene builds; where none alone is (two values
+    each too large), the refusal stays as it was."""
+    field = str(exc).partition(": ")[0]
+    if field.removeprefix("parameters.") in params:
+        return exc
+    culprits = []
+    for key in params:
+        try:
+            _build_preset(name, {k: v for k, v in params.items() if k != key})
+        except SceneError:
+            continue
+        culprits.append(key)
+    if not culprits:
+        return exc
+    given = " and ".join(f"{key} = {params[key]}" for key in culprits)
+    reason = str(exc).removeprefix(f"parameters: preset {name} cannot be built from these values: ")
+    default = "its default" if len(culprits) == 1 else "the default of any one of them"
+    return SceneError(
+        f"parameters.{culprits[0]}: preset {name} cannot be built with {given} "
+        f"(it builds with {default}): {reason}"
+    )
+
+
+def _build_preset(name: str, params: dict) -> Scene:
     builder = _builder(name)
     specs = _specs(name)
     unknown = [k for k in params if k not in specs]

@@ -201,6 +201,41 @@ def test_the_force_plots_legends_stand_beside_their_axes_not_over_the_capacity_l
         assert ax.get_legend().get_window_extent(renderer).x0 >= ax.get_window_extent(renderer).x1
 
 
+def test_the_force_plots_running_mean_while_held_is_the_titles_not_the_free_girders(washout):
+    """A centred 0.1 s window up to half a window before the release averages in the free
+    girder's force (the line reached 190 kN/m where the title's mean while held read 157):
+    the line breaks across the release, and its held part peaks at the title's mean."""
+    import re
+
+    from engine.plots import _makers
+
+    run_ = _open(washout)
+    released = _release_time(run_, "girder")
+    assert released is not None  # the fixture's girder gives way
+    top = _makers(run_)["girder_force"]().axes[0]
+    line = next(line for line in top.get_lines() if line.get_label().startswith("F_x, 0.1 s mean"))
+    t, f = (np.asarray(a, dtype=float) for a in line.get_data())
+    held = (t < released) & np.isfinite(f)
+    title = re.search(r"0\.1 s mean ([0-9.e+]+) kN/m", top.get_title()).group(1)
+    assert held.any() and np.nanmax(f[held]) == pytest.approx(float(title), rel=1e-3)
+    assert np.isnan(f[np.abs(t - released) < 0.05 - 1e-9]).all()
+
+
+def test_the_density_panel_shows_the_bulks_median_beside_the_largest(washout):
+    """The largest density error is the cut supports' under the surface (10-17%); the run's
+    quality line gives the bulk's median: the panel draws both, the same rows as stored."""
+    from engine.plots import _makers
+
+    run_ = _open(washout)
+    panel = _makers(run_)["diagnostics"]().axes[3]
+    lines = {line.get_label(): np.asarray(line.get_ydata(), dtype=float) for line in panel.get_lines()}
+    assert set(lines) == {"largest (the rows under the surface)", "median (the bulk)"}, set(lines)
+    median = np.asarray(run_.series("diagnostics/density_error_median"), dtype=float)
+    shown = np.isfinite(lines["median (the bulk)"])
+    assert shown.sum() > 0.9 * median.size
+    assert np.array_equal(lines["median (the bulk)"][shown], median[shown])
+
+
 def test_the_bearing_plot_draws_the_shapes_capacity_where_the_particles_weigh_more_than_5_percent_off(
     washout,
 ):

@@ -578,6 +578,45 @@ def test_a_washout_parameter_that_breaks_its_layout_is_refused_by_name(parameter
     assert message.startswith(f"parameters.{parameter}: ") and reason in message, message
 
 
+@pytest.mark.parametrize(
+    ("preset", "given", "blamed", "reason"),
+    [
+        # refused at a scene field, a model's field or a parameter left at its default
+        ("bridge_washout", {"water_depth": 50.0}, "water_depth", "blocks[0] (reservoir): extends outside"),
+        ("bridge_washout", {"dx": 30.0, "t_end": 1.0}, "dx", "(inflow): extends outside"),
+        (
+            "bridge_washout",
+            {"soffit": 0.5, "dx": 0.5},
+            "soffit",
+            "parameters.pier_cap: 1.5 m is more than soffit",
+        ),
+        ("dam_break", {"column_width": -1.0, "dx": 0.01}, "column_width", "must exceed"),
+        ("floating_box", {"density_ratio": -1.0}, "density_ratio", "greater than 0"),
+    ],
+)
+def test_a_scene_the_values_cannot_make_is_refused_at_the_parameter_that_breaks_it(
+    preset, given, blamed, reason
+):
+    """The service's problem details take the field from the message's head: a refusal at
+    a scene field the user never wrote (blocks[0]) or the field `parameters` alone named
+    nothing to change. The parameter without which the scene builds is named, with the
+    scene's own reason."""
+    with pytest.raises(SceneError) as info:
+        build_preset(preset, **given)
+    message = str(info.value)
+    assert message.startswith(f"parameters.{blamed}: "), message
+    assert f"{blamed} = {given[blamed]}" in message and reason in message, message
+
+
+def test_values_that_each_build_but_not_together_stay_refused_as_the_scene_says():
+    """Two values each too far off (neither alone at its default builds the scene): no
+    parameter is named for both, and the scene's refusal is kept."""
+    with pytest.raises(SceneError) as info:
+        build_preset("dam_break", tank_length=0.01, column_width=-1.0)
+    message = str(info.value)
+    assert message.startswith("parameters: preset dam_break cannot be built from these values: "), message
+
+
 @pytest.mark.parametrize("kind", ["polygon", "circle"])
 @pytest.mark.parametrize("span", [[12.2, 0.0], [4.0, 4.0]])
 def test_a_3d_span_that_is_not_low_to_high_is_refused(kind, span):
@@ -712,8 +751,11 @@ def test_cli_refuses_an_out_or_a_scene_it_cannot_use_before_any_work(tmp_path):
             ("parameters.uplift_capacity", "with girder = bearing", "girder = fixed"),
         ),
     ]
+    # refused by the estimate (too large for the machine): nothing is made
+    cases.append((("run", "bridge_washout", "--set", "dx=1e-9", "--out", "huge/run"), ("numerics.dx", "GB")))
     for args, needles in cases:
         _assert_one_line_error(_isph(*args, cwd=tmp_path), *needles)
+    assert not (tmp_path / "huge").exists()
     assert (tmp_path / "afile").read_text() == "mine"
     assert sorted(p.name for p in sweep_dir.iterdir()) == ["sweep.json"]
     assert sorted(p.name for p in run_dir.iterdir()) == ["results.zarr"]
