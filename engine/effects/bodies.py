@@ -273,7 +273,11 @@ class RigidBodies:
         body_of = np.where(state.body, state.group, -1)
         k = ctx.body_pairs  # only pairs with a body end can be body-fluid pairs
         i, j = pk.i.take(k), pk.j.take(k)
-        coef = -state.volume.take(i) * state.volume.take(j) * (state.p.take(i) + state.p.take(j))
+        # The density term's part of p moves the water but is kept out of its velocity
+        # (step.py): the body takes no force from it either, or the momentum the water
+        # gives would not be the momentum the body takes.
+        p = state.p - state.p_density
+        coef = -state.volume.take(i) * state.volume.take(j) * (p.take(i) + p.take(j))
         pair = coef[:, None] * pk.grad_w_at(k)  # force on i from j
         body_i, body_j, fluid_i, fluid_j = body_of.take(i), body_of.take(j), fluid.take(i), fluid.take(j)
         out = []

@@ -97,3 +97,24 @@ def test_isph_plot_writes_pngs(tmp_path):
     missing = subprocess.run([sys.executable, "-m", "engine.cli", "plot", str(tmp_path / "none")],
                              capture_output=True, text=True, timeout=60)  # fmt: skip
     assert missing.returncode == 2 and "no results store" in missing.stderr
+
+
+def test_a_snapshots_pressure_is_the_waters_not_the_density_terms_correction():
+    """The density term's part of p (state.p_density) corrects the packing and is kept out
+    of the water's velocity and the bodies' force: a snapshot's pressure leaves it out too
+    (with it the dam break's bottom corner read -18.5 kPa under 0.11 m of water)."""
+    from engine.snapshots import snapshot_arrays
+
+    seen = {}
+
+    def keep(info):
+        state = info["state"]
+        if state.p_density.any() and "pressure" not in seen:
+            seen["pressure"] = snapshot_arrays(state)["pressure"]
+            seen["expected"] = state.p - state.p_density
+            seen["whole"] = state.p.copy()
+
+    run(build_preset("dam_break", dx=0.146 / 10, t_end=0.15), progress=keep)
+    assert "pressure" in seen  # the density term acted
+    assert np.array_equal(seen["pressure"], seen["expected"])
+    assert not np.array_equal(seen["pressure"], seen["whole"])
