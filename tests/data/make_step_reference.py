@@ -15,7 +15,8 @@ in the PPE source in open water of scenes that shift their particles; CG started
 last step's pressure less its density part, which each particle keeps as p_density; bodies
 meeting walls half a spacing out from them, geometry.grown; the bearings answering to the
 force's trailing mean over their release_window, and a released body sliding on walls
-against Coulomb friction), from a checkout of that commit:
+against Coulomb friction; probes reading the water's pressure, p less its density part), from a
+checkout of that commit:
 
     git worktree add /tmp/plain 0fca541
     git -C /tmp/plain apply $PWD/tests/data/still_water_on_0fca541.patch
