@@ -404,6 +404,21 @@ SHOWN_ROTATION = 0.5  # degrees: a final rotation below this in every component 
 MARGINAL = 0.1
 
 
+def _short_impact_text(row: dict) -> str:
+    """A note where the impact lasted less than the running mean's window and that mean is
+    below the impact's: every window then holds the dry time before the water came (a
+    girder whose bearings gave way 0.058 s into its impact had a 0.1 s mean peak of
+    76 kN/m against an impact mean of 129), so the impact mean is the figure to read."""
+    lasted = row["impact_end"] - row["impact_time"]
+    smoothed, impact = row.get("smoothed_peak_force_x"), row["impact_mean_force_x"]
+    if lasted >= DESIGN_WINDOW or smoothed is None or not smoothed < impact:
+        return ""
+    return (
+        f" (it lasted {lasted:.3f} s, less than the {DESIGN_WINDOW:g} s window, whose means take in the "
+        "dry time before it: read the impact mean)"
+    )
+
+
 def describe(
     name: str,
     row: dict,
@@ -432,7 +447,7 @@ def describe(
     if row["impact_mean_force_x"] is not None:
         parts.append(
             f"mean {kilo(row['impact_mean_force_x'])} from the impact at t = {row['impact_time']:.3f} s "
-            f"to t = {row['impact_end']:.3f} s"
+            f"to t = {row['impact_end']:.3f} s{_short_impact_text(row)}"
         )
     elif row["impact_time"] is None and row["peak_force_x"] is not None and not gave_way:
         until = f" by t = {t_end:.3g} s" if t_end is not None else ""

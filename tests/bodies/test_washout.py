@@ -104,6 +104,15 @@ def test_a_girder_on_lower_friction_bearings_gives_way_sooner_slides_further_and
     assert drop[t < fell].max() <= dx < drop[t == fell][0]
     assert "it fell off its seat at t = " in describe("girder", slippery.bodies["girder"], 2, t_end=3.5)
 
+    # It gave way 0.058 s into its impact: every 0.1 s window holds dry time, and its mean
+    # peak (76 kN/m) is below the impact mean (129), which the verdict says to read instead;
+    # the girder on friction 0.6 (an impact of 0.101 s) gets no such note.
+    held = slippery.bodies["girder"]
+    assert held["impact_end"] - held["impact_time"] < 0.1
+    assert held["smoothed_peak_force_x"] < held["impact_mean_force_x"]
+    assert "less than the 0.1 s window" in describe("girder", held, 2, t_end=3.5)
+    assert "less than the 0.1 s window" not in describe("girder", grippy.bodies["girder"], 2, t_end=3.0)
+
 
 def test_water_entry_is_stable_and_the_cylinder_slows():
     summary = run(build_preset("water_entry", t_end=0.15))
