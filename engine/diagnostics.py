@@ -68,15 +68,13 @@ class Recorder:
         return out
 
     def pressures(self, state: ParticleState) -> np.ndarray:
-        """Shepard-interpolated water pressure (Pa) at each probe; 0 in air. The water's
-        is p less the density term's part (state.p_density), which corrects the packing
-        but is kept out of the velocity and the bodies' force (engine/step.py): with it the
-        washout's front_face probe read up to 8.8 kPa off (2.8 kPa on average) at dx 0.5 m."""
+        """Shepard-interpolated water pressure (Pa, ParticleState.water_pressure) at each
+        probe; 0 in air. With the density term's part the washout's front_face probe read up
+        to 8.8 kPa off (2.8 kPa on average) at dx 0.5 m."""
         if self.probe_x.shape[0] == 0:
             return np.zeros(0)
         index = np.flatnonzero(state.fluid)
-        x_fluid = state.x.take(index, axis=0)
-        p_fluid = state.p.take(index) - state.p_density.take(index)
+        x_fluid, p_fluid = state.x.take(index, axis=0), state.water_pressure.take(index)
         support2 = self.kernel.support**2
         out = np.zeros(self.probe_x.shape[0])
         # A distance pass per probe: scenes have a few probes, and a KD-tree of every

@@ -274,13 +274,17 @@ def _mark_release(axes: list, t_release: float | None) -> None:
         ax.axvline(t_release, color="k", ls="--", lw=1.0, label=label)
 
 
-def _finish(axes: list, xlabel: str = "time (s)") -> None:
-    """Grid on every axes, a legend where there are several labelled lines, x label below."""
+def _finish(axes: list, xlabel: str = "time (s)", beside: bool = False, lone: bool = False) -> None:
+    """Grid on every axes, a legend where there are several labelled lines (or one, with
+    `lone`: a lone station is named too), x label below. `beside`: the legends stand to the
+    right of the axes, not in them, where loc="best" would cover horizontal lines it does
+    not see as lines under it (the force plot's capacity lines)."""
+    placement = dict(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0) if beside else {}
     for ax in axes:
         ax.grid(True, alpha=0.4)
         handles, _ = ax.get_legend_handles_labels()
-        if len(handles) > 1:
-            ax.legend(loc="best", fontsize=8)
+        if len(handles) > (0 if lone else 1):
+            ax.legend(**({"loc": "best"} | placement), fontsize=8)
     axes[-1].set_xlabel(xlabel)
 
 
@@ -313,18 +317,10 @@ def _force_figure(run: _Run, body: str) -> Figure:
     if t_mean.size:
         # A window across the release mixes the force the bearings held with the free
         # girder's: the line breaks there, and its held part is what the title's mean reads.
-        across = (
-            np.abs(t_mean - released) < 0.5 * DESIGN_WINDOW
-            if released is not None
-            else np.zeros(t_mean.size, bool)
-        )
-        top.plot(
-            t_mean,
-            np.where(across, np.nan, f_mean),
-            color="k",
-            lw=1.6,
-            label=f"F_x, {DESIGN_WINDOW:g} s mean",
-        )
+        shown = f_mean
+        if released is not None:
+            shown = np.where(np.abs(t_mean - released) < 0.5 * DESIGN_WINDOW, np.nan, f_mean)
+        top.plot(t_mean, shown, color="k", lw=1.6, label=f"F_x, {DESIGN_WINDOW:g} s mean")
     if held:
         _bearing_lines(top, run, held, force * 1e3)
     top.set_ylabel(f"force (kN{per})")
@@ -344,12 +340,7 @@ def _force_figure(run: _Run, body: str) -> Figure:
     if held_mean.size:
         peak_text += f"; {DESIGN_WINDOW:g} s mean {held_mean.max():.4g} kN{per}"
     top.set_title(f"{body}: fluid force and moment\n(peak streamwise force {peak_text})", fontsize=10)
-    _finish(list(axes))
-    # Beside the axes, not in them: inside, the force's legend covered the capacity lines it
-    # names (horizontal lines, which loc="best" does not see as lines under it).
-    for ax in axes:
-        if ax.get_legend() is not None:
-            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=8)
+    _finish(list(axes), beside=True)
     fig.tight_layout()
     return fig
 
@@ -496,10 +487,13 @@ def _diagnostics_panel(ax, run: _Run, key: str, label: str, log: bool) -> None:
     path = f"diagnostics/{key}"
     companion, own_label, companion_label = DIAGNOSTIC_COMPANIONS.get(key, (None, None, None))
     shown = [(_diagnostic(run, key), own_label)]
-    if companion is not None and run.series(f"diagnostics/{companion}") is not None:
-        shown.append((_diagnostic(run, companion), companion_label))
+    if companion is not None:
+        values = _diagnostic(run, companion)
+        if np.isfinite(values).any():  # a store from before the companion was recorded has none
+            shown.append((values, companion_label))
     everything = np.concatenate([values for values, _ in shown])
-    use_log = log and bool(np.any(np.isfinite(everything) & (everything > 0)))
+    positive = everything[np.isfinite(everything) & (everything > 0)]
+    use_log = log and positive.size > 0
     if use_log:
         ax.set_yscale("log")
     for values, series_label in shown:
@@ -512,7 +506,6 @@ def _diagnostics_panel(ax, run: _Run, key: str, label: str, log: bool) -> None:
     if len(shown) > 1:
         ax.legend(loc="best", fontsize=8)
         if use_log:  # the bulk's first rows, still at rest (1e-16), would take the axis's decades
-            positive = everything[np.isfinite(everything) & (everything > 0)]
             ax.set_ylim(bottom=0.5 * max(float(positive.min()), 1e-6 * float(positive.max())))
     units = units_for(run.units(path), run.dim)
     ax.set_ylabel(f"{label} ({units})" if units else label)
@@ -549,9 +542,7 @@ def _stations_figure(run: _Run, key: str) -> Figure:
     _mark_release([ax], min(releases) if releases else None)
     kind = "water level at the gauges" if key == "gauges" else "pressure at the probes"
     ax.set_title(f"{run.scene.get('name', run.directory.name)}: {kind}")
-    _finish([ax])
-    if ax.get_legend() is None and names:  # a lone station is named too (_finish needs two lines)
-        ax.legend(loc="best", fontsize=8)
+    _finish([ax], lone=bool(names))
     fig.tight_layout()
     return fig
 

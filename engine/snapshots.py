@@ -46,16 +46,12 @@ def _xyz(values: np.ndarray) -> np.ndarray:
 
 
 def snapshot_arrays(state: ParticleState) -> dict[str, np.ndarray]:
-    """The fields of one snapshot. `pressure` is the water's, p less the density term's
-    part (state.p_density), which corrects the particles' packing but is kept out of
-    their velocity and of the bodies' force (engine/step.py): with it, the bottom corner
-    of the dam break at t = 0.3 s read -18.5 kPa under 0.11 m of water, where the water's
-    own is +1.1 kPa."""
+    """The fields of one snapshot; `pressure` is the water's (ParticleState.water_pressure)."""
     body = np.where(state.kind == BODY, state.group, -1).astype(np.int32)
     return {
         "position": _xyz(state.x),
         "velocity": _xyz(state.u),
-        "pressure": (state.p - state.p_density).astype(float),
+        "pressure": state.water_pressure.astype(float),
         "density": state.mass / state.volume * state.sigma,
         "kind": state.kind.astype(np.int32),
         "body": body,

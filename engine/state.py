@@ -104,6 +104,15 @@ class ParticleState:
     def body(self) -> np.ndarray:
         return self.kind == BODY
 
+    @property
+    def water_pressure(self) -> np.ndarray:
+        """p less the density term's part p_density (Pa): the pressure the water's velocity
+        and the bodies' force take (engine/step.py), which probes and snapshots report. The
+        density part corrects the particles' packing, moving them but kept out of their
+        velocity: with it the dam break's bottom corner at t = 0.3 s read -18.5 kPa under
+        0.11 m of water, where the water's own is +1.1 kPa."""
+        return self.p - self.p_density
+
     def body_particles(self, index: int) -> np.ndarray:
         return np.flatnonzero((self.kind == BODY) & (self.group == index))
 

@@ -665,7 +665,7 @@ class Stepper:
         # this system's solution holds none of that part (it is solved for apart), and
         # starting with it took 7.7 iterations a step instead of 5.5 (developed dam break,
         # 100k particles, T 0.5-0.6).
-        q_rows, report = self.solver.solve(system, x0=(state.p - state.p_density - reference)[rows])
+        q_rows, report = self.solver.solve(system, x0=(state.water_pressure - reference)[rows])
         p_rows = q_rows + reference[rows]
         state.p_density = np.zeros(state.n)
         if separate:

@@ -273,10 +273,9 @@ class RigidBodies:
         body_of = np.where(state.body, state.group, -1)
         k = ctx.body_pairs  # only pairs with a body end can be body-fluid pairs
         i, j = pk.i.take(k), pk.j.take(k)
-        # The density term's part of p moves the water but is kept out of its velocity
-        # (step.py): the body takes no force from it either, or the momentum the water
-        # gives would not be the momentum the body takes.
-        p = state.p - state.p_density
+        # Not the density term's part of p, which the water's velocity does not keep either:
+        # else the momentum the water gives would not be the momentum the body takes.
+        p = state.water_pressure
         coef = -state.volume.take(i) * state.volume.take(j) * (p.take(i) + p.take(j))
         pair = coef[:, None] * pk.grad_w_at(k)  # force on i from j
         body_i, body_j, fluid_i, fluid_j = body_of.take(i), body_of.take(j), fluid.take(i), fluid.take(j)
