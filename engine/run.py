@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from dataclasses import dataclass, field
@@ -222,8 +223,18 @@ def _due(t: float, at: float | None) -> bool:
 
 
 def _advance(at: float, interval: float, t: float) -> float:
+    """The first of at, at + interval, at + 2 interval, ... after t (s). Far behind (an
+    interval much shorter than the step, such as 1e-308 s) it jumps most of the way at
+    once, and an interval below the float spacing at t gives the next float after t: added
+    one at a time, a 1e-308 s interval never moved `at`, and the run hung in this loop."""
+    behind = (t + 1e-12 - at) / interval
+    if behind > 1000.0:
+        at += math.floor(behind - 1.0) * interval if math.isfinite(behind) else t + 1e-12 - at
     while at <= t + 1e-12:
-        at += interval
+        after = at + interval
+        if after == at:
+            return math.nextafter(t + 1e-12, math.inf)
+        at = after
     return at
 
 

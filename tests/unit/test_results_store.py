@@ -277,3 +277,27 @@ def test_a_store_without_bodies_lists_none(complete):
     """The root attribute `bodies` is there, empty, for a scene without bodies (README)."""
     _scene, _summary, path = complete
     assert zarr.open_group(store=str(path), mode="r").attrs["bodies"] == {}
+
+
+def test_an_output_interval_far_below_the_step_records_every_step_and_does_not_hang():
+    """A history_interval of 1e-308 s, added one at a time to the next row's time, never
+    moved it and the run hung (found by the OpenAPI fuzz's estimate, then run by hand: an
+    hour on a 0.05 s tank). Now a row at every step; intervals of a few steps advance as
+    before, by repeated addition."""
+    import subprocess
+    import sys
+
+    from engine.run import _advance
+
+    assert _advance(0.1, 0.1, 0.25) == 0.1 + 0.1 + 0.1  # the same float as before
+    assert _advance(0.0, 0.02, 0.0) == 0.02
+    code = (
+        "from engine import build_preset, run;"
+        "s = run(build_preset('hydrostatic_tank', dx=0.05, t_end=0.05, history_interval=1e-308),"
+        " max_steps=5);"
+        "print(s.steps, len(s.history['time']))"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    steps, rows = (int(v) for v in done.stdout.split()[-2:])
+    assert steps == 5 and rows == steps + 1, done.stdout
