@@ -16,7 +16,7 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from .memory import gigabytes, physical_memory_bytes
-from .scene import Box, Circle, Polygon, Scene, SceneError, polygon_signed_area
+from .scene import Box, Circle, Polygon, Scene, SceneError, polygon_signed_area, shape_bounds
 
 FLUID, WALL, BODY = 0, 1, 2
 
@@ -207,9 +207,9 @@ def _towards_nearest(open_points: np.ndarray, points: np.ndarray) -> np.ndarray:
     return mean / np.linalg.norm(mean, axis=1)[:, None]
 
 
-# build_particles' traced peak per lattice point of the domain, the least of 75 (2D dam break,
+# build_particles' traced peak per lattice point it lays out, the least of 75 (2D dam break,
 # 647k points), 80 (2D washout, 830k) and 104 B (3D dam break, 325k): the points and the
-# wall, block and body index of each are laid out over the whole domain before any is kept.
+# wall, block and body index of each are laid out before any is kept.
 LATTICE_POINT_BYTES = 75
 
 
@@ -224,25 +224,86 @@ def lattice_points(lo: np.ndarray, hi: np.ndarray, dx: float) -> float:
     return math.prod(_axis_counts(lo, hi, dx))
 
 
-def check_lattice_fits(lo: np.ndarray, hi: np.ndarray, dx: float) -> None:
-    """Refuse (SceneError naming numerics.dx) a lattice whose laying out alone would take more
-    than this machine's memory, before allocating any of it."""
-    count = lattice_points(lo, hi, dx)
-    memory = physical_memory_bytes()
-    if memory is not None and count * LATTICE_POINT_BYTES > memory:
-        raise SceneError(
-            f"numerics.dx: {dx:g} m puts {count:.3g} lattice points in the domain of "
-            f"{' x '.join(f'{b - a:.3g}' for a, b in zip(lo, hi))} m, which take at least "
-            f"{gigabytes(count * LATTICE_POINT_BYTES)} to lay out, more than this machine's "
-            f"{gigabytes(memory)}; use a larger dx or a smaller domain"
-        )
-
-
 def lattice(lo: np.ndarray, hi: np.ndarray, dx: float) -> np.ndarray:
     """Cell-centred lattice points lo + (k + 1/2) dx inside [lo, hi] (m)."""
     axes = [a + (np.arange(int(count)) + 0.5) * dx for a, count in zip(lo, _axis_counts(lo, hi, dx))]
     grids = np.meshgrid(*axes, indexing="ij")
     return np.stack([g.ravel() for g in grids], axis=1)
+
+
+def shape_index_ranges(scene: Scene) -> list[list[tuple[int, int]]]:
+    """For each wall, block and body, the index range [k0, k1) along each axis of the domain's
+    lattice (`lattice`) that its bounds take in; a wall's padded by the kernel support and
+    2 dx, since whether a wall particle is kept depends on the open points that near it
+    (build_particles). Points outside every range are in no shape and near no wall."""
+    dx = scene.numerics.dx
+    lo = np.asarray(scene.domain.lo)
+    counts = _axis_counts(lo, np.asarray(scene.domain.hi), dx)
+    wall_pad = 2.0 * scene.numerics.h_factor * dx + 2.0 * dx
+    shapes = [(w.shape, wall_pad) for w in scene.walls]
+    shapes += [(b.shape, dx) for b in scene.blocks] + [(b.shape, dx) for b in scene.bodies]
+    ranges = []
+    for shape, pad in shapes:
+        shape_lo, shape_hi = shape_bounds(shape, scene.dim)
+        axes = []
+        for a, count, s_lo, s_hi in zip(lo, counts, shape_lo, shape_hi):
+            k0 = max(0.0, math.floor((s_lo - pad - a) / dx - 0.5)) if math.isfinite(s_lo) else 0.0
+            k1 = min(count, math.ceil((s_hi + pad - a) / dx + 0.5)) if math.isfinite(s_hi) else count
+            axes.append((int(k0), int(max(k0, k1))))
+        ranges.append(axes)
+    return ranges
+
+
+def shape_lattice_points(scene: Scene) -> float:
+    """How many points `shape_lattice` lays out at most (the domain's lattice, or the sum of
+    the shapes' ranges where that is fewer), counted without laying them."""
+    dx = scene.numerics.dx
+    domain = lattice_points(np.asarray(scene.domain.lo), np.asarray(scene.domain.hi), dx)
+    ranges = sum(math.prod(float(k1 - k0) for k0, k1 in axes) for axes in shape_index_ranges(scene))
+    return min(domain, ranges)
+
+
+def shape_lattice(scene: Scene) -> np.ndarray:
+    """The points of the domain's lattice (`lattice`) in the shapes' index ranges
+    (shape_index_ranges), in the lattice's own order and bit for bit its coordinates: a
+    domain left mostly empty (the washout's room for spray above a fast bore) is not laid out."""
+    dx = scene.numerics.dx
+    lo, hi = np.asarray(scene.domain.lo), np.asarray(scene.domain.hi)
+    counts = [int(c) for c in _axis_counts(lo, hi, dx)]
+    ranges = shape_index_ranges(scene)
+    in_ranges, total = sum(math.prod(k1 - k0 for k0, k1 in axes) for axes in ranges), math.prod(counts)
+    if in_ranges >= total:
+        return lattice(lo, hi, dx)
+    if total <= 8 * in_ranges:  # a mask of the lattice's points costs less than their indices
+        mask = np.zeros(counts, dtype=bool)
+        for axes in ranges:
+            mask[tuple(slice(k0, k1) for k0, k1 in axes)] = True
+        flat = np.flatnonzero(mask)
+    else:
+        parts = []
+        for axes in ranges:
+            grids = np.meshgrid(*[np.arange(k0, k1) for k0, k1 in axes], indexing="ij")
+            parts.append(np.ravel_multi_index([g.ravel() for g in grids], counts))
+        flat = np.sort(np.concatenate(parts))  # np.unique's hashing took 6 s on 5M points
+        flat = flat[np.concatenate(([True], flat[1:] != flat[:-1]))]
+    index = np.unravel_index(flat, counts)
+    return np.stack([a + (k + 0.5) * dx for a, k in zip(lo, index)], axis=1)
+
+
+def check_lattice_fits(scene: Scene) -> None:
+    """Refuse (SceneError naming numerics.dx) a scene whose lattice (shape_lattice) would take
+    more than this machine's memory to lay out alone, before allocating any of it."""
+    dx = scene.numerics.dx
+    lo, hi = np.asarray(scene.domain.lo), np.asarray(scene.domain.hi)
+    count = shape_lattice_points(scene)
+    memory = physical_memory_bytes()
+    if memory is not None and count * LATTICE_POINT_BYTES > memory:
+        raise SceneError(
+            f"numerics.dx: {dx:g} m puts {count:.3g} lattice points in the shapes of the domain of "
+            f"{' x '.join(f'{b - a:.3g}' for a, b in zip(lo, hi))} m, which take at least "
+            f"{gigabytes(count * LATTICE_POINT_BYTES)} to lay out, more than this machine's "
+            f"{gigabytes(memory)}; use a larger dx or smaller shapes"
+        )
 
 
 @dataclass(frozen=True)
@@ -262,9 +323,8 @@ def build_particles(scene: Scene) -> ParticleSet:
     """
     dim = scene.dim
     dx = scene.numerics.dx
-    lo, hi = np.asarray(scene.domain.lo), np.asarray(scene.domain.hi)
-    check_lattice_fits(lo, hi, dx)
-    points = lattice(lo, hi, dx)
+    check_lattice_fits(scene)
+    points = shape_lattice(scene)
     support = 2.0 * scene.numerics.h_factor * dx
 
     wall_of = np.full(points.shape[0], -1)

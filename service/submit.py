@@ -6,11 +6,10 @@ import hashlib
 import json
 from dataclasses import dataclass
 
-import numpy as np
 from pydantic import BaseModel
 
 from engine.estimate import Estimate, estimate
-from engine.geometry import lattice_points
+from engine.geometry import shape_lattice_points
 from engine.presets import PRESETS, build_preset
 from engine.scene import Scene, SceneError, load_scene
 
@@ -61,10 +60,10 @@ def build_scene(request: JobRequest) -> Scene:
 
 
 def _lattice_bound(scene: Scene) -> float:
-    """An upper bound on the particle count: the lattice points build_particles lays over
-    the domain, counted before building anything, so that a tiny dx is refused without
-    first allocating billions of particles."""
-    return lattice_points(np.asarray(scene.domain.lo), np.asarray(scene.domain.hi), scene.numerics.dx)
+    """An upper bound on the particle count: the lattice points build_particles lays out in
+    the shapes' bounds, counted before building anything, so that a tiny dx is refused
+    without first allocating billions of particles."""
+    return shape_lattice_points(scene)
 
 
 def limit_fields(request: JobRequest | None) -> dict[str, str]:

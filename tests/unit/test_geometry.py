@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from engine import build_preset
 from engine.geometry import contains, push_outside, wall_normals
 from engine.scene import Box
 
@@ -81,3 +82,40 @@ def test_grown_shapes_move_every_face_out_by_the_margin():
     assert shape_measure(out, 2) == pytest.approx(3.0 + 8 * 0.1 + 5 * 0.01 - 0.01)
     assert out.vertices[3] == pytest.approx([1.1, 1.1])  # the reflex corner, where its two edges meet
     assert math.isclose(out.vertices[0][0], -0.1) and math.isclose(out.vertices[0][1], -0.1)
+
+
+@pytest.mark.parametrize(
+    ("preset", "parameters"),
+    [
+        ("bridge_washout", {"inflow_velocity": 40.0}),  # 33 m of room for spray above the deck
+        ("bridge_washout", {"dim": 3, "dx": 0.5}),
+        ("floating_box", {}),
+        ("dam_break", {}),
+    ],
+)
+def test_particles_from_the_shapes_lattice_are_those_of_the_whole_domains(monkeypatch, preset, parameters):
+    """build_particles lays out only the lattice points in the shapes' padded bounds
+    (shape_lattice); the particles, their order and every coordinate are those it made from
+    the whole domain's lattice, which it laid out before."""
+    import engine.geometry
+
+    scene = build_preset(preset, **parameters)
+    from_shapes = engine.geometry.build_particles(scene)
+    lo, hi = np.asarray(scene.domain.lo), np.asarray(scene.domain.hi)
+    whole_domain = engine.geometry.lattice(lo, hi, scene.numerics.dx)
+    monkeypatch.setattr(engine.geometry, "shape_lattice", lambda _: whole_domain)
+    from_domain = engine.geometry.build_particles(scene)
+    for name in ("x", "u", "kind", "group"):
+        assert np.array_equal(getattr(from_shapes, name), getattr(from_domain, name)), name
+
+
+def test_a_fast_bore_lays_out_its_shapes_not_its_room_for_spray():
+    """At 1000 m/s the washout's domain rises 100 km above the deck (room for spray of
+    v^2/g): 1.5e8 lattice points, which took minutes to lay out before `isph estimate` could
+    answer; the shapes' bounds hold 2.5% of them, and the count check reads those."""
+    from engine.geometry import lattice_points, shape_lattice_points
+
+    scene = build_preset("bridge_washout", inflow_velocity=1000.0)
+    domain = lattice_points(np.asarray(scene.domain.lo), np.asarray(scene.domain.hi), scene.numerics.dx)
+    assert domain > 1e8
+    assert shape_lattice_points(scene) < 0.05 * domain

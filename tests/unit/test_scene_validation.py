@@ -359,8 +359,11 @@ def test_particles_beyond_the_machines_memory_are_refused_before_the_run(tmp_pat
     with pytest.raises(SceneError, match=r"numerics\.dx: \d+ particles need about"):
         run(scene, out=tmp_path / "out")
     assert not (tmp_path / "out" / "results.zarr").exists()
-    monkeypatch.setattr(engine.geometry, "physical_memory_bytes", lambda: 10e6)
-    with pytest.raises(SceneError, match=r"numerics\.dx: 0\.00073 m puts 6\.47e\+05 lattice points"):
+    # the lattice laid out is the shapes' (1.04e5 points of the domain's 6.47e5), at 75 B a point
+    monkeypatch.setattr(engine.geometry, "physical_memory_bytes", lambda: 5e6)
+    with pytest.raises(
+        SceneError, match=r"numerics\.dx: 0\.00073 m puts 1\.04e\+05 lattice points in the shapes"
+    ):
         engine.geometry.build_particles(build_preset("dam_break", dx=0.146 / 200))
 
 
