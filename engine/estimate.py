@@ -38,7 +38,7 @@ from .advice import scene_warnings
 from .effects import build_effects
 from .geometry import BODY, FLUID, WALL, build_particles, lattice_points
 from .memory import gigabytes, physical_memory_bytes
-from .scene import Scene, SceneError, load_scene, speed_scale
+from .scene import Scene, SceneError, load_scene, surface_speed_scale
 from .state import initial_state
 from .step import Stepper
 
@@ -183,15 +183,8 @@ def format_seconds(seconds: float) -> str:
     return f"{seconds / 86400:.3g} days"
 
 
-def velocity_scale(scene: Scene, z_surface: np.ndarray) -> float:
-    """U = |u_inflow| + sqrt(2 g H), H the drop over the free-surface heights z_surface (m),
-    or the initial flow's or a body's speed if larger (m/s)."""
-    height = float(z_surface.max() - z_surface.min()) if z_surface.size else 0.0
-    return speed_scale(scene, height)
-
-
 def at_rest(scene: Scene, scale: float) -> bool:
-    """Nothing drives a flow: no speed in the scene (velocity_scale zero: a level free surface,
+    """Nothing drives a flow: no speed in the scene (surface_speed_scale zero: a level free surface,
     no inflow, no initial velocity), no bodies and no body force."""
     return scale == 0.0 and not scene.bodies and not any(e.kind == "body_force" for e in scene.effects)
 
@@ -270,7 +263,7 @@ def estimate(scene: Scene | dict) -> Estimate:
     n_mean, n_end = counts_over_the_run(scene, state.n, stepper.effects)  # before the pairs below
     z_surface = state.x[stepper.free_surface(state) & (state.kind == FLUID), -1]
     with np.errstate(over="ignore", invalid="ignore"):  # absurd speeds and forces are refused below
-        scale = velocity_scale(scene, z_surface)
+        scale = surface_speed_scale(scene, z_surface)
         dt = scene.numerics.dt if scene.numerics.dt is not None else stepper.stable_dt(state, scale)
     if not (math.isfinite(dt) and dt > 0) or scene.t_end / dt > 1e12:
         raise SceneError(

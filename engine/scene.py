@@ -695,6 +695,14 @@ def speed_scale(scene: Scene, height: float) -> float:
     return scale
 
 
+def surface_speed_scale(scene: Scene, z_surface: np.ndarray) -> float:
+    """U = |u_inflow| + sqrt(2 g H), H the drop over the free-surface heights z_surface (m),
+    or the initial flow's or a body's speed if larger (m/s): the cost estimate's velocity
+    scale, and the speed a fixed dt's advice is made for."""
+    height = float(z_surface.max() - z_surface.min()) if z_surface.size else 0.0
+    return speed_scale(scene, height)
+
+
 class SceneError(ValueError):
     """A scene that cannot be run, with a message naming the field and the reason."""
 

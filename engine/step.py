@@ -78,7 +78,7 @@ from .free_surface import (
     missing_moment,
     surface_profile,
 )
-from .geometry import BODY, WALL, contains, push_outside, wall_normals
+from .geometry import BODY, FLUID, WALL, contains, push_outside, wall_normals
 from .kernels import Kernel
 from .neighbours import PairList, PairSearch, Periodicity, column_bounds
 from .operators import (
@@ -93,7 +93,7 @@ from .operators import (
     touching,
 )
 from .pressure import PressureSolver, assemble_ppe
-from .scene import Scene, speed_scale
+from .scene import Scene, speed_scale, surface_speed_scale
 from .state import ParticleState
 from .workers import Workers
 
@@ -921,6 +921,18 @@ class Stepper:
         k = int(np.argmax(speed2))
         return math.sqrt(float(speed2[k])), k
 
+    def _fixed_dt_advice(self, state: ParticleState, u_max: float) -> str:
+        """The dt to use instead of a fixed one too large: CFL h / U at the larger of the
+        fastest particle's speed and the scene's speed scale over its free surface now
+        (scene.surface_speed_scale, as the cost estimate's warning takes it at t = 0), so
+        that a run stopped early in its flow is not told a dt the flow soon outgrows."""
+        scale = surface_speed_scale(self.scene, state.x[state.free_surface & (state.kind == FLUID), -1])
+        speed, which = (
+            (u_max, "the fastest particle's") if u_max >= scale else (scale, "the scene's speed scale")
+        )
+        cfl = self.scene.numerics.cfl
+        return f"use dt <= {cfl * self.kernel.h / speed:.3g} s (cfl {cfl:g} at {which} {speed:.3g} m/s)"
+
     def _check_runaway(self, ctx: StepContext, where: str, fastest: tuple[float, int]) -> None:
         """Stop a run whose flow has run away: a particle RUNAWAY_FACTOR times faster than
         anything the scene drives (scene.speed_scale). The adaptive dt follows such a
@@ -949,11 +961,10 @@ class Stepper:
         if courant <= self.CFL_LIMIT:
             return
         if self.scene.numerics.dt is not None:
-            safe = self.scene.numerics.cfl * self.kernel.h / u_max
             raise SimulationError(
                 f"CFL violated at {where}: the fastest particle ({u_max:.3g} m/s) moves {courant:.2f} "
-                f"smoothing lengths per step with the fixed dt = {ctx.dt:.3g} s; use dt <= {safe:.3g} s "
-                "or leave dt unset (adaptive)"
+                f"smoothing lengths per step with the fixed dt = {ctx.dt:.3g} s; "
+                f"{self._fixed_dt_advice(ctx.state, u_max)} or leave dt unset (adaptive)"
             )
         raise SimulationError(
             f"CFL violated at {where}: the fastest particle ({u_max:.3g} m/s) moves {courant:.2f} "

@@ -10,6 +10,7 @@ The cases in KNOWN_FAILURES fail today and are strict xfails, so that a fix show
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -73,10 +74,18 @@ def test_long_still_tank_stays_at_rest():
 
 
 def test_a_fixed_dt_that_is_too_large_stops_with_the_dt_that_would_do():
+    """The dt advised is made for the scene's speed scale, not only for the fastest particle
+    when the run stopped (1.07 m/s at t = 0.05 s, which had advised 0.0022 s: at that dt the
+    run stops again at t = 0.27 s, its fastest particle at 5.1 m/s): a run with it goes to
+    the end."""
     summary = run(build_preset("dam_break", dx=0.146 / 20, t_end=0.3, dt=0.01))
     assert summary.status == "failed"
     assert "CFL violated" in summary.error and "fixed dt = 0.01 s" in summary.error
-    assert "use dt <=" in summary.error and "step" in summary.error
+    assert "step" in summary.error and "at the scene's speed scale" in summary.error
+    advised = float(re.search(r"use dt <= ([0-9.e-]+) s", summary.error).group(1))
+    assert advised < 0.0015
+    again = run(build_preset("dam_break", dx=0.146 / 20, t_end=0.3, dt=advised))
+    assert again.status == "complete", again.error
 
 
 def test_an_adaptive_step_that_fails_is_retried_with_half_the_dt(monkeypatch):
