@@ -39,9 +39,22 @@ def run_quality(root) -> dict:
     }
 
 
+# The stability suite's density bound (tests/stability): beyond it water has been squeezed
+# or torn apart, not merely cut off at the free surface (up to the threshold's 10%).
+DENSITY_ERROR_BOUND = 0.5
+
+
 def describe(quality: dict) -> str:
-    """One line of run_quality for a person."""
+    """One line of run_quality for a person; a density error beyond DENSITY_ERROR_BOUND
+    anywhere leads it, since the bulk figures can hide a pocket of squeezed water."""
     parts = []
+    largest_anywhere = quality["density_error_max"]
+    if largest_anywhere is not None and largest_anywhere > DENSITY_ERROR_BOUND:
+        parts.append(
+            f"WARNING: the density error reached {largest_anywhere:.0%} (the stability bound is "
+            f"{DENSITY_ERROR_BOUND:.0%}): water was squeezed or torn apart somewhere, and the figures "
+            "near it are not to be trusted; look at the snapshots and try a smaller dx or cfl"
+        )
     if quality["bulk_density_error"] is not None:
         median, largest = quality["bulk_density_error"], quality["bulk_density_error_max"]
         parts.append(f"bulk density error {median:.2%} (at most {largest:.2%})")

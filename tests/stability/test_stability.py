@@ -175,3 +175,55 @@ def test_thin_layer_at_cfl_0_1_completes_with_the_ghost_surface():
     summary = run(_with_ghost_surface(thin_layer_over_a_floor(cfl=0.1)))
     assert summary.status == "complete", summary.error
     assert np.asarray(summary.history["diagnostics/max_speed"]).max() < 3.163
+
+
+def _held_box_in_still_water(as_wall: bool, t_end: float = 0.5):
+    """floating_box with its box held (motion = fixed) where it is placed, piercing the still
+    surface (0.06 m of its 0.2 m under water); as_wall: the same box as a wall instead,
+    the water laid out round it."""
+    data = build_preset("floating_box", motion="fixed", t_end=t_end).model_dump()
+    if as_wall:
+        box = data["bodies"].pop(0)["shape"]
+        (x0, z0), (x1, _) = box["lo"], box["hi"]
+        data["walls"].append({"name": "box", "shape": box})
+        water = data["blocks"][0]["shape"]
+        (w0, _), (w1, surface) = water["lo"], water["hi"]
+        outline = [[w0, 0.0], [w1, 0.0], [w1, surface], [x1, surface], [x1, z0], [x0, z0], [x0, surface]]
+        data["blocks"][0]["shape"] = {"kind": "polygon", "vertices": outline + [[w0, surface]]}
+        data["effects"] = [e for e in data["effects"] if e["kind"] != "bodies"]
+        data["probes"] = []
+    return load_scene(data)
+
+
+# 2% of sqrt(g H), the long still tank's bound, H the floating_box preset's depth 0.5 m
+STILL_SPEED_BOUND = 0.02 * math.sqrt(9.81 * 0.5)
+
+
+def test_a_wall_piercing_still_water_leaves_it_at_rest():
+    """The held box of the case below, as a wall: the water round it stays at rest
+    (measured 3.7e-7 m/s by t = 0.5 s)."""
+    scene = _held_box_in_still_water(as_wall=True)
+    summary = run(scene)
+    assert summary.status == "complete", summary.error
+    assert np.asarray(summary.history["diagnostics/max_speed"]).max() < 1e-3 * STILL_SPEED_BOUND
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason=(
+        "a held body takes part in the projection as water (fictitious domain): its part above "
+        "the surface, at p = 0 on its dry faces, is a column the solve lets fall, and its pressure "
+        "under the box is 313 Pa where the water needs the hydrostatic 590. The water under the box "
+        "sinks at 0.03 m/s by t = 0.03 s, the contact line runs off at 0.08 m/s, and the kinetic "
+        "energy grows (0.026 J/m at 0.05 s, 0.19 at 1 s, 3.0 at 3 s; a user review). As a wall "
+        "(the test above) the same box leaves the water at rest"
+    ),
+)
+def test_a_held_body_piercing_still_water_leaves_it_at_rest():
+    """Still water round a held box that pierces its surface stays at rest: spurious speeds
+    below 2% of sqrt(g H), as in the long still tank. Measured 0.11 m/s at t = 0.05 s and 0.3
+    by t = 0.5 s against the bound 0.044."""
+    scene = _held_box_in_still_water(as_wall=False)
+    summary = run(scene)
+    assert summary.status == "complete", summary.error
+    assert np.asarray(summary.history["diagnostics/max_speed"]).max() < STILL_SPEED_BOUND

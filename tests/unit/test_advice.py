@@ -163,7 +163,10 @@ def test_run_quality_counts_what_the_numerics_missed():
     line = describe(quality)
     assert "bulk density error 0.25% (at most 0.40%)" in line and "missed its tolerance on 2 row(s)" in line
     assert "4 particle(s) left as spray" in line and "3 step(s) retried" in line
-    assert "not an error bar on the figures" in line
+    assert "not an error bar on the figures" in line and "WARNING" not in line
+    # a pocket of water squeezed to 2.5 rho0 (a user review: 149%, under a bulk line of 1.19%)
+    squeezed = describe(quality | {"density_error_max": 1.49})
+    assert squeezed.startswith("run quality: WARNING: the density error reached 149%")
 
 
 def test_bearing_utilisation_is_the_release_criterions_demand_over_capacity():
