@@ -283,14 +283,42 @@ def setting_warnings(scene: Scene) -> list[str]:
     )
 
 
+def effect_limit_warnings(scene: Scene, effect_limits: dict[str, float], cfl_dt: float) -> list[str]:
+    """A fixed dt above the least of the effects' own stability limits (s, by effect name;
+    the adaptive rule takes them all: viscous diffusion's 0.125 h^2/nu, Morris et al.
+    1997), where that limit is below `cfl_dt`, the dt the CFL warning advises (inf: none):
+    beyond it the effect amplifies what it should damp, and the run is stopped later by
+    whatever it sets off (a CFL violation, for a viscosity ten times too stiff)."""
+    dt = scene.numerics.dt
+    if dt is None or not effect_limits:
+        return []
+    name, limit = min(effect_limits.items(), key=lambda item: item[1])
+    if dt <= limit or limit >= cfl_dt:
+        return []
+    return [
+        f"numerics.dt: the fixed dt = {dt:.3g} s is above the {name} effect's stability limit "
+        f"{limit:.3g} s; the run is likely to become unstable. Use dt <= {limit:.3g} s or leave dt "
+        "unset (adaptive)"
+    ]
+
+
 def scene_warnings(
-    scene: Scene, state: ParticleState, velocity_scale: float, h: float, cfl_limit: float, dt: float
+    scene: Scene,
+    state: ParticleState,
+    velocity_scale: float,
+    h: float,
+    cfl_limit: float,
+    dt: float,
+    effect_limits: dict[str, float] | None = None,
 ):
     """All of the above, as a tuple of messages that each name the field to change; dt (s)
-    is the step the run is expected to take."""
+    is the step the run is expected to take, effect_limits each effect's stable dt (s)."""
+    cfl_warned = time_step_warnings(scene, velocity_scale, h, cfl_limit)
+    cfl_dt = scene.numerics.cfl * h / velocity_scale if cfl_warned else math.inf
     return tuple(
         body_warnings(scene, state)
-        + time_step_warnings(scene, velocity_scale, h, cfl_limit)
+        + cfl_warned
+        + effect_limit_warnings(scene, effect_limits or {}, cfl_dt)
         + history_warnings(scene, dt)
         + setting_warnings(scene)
     )

@@ -501,3 +501,19 @@ def test_plan_centre_is_the_sections_centroid():
     shape = Polygon(vertices=[[0, 0], [2, 0], [2, 1], [1, 1], [1, 2], [0, 2]], span=(0.0, 4.0))
     assert plan_centre(shape, 3) == pytest.approx([5.0 / 6.0, 2.0])
     assert plan_centre(Polygon(vertices=shape.vertices), 2) == pytest.approx([5.0 / 6.0])
+
+
+def test_a_fixed_dt_above_the_viscous_limit_is_warned_of_before_the_run():
+    """nu = 0.03 m^2/s at the dam break's default dx puts viscous diffusion's limit
+    0.125 h^2/nu at 3.75e-4 s: a fixed dt of 1e-3 s ran away and stopped at step 125 as a
+    CFL violation (a user review), with no word of it before; the default viscosity's limit
+    is far above any dt the CFL rule allows, so no warning there."""
+    from engine import build_preset, load_scene
+    from engine.estimate import estimate
+
+    data = build_preset("dam_break", dt=0.001).model_dump()
+    assert not any("viscosity effect" in w for w in estimate(load_scene(data)).warnings)
+    next(e for e in data["effects"] if e["kind"] == "viscosity")["nu"] = 0.03
+    warned = [w for w in estimate(load_scene(data)).warnings if "viscosity effect" in w]
+    assert len(warned) == 1 and warned[0].startswith("numerics.dt: the fixed dt = 0.001 s")
+    assert "stability limit 0.000375 s" in warned[0]
