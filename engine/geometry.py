@@ -191,12 +191,20 @@ def wall_normals(
     solid = np.zeros(candidates.shape[0], dtype=bool)
     for shape in shapes:
         solid |= contains(shape, candidates, dim)
+    if solid.all():
+        raise SceneError(
+            f"numerics.dx: at dx = {dx:g} m no lattice point next to the walls is open; the walls "
+            "leave no room for water: use a smaller dx"
+        )
     return _towards_nearest(candidates[~solid], points)
 
 
 def _towards_nearest(open_points: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Unit vectors from each point to the nearest of `open_points`, averaged over ties."""
-    distance, nearest = cKDTree(open_points).query(points, k=8)
+    """Unit vectors from each point to the nearest of `open_points` (at least one), averaged
+    over ties among the 8 nearest (all of them where there are fewer)."""
+    distance, nearest = cKDTree(open_points).query(points, k=min(8, open_points.shape[0]))
+    if distance.ndim == 1:  # query with k = 1 drops the neighbour axis
+        distance, nearest = distance[:, None], nearest[:, None]
     tie = distance <= distance[:, :1] * (1.0 + 1e-9)
     offset = open_points[nearest] - points[:, None, :]  # (k, 8, dim)
     unit = offset / distance[:, :, None]

@@ -119,3 +119,17 @@ def test_a_fast_bore_lays_out_its_shapes_not_its_room_for_spray():
     domain = lattice_points(np.asarray(scene.domain.lo), np.asarray(scene.domain.hi), scene.numerics.dx)
     assert domain > 1e8
     assert shape_lattice_points(scene) < 0.05 * domain
+
+
+def test_walls_with_fewer_than_eight_open_points_near_them_get_normals():
+    """At dx = 0.2 m the dam break's 0.58 m tank has six open lattice points next to its
+    walls: the normals' query for the 8 nearest had raised IndexError through `isph
+    estimate` and `isph run` (a user review); now the nearest there are serve."""
+    from engine.estimate import estimate
+
+    cost = estimate(build_preset("dam_break", dx=0.2))
+    assert cost.n_fluid == 1 and cost.n_wall == 27
+    floor = Box(lo=[-0.1, -0.1], hi=[0.3, 0.0])
+    points = np.array([[0.05, -0.05], [0.15, -0.05]])
+    normals = wall_normals([floor], points, np.array([-0.1, -0.1]), np.array([0.3, 0.1]), 0.1, 2, 0.1)
+    assert np.allclose(normals, [[0.0, 1.0], [0.0, 1.0]])
