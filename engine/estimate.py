@@ -308,5 +308,26 @@ def estimate(scene: Scene | dict) -> Estimate:
         ),
         warnings=scene_warnings(
             scene, state, scale, stepper.kernel.h, stepper.CFL_LIMIT, float(dt), effect_limits(stepper, state)
-        ),
+        )
+        + tuple(water_share_warnings(scene.dim, unknowns_mean / n_mean)),
     )
+
+
+# The largest share of water (and body) particles among the accuracy-cost study's 3D runs
+# (the 3D tank at dx 0.05 m; its dam breaks and washouts hold 6-17%), which fit the one cost
+# per particle-step: a 3D water particle has some 70 neighbours to a wall particle's few.
+STUDY_3D_WATER_SHARE = 0.25
+
+
+def water_share_warnings(dim: int, water_share: float) -> list[str]:
+    """A 3D scene whose particles are more water than any the cost model was fitted to: a
+    user review measured such runs at 2.1-3.3 times their estimate (the 3D tank at dx
+    0.02 m, 48% water, 3.0-3.3; the washout over its default 12.2 m span at dx 0.5 m, 35%,
+    2.4; the dam break 0.3 m wide, 32%, 2.1)."""
+    if dim != 3 or water_share <= STUDY_3D_WATER_SHARE:
+        return []
+    return [
+        f"estimate: {water_share:.0%} of this 3D scene's particles are water, more than in any run "
+        f"the cost model was fitted to (at most {STUDY_3D_WATER_SHARE:.0%}); such runs have taken 2 "
+        "to 3 times the estimated wall time (docs/performance.md, the cost model)"
+    ]

@@ -181,3 +181,14 @@ def test_isph_estimate_warns_when_the_machine_is_busy(monkeypatch, capsys):
     monkeypatch.setattr(os, "getloadavg", lambda: (0.0, 0.0, 0.0))
     assert main(["estimate", "bridge_washout", "--set", "dx=1"]) == 0
     assert "this machine is busy" not in capsys.readouterr().out
+
+
+def test_a_3d_scene_mostly_of_water_is_warned_that_the_estimate_may_be_short():
+    """The 3D cost model was fitted to runs of at most 25% water; a user review measured the
+    3D tank at dx 0.02 m (48% water) at 3.0-3.3 times its estimate. The 3D dam break at its
+    default span (14%) and any 2D scene get no such warning."""
+    mostly_water = estimate(build_preset("hydrostatic_tank", dim=3, dx=0.04, t_end=0.1))
+    (warning,) = [w for w in mostly_water.warnings if w.startswith("estimate:")]
+    assert "of this 3D scene's particles are water" in warning and "2 to 3 times" in warning
+    for scene in (build_preset("dam_break", dim=3, dx=0.146 / 8), build_preset("hydrostatic_tank", dx=0.02)):
+        assert not [w for w in estimate(scene).warnings if w.startswith("estimate:")]
