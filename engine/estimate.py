@@ -166,14 +166,17 @@ class Estimate:
             f"{self.n_particles} particles ({self.n_fluid} fluid, {self.n_wall} wall, {self.n_body} body"
             + (f"; about {self.n_particles_end} by t_end with the inflow's" if self.n_added else "")
             + "), "
-            f"about {self.steps} steps of {self.dt:.3g} s to t = {self.t_end:g} s "
-            f"with about {self.ppe_iterations:.0f} PPE iterations each, "
+            f"about {self.steps} step{'s' if self.steps != 1 else ''} of {self.dt:.3g} s to t = "
+            f"{self.t_end:g} s with about {self.ppe_iterations:.2g} PPE iterations each, "
             f"about {format_seconds(self.wall_seconds)} and {self.memory_bytes / 1e6:.0f} MB"
         )
 
 
 def format_seconds(seconds: float) -> str:
-    """A duration as a user reads it: s, min, h or days."""
+    """A duration as a user reads it: s (two figures below 10 s: a short run is not "0 s"),
+    min, h or days."""
+    if seconds < 10:
+        return f"{seconds:.2g} s"
     if seconds < 120:
         return f"{seconds:.0f} s"
     if seconds < 7200:

@@ -72,7 +72,7 @@ def render_report(directory: str | Path, source: str | None = None) -> str:
 
     sections = [
         _heading(scene, attrs, status, t_reached),
-        _cost_section(scene, attrs),
+        _cost_section(scene, attrs, _start_count(root, attrs)),
         _bodies_section(figures, dim, t_reached, complete),
         _quality_section(quality),
         _stages_section(attrs.get("stage_seconds") or {}),
@@ -133,7 +133,19 @@ def _heading(scene: dict, attrs: dict, status: str, t_reached: float | None) -> 
     return "\n".join(lines)
 
 
-def _cost_section(scene: dict, attrs: dict) -> str:
+def _start_count(root, attrs: dict) -> int | None:
+    """The run's particles at its start: the count at its end (attrs n_particles) less the
+    water an inflow added and an outflow took (diagnostics/n_fluid, first row to last)."""
+    if "n_particles" not in attrs:
+        return None
+    n_fluid = root["diagnostics"]["n_fluid"] if "n_fluid" in root["diagnostics"] else None
+    if n_fluid is None or n_fluid.shape[0] == 0:
+        return None
+    rows = written_time(root).size
+    return int(attrs["n_particles"] - n_fluid[rows - 1] + n_fluid[0])
+
+
+def _cost_section(scene: dict, attrs: dict, start_count: int | None) -> str:
     """The estimate made before a run (engine.estimate) against what this one took, and the
     warnings about what the settings weaken in the answer."""
     try:
@@ -142,7 +154,7 @@ def _cost_section(scene: dict, attrs: dict) -> str:
         return f"<h2>Cost</h2><p>No estimate for this scene with this engine: {_text(exc)}</p>"
     took, peak = attrs.get("wall_seconds"), attrs.get("peak_memory_bytes")
     rows = [
-        ["particles at the start", f"{cost.n_particles:,}", f"{cost.n_particles:,}"],
+        ["particles at the start", f"{cost.n_particles:,}", f"{start_count:,}" if start_count else "n/a"],
         [
             "particles at t_end",
             f"{cost.n_particles_end:,}",
