@@ -903,10 +903,18 @@ class Stepper:
             )
         if outside.any():
             k = int(np.flatnonzero(outside)[0])
+            # Where the domain's edge next to it is a wall's, it went through that wall.
+            edge = np.clip(state.x[k : k + 1], lo, hi)
+            through = [w.name for w in self.scene.walls if contains(w.shape, edge, self.scene.dim)[0]]
+            advice = (
+                f"it went through wall {through[0]!r}, which did not hold it: try a tighter ppe_rtol, "
+                "a lower cfl or a smaller dx"
+                if through
+                else "enlarge the domain, or lower cfl if the flow is not meant to leave"
+            )
             raise SimulationError(
                 f"particle {k} left the domain at {where}, at position "
-                f"{np.round(state.x[k], 6).tolist()} m ({outside.sum()} outside); enlarge the "
-                "domain, or lower cfl if the flow is not meant to leave",
+                f"{np.round(state.x[k], 6).tolist()} m ({outside.sum()} outside); {advice}",
                 retryable=True,
             )
 
@@ -933,6 +941,12 @@ class Stepper:
         cfl = self.scene.numerics.cfl
         return f"use dt <= {cfl * self.kernel.h / speed:.3g} s (cfl {cfl:g} at {which} {speed:.3g} m/s)"
 
+    @staticmethod
+    def _particle(state: ParticleState, k: int) -> str:
+        """Particle k for a message: its index, the body it belongs to if any, its position."""
+        body = f" of body {state.bodies[int(state.group[k])].name!r}" if state.kind[k] == BODY else ""
+        return f"particle {k}{body} at {np.round(state.x[k], 6).tolist()} m"
+
     def _check_runaway(self, ctx: StepContext, where: str, fastest: tuple[float, int]) -> None:
         """Stop a run whose flow has run away: a particle RUNAWAY_FACTOR times faster than
         anything the scene drives (scene.speed_scale). The adaptive dt follows such a
@@ -944,8 +958,8 @@ class Stepper:
             return
         scale = self.runaway_speed / self.RUNAWAY_FACTOR
         raise SimulationError(
-            f"the flow has become unstable at {where}: particle {k} at "
-            f"{np.round(ctx.state.x[k], 6).tolist()} m moves at {u_max:.3g} m/s, more than "
+            f"the flow has become unstable at {where}: {self._particle(ctx.state, k)} moves at "
+            f"{u_max:.3g} m/s, more than "
             f"{self.RUNAWAY_FACTOR:g} times the scene's speed scale {scale:.3g} m/s (inflow plus a fall "
             "through the domain's height, or the initial velocities); try a lower cfl, a lower alpha, "
             "a tighter ppe_rtol or a smaller dx"
@@ -962,12 +976,14 @@ class Stepper:
             return
         if self.scene.numerics.dt is not None:
             raise SimulationError(
-                f"CFL violated at {where}: the fastest particle ({u_max:.3g} m/s) moves {courant:.2f} "
+                f"CFL violated at {where}: the fastest particle ({u_max:.3g} m/s; "
+                f"{self._particle(ctx.state, k)}) moves {courant:.2f} "
                 f"smoothing lengths per step with the fixed dt = {ctx.dt:.3g} s; "
                 f"{self._fixed_dt_advice(ctx.state, u_max)} or leave dt unset (adaptive)"
             )
         raise SimulationError(
-            f"CFL violated at {where}: the fastest particle ({u_max:.3g} m/s) moves {courant:.2f} "
+            f"CFL violated at {where}: the fastest particle ({u_max:.3g} m/s; "
+            f"{self._particle(ctx.state, k)}) moves {courant:.2f} "
             "smoothing lengths per step; try a lower cfl or a smaller dx",
             retryable=True,
         )

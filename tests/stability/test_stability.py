@@ -82,6 +82,7 @@ def test_a_fixed_dt_that_is_too_large_stops_with_the_dt_that_would_do():
     assert summary.status == "failed"
     assert "CFL violated" in summary.error and "fixed dt = 0.01 s" in summary.error
     assert "step" in summary.error and "at the scene's speed scale" in summary.error
+    assert re.search(r"the fastest particle \(1\.07 m/s; particle \d+ at \[[-0-9., e]+\] m\)", summary.error)
     advised = float(re.search(r"use dt <= ([0-9.e-]+) s", summary.error).group(1))
     assert advised < 0.0015
     again = run(build_preset("dam_break", dx=0.146 / 20, t_end=0.3, dt=advised))
@@ -227,3 +228,13 @@ def test_a_held_body_piercing_still_water_leaves_it_at_rest():
     summary = run(scene)
     assert summary.status == "complete", summary.error
     assert np.asarray(summary.history["diagnostics/max_speed"]).max() < STILL_SPEED_BOUND
+
+
+def test_a_particle_that_goes_through_a_wall_is_not_told_to_enlarge_the_domain():
+    """At ppe_rtol 0.9 the dam break's corner does not hold its water: a particle leaves the
+    domain through the floor at t = 0.051 s. The stop said "enlarge the domain" (a user
+    review); it names the wall and what to tighten."""
+    summary = run(build_preset("dam_break", ppe_rtol=0.9))
+    assert summary.status == "failed"
+    assert "left the domain" in summary.error and "went through wall 'floor'" in summary.error
+    assert "tighter ppe_rtol" in summary.error and "enlarge the domain" not in summary.error
