@@ -275,11 +275,64 @@ def inflow_warnings(scene: Scene) -> list[str]:
     return warnings
 
 
+# The lightest free body the stability suite covers (its light body rising from deep, 0.2 rho0).
+LIGHTEST_COVERED_BODY = 0.2
+# Above this cfl most steps fail the CFL check and are taken again at half the dt (the
+# dam break at cfl 1: 69 retries in 93 steps, slower than at 0.5 with none; a user review).
+CFL_WITHOUT_RETRIES = 0.5
+# The free-surface threshold of every validation and stability case, and how far from it a
+# setting is warned: the dam break stops before t = 0.3 s at 0.5 and at 0.01, runs at 0.7.
+FREE_SURFACE_THRESHOLD = 0.9
+FREE_SURFACE_THRESHOLD_SPREAD = 0.15
+
+
+def numerics_warnings(scene: Scene) -> list[str]:
+    """Valid numerics the suites do not cover and that go wrong (user reviews): a pressure
+    gradient other than the corrected one (still water does not stay at rest), a cfl above
+    CFL_WITHOUT_RETRIES, a free-surface threshold far from FREE_SURFACE_THRESHOLD, a free body
+    lighter than LIGHTEST_COVERED_BODY rho0."""
+    num, rho0 = scene.numerics, scene.fluid.rho0
+    warnings = []
+    if num.pressure_gradient != "corrected":
+        warnings.append(
+            f"numerics.pressure_gradient: {num.pressure_gradient!r} is kept for the energy studies "
+            "(docs/stability.md), not for results: with it still water does not stay at rest (the "
+            "hydrostatic tank reaches 1.1 m/s by t = 0.5 s with 'symmetric'; with 'difference' it "
+            "throws water out by t = 0.12 s); leave it 'corrected'"
+        )
+    if num.cfl > CFL_WITHOUT_RETRIES:
+        warnings.append(
+            f"numerics.cfl: {num.cfl:g} is above {CFL_WITHOUT_RETRIES:g}: most steps will move the "
+            "fastest particle more than the CFL check allows and be taken again at half the dt, "
+            f"which costs more than cfl {CFL_WITHOUT_RETRIES:g}"
+        )
+    if abs(num.free_surface_threshold - FREE_SURFACE_THRESHOLD) > FREE_SURFACE_THRESHOLD_SPREAD:
+        warnings.append(
+            f"numerics.free_surface_threshold: {num.free_surface_threshold:g} is far from "
+            f"{FREE_SURFACE_THRESHOLD:g}, which every validation and stability case uses: too low, "
+            "surface particles are not held at p = 0 and the water is squeezed or runs away (the dam "
+            "break stops before t = 0.3 s at 0.5)"
+        )
+    for k, body in enumerate(scene.bodies):
+        if body.motion == "free" and body.density < LIGHTEST_COVERED_BODY * rho0:
+            warnings.append(
+                f"bodies[{k}] ({body.name}).density: {body.density:g} kg/m^3 is below "
+                f"{LIGHTEST_COVERED_BODY:g} rho0, the lightest body the stability suite covers: the "
+                "force on so light a body swings from step to step (at 0.05 rho0 the vertical force "
+                "changed sign in half the steps) and below about 0.02 rho0 the run becomes unstable"
+            )
+    return warnings
+
+
 def setting_warnings(scene: Scene) -> list[str]:
     """Valid values that are likely mistyped or unintended, from the scene alone: densities,
-    gravity, bearings and inflows (the functions above)."""
+    gravity, bearings, inflows and numerics (the functions above)."""
     return (
-        density_warnings(scene) + gravity_warnings(scene) + bearing_warnings(scene) + inflow_warnings(scene)
+        density_warnings(scene)
+        + gravity_warnings(scene)
+        + bearing_warnings(scene)
+        + inflow_warnings(scene)
+        + numerics_warnings(scene)
     )
 
 

@@ -517,3 +517,25 @@ def test_a_fixed_dt_above_the_viscous_limit_is_warned_of_before_the_run():
     warned = [w for w in estimate(load_scene(data)).warnings if "viscosity effect" in w]
     assert len(warned) == 1 and warned[0].startswith("numerics.dt: the fixed dt = 0.001 s")
     assert "stability limit 0.000375 s" in warned[0]
+
+
+def test_numerics_the_suites_do_not_cover_are_warned_of():
+    """A pressure gradient other than the corrected one (still water runs), a cfl above 0.5
+    (most steps retried), a free-surface threshold far from 0.9 and a free body lighter than
+    0.2 rho0 (a user review of hard cases); the defaults and the suite's light body are not."""
+    from engine import build_preset, load_scene
+
+    def warned(preset, numerics=None, **parameters):
+        data = build_preset(preset, **parameters).model_dump()
+        data["numerics"].update(numerics or {})
+        return [w for w in estimate(load_scene(data)).warnings]
+
+    assert warned("hydrostatic_tank") == [] and warned("floating_box", density_ratio=0.2) == []
+    (gradient,) = warned("hydrostatic_tank", {"pressure_gradient": "symmetric"})
+    assert gradient.startswith("numerics.pressure_gradient: 'symmetric' is kept for the energy studies")
+    (cfl,) = warned("dam_break", cfl=1.0)
+    assert cfl.startswith("numerics.cfl: 1 is above 0.5")
+    (threshold,) = warned("dam_break", {"free_surface_threshold": 0.5})
+    assert threshold.startswith("numerics.free_surface_threshold: 0.5 is far from 0.9")
+    (light,) = [w for w in warned("floating_box", density_ratio=0.05) if "stability suite" in w]
+    assert light.startswith("bodies[0] (box).density: 50 kg/m^3 is below 0.2 rho0")
