@@ -718,7 +718,8 @@ class PressureSolver:
         self._fresh_iterations = int(saved["fresh_iterations"])
         self._recompute = bool(saved.get("recompute", 0))
 
-    def _cg(self, system: PPESystem, x0: np.ndarray) -> tuple[np.ndarray, int]:
+    def _cg(self, system: PPESystem, x0: np.ndarray, maxiter: int | None = None) -> tuple[np.ndarray, int]:
+        """CG from x0 for at most `maxiter` iterations (default self.maxiter): p and the count."""
         count = [0]
 
         def tick(_):
@@ -730,7 +731,7 @@ class PressureSolver:
             x0=x0,
             rtol=self.rtol,
             atol=0.0,
-            maxiter=self.maxiter,
+            maxiter=self.maxiter if maxiter is None else maxiter,
             M=self._preconditioner,
             callback=tick,
         )
@@ -762,8 +763,8 @@ class PressureSolver:
             else:
                 self._galerkin(system.matrix)
                 self._recompute = True
-            if residual > self.rtol:
-                p, more = self._cg(system, p)
+            if residual > self.rtol and iterations < self.maxiter:  # maxiter caps the solve's total
+                p, more = self._cg(system, p, self.maxiter - iterations)
                 iterations += more
                 residual = float(np.linalg.norm(b - system.matrix @ p)) / b_norm
         if rebuilt:

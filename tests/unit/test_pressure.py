@@ -618,3 +618,17 @@ def test_a_non_finite_right_hand_side_is_not_iterated_on(tank):
     )  # fmt: skip
     p, report = PressureSolver().solve(poisoned)
     assert report.iterations == 0 and not report.converged and np.isnan(p).all()
+
+
+def test_ppe_maxiter_caps_the_solves_iterations_in_all():
+    """numerics.ppe_maxiter is the CG iterations before a solve counts as not converged
+    (docs/scenes.md), also where a stale hierarchy is rebuilt and CG goes on: at 3 the dam
+    break had run to its end at up to 6 iterations a step (a user review); now its first
+    solve stops at 3 and the run says so."""
+    from engine import build_preset, load_scene, run
+
+    data = build_preset("dam_break", t_end=0.1).model_dump()
+    data["numerics"]["ppe_maxiter"] = 3
+    summary = run(load_scene(data))
+    assert np.max(summary.history["diagnostics/ppe_iterations"]) <= 3
+    assert summary.status == "failed" and "after 3 iterations" in summary.error
