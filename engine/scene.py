@@ -715,10 +715,25 @@ def format_validation_error(exc: Exception) -> str:
     lines = []
     for err in errors():
         loc = ".".join(str(part) for part in err.get("loc", ()))
-        msg = err.get("msg", "")
-        msg = msg.removeprefix("Value error, ")
-        lines.append(f"{loc}: {msg}" if loc else msg)
+        msg = err.get("msg", "").removeprefix("Value error, ")
+        bound = _BOUNDS.get(err.get("type", ""))
+        if bound is not None and isinstance(err.get("ctx", {}).get(bound[0]), (int, float)):
+            # pydantic writes 1e-14 as 0.00000000000001
+            msg = f"Input should be {bound[1]} {err['ctx'][bound[0]]:g}"
+        # A scene-wide check (a value error) names its own field; pydantic's own errors at the
+        # top (the scene not an object) name none.
+        named = bool(loc) or err.get("type") == "value_error"
+        lines.append(f"{loc}: {msg}" if loc else msg if named else f"scene: {msg}")
     return "; ".join(lines)
+
+
+# pydantic's bound errors: the ctx key of the bound and the words before it
+_BOUNDS = {
+    "greater_than": ("gt", "greater than"),
+    "greater_than_equal": ("ge", "greater than or equal to"),
+    "less_than": ("lt", "less than"),
+    "less_than_equal": ("le", "less than or equal to"),
+}
 
 
 def load_scene(data: dict) -> Scene:

@@ -54,7 +54,7 @@ def build_scene(request: JobRequest) -> Scene:
         return load_scene(request.scene)
     except SceneError as exc:
         field, _ = split_field(str(exc))
-        if field is not None and request.scene is not None:
+        if field is not None and request.scene is not None and field != "scene":
             field = f"scene.{field}"
         raise ApiError(422, str(exc), field=field) from None
 

@@ -775,3 +775,15 @@ def test_isph_presets_shows_one_preset_by_name(tmp_path):
 def test_a_floating_box_has_no_bearings_to_offer():
     with pytest.raises(SceneError, match=r"parameters.motion: 'bearing' is not one of free, fixed"):
         build_preset("floating_box", motion="bearing")
+
+
+def test_bound_refusals_write_the_bound_as_a_user_would_and_a_scene_that_is_no_object_is_named(tmp_path):
+    """pydantic wrote ppe_rtol's bound 1e-14 as 0.00000000000001, and a scene file holding
+    [1, 2] was refused without a field (a user review)."""
+    data = build_preset("dam_break").model_dump()
+    data["numerics"]["ppe_rtol"] = 0.0
+    bound = r"^numerics\.ppe_rtol: Input should be greater than or equal to 1e-14$"
+    with pytest.raises(SceneError, match=bound):
+        load_scene(data)
+    with pytest.raises(SceneError, match=r"^scene: Input should be a valid dictionary"):
+        load_scene([1, 2])
