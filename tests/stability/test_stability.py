@@ -202,7 +202,7 @@ STILL_SPEED_BOUND = 0.02 * math.sqrt(9.81 * 0.5)
 
 def test_a_wall_piercing_still_water_leaves_it_at_rest():
     """The held box of the case below, as a wall: the water round it stays at rest
-    (measured 3.7e-7 m/s by t = 0.5 s)."""
+    (measured 4.4e-7 m/s by t = 0.5 s)."""
     scene = _held_box_in_still_water(as_wall=True)
     summary = run(scene)
     assert summary.status == "complete", summary.error
@@ -222,7 +222,7 @@ def test_a_wall_piercing_still_water_leaves_it_at_rest():
 )
 def test_a_held_body_piercing_still_water_leaves_it_at_rest():
     """Still water round a held box that pierces its surface stays at rest: spurious speeds
-    below 2% of sqrt(g H), as in the long still tank. Measured 0.11 m/s at t = 0.05 s and 0.3
+    below 2% of sqrt(g H), as in the long still tank. Measured 0.11 m/s at t = 0.05 s and 0.31
     by t = 0.5 s against the bound 0.044."""
     scene = _held_box_in_still_water(as_wall=False)
     summary = run(scene)
