@@ -154,7 +154,8 @@ def cmd_estimate(args) -> int:
     scene = _scene_from_args(args)
     cost = estimate(scene)
     if args.json:
-        print(json.dumps(cost.as_dict(), indent=2))
+        # the machine's load is no part of the scene's estimate: a key of its own
+        print(json.dumps(cost.as_dict() | {"machine_warnings": _machine_warnings()}, indent=2))
     else:
         print(f"estimate: {cost.describe()}")
         if cost.stage_shares:

@@ -192,3 +192,19 @@ def test_a_3d_scene_mostly_of_water_is_warned_that_the_estimate_may_be_short():
     assert "of this 3D scene's particles are water" in warning and "2 to 3 times" in warning
     for scene in (build_preset("dam_break", dim=3, dx=0.146 / 8), build_preset("hydrostatic_tank", dx=0.02)):
         assert not [w for w in estimate(scene).warnings if w.startswith("estimate:")]
+
+
+def test_the_json_estimate_carries_the_busy_machine_warning_as_the_text_does(monkeypatch, capsys):
+    """`isph estimate --json` had left out the warning that a busy machine will make the run
+    take longer, which the text prints (a user review): it is under machine_warnings."""
+    import json
+
+    import engine.cli
+    import engine.workers
+
+    monkeypatch.setattr(engine.workers, "busy_machine_note", lambda: "the machine is busy (simulated)")
+    assert engine.cli.main(["estimate", "dam_break", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["machine_warnings"] == ["the machine is busy (simulated)"]
+    assert engine.cli.main(["estimate", "dam_break"]) == 0
+    assert "warning: the machine is busy (simulated)" in capsys.readouterr().out
