@@ -70,13 +70,18 @@ def body_warnings(scene: Scene, state: ParticleState) -> list[str]:
     return warnings
 
 
+def cfl_dt(scene: Scene, velocity_scale: float, h: float) -> float:
+    """The step the CFL rule gives water at `velocity_scale` (m/s): cfl h / U (s)."""
+    return scene.numerics.cfl * h / velocity_scale
+
+
 def time_step_warnings(scene: Scene, velocity_scale: float, h: float, cfl_limit: float) -> list[str]:
     """A fixed dt under which a particle at the scene's velocity scale U (m/s) would move
     more than `cfl_limit` smoothing lengths h (m) a step, which the run's CFL check stops."""
     dt = scene.numerics.dt
     if dt is None or velocity_scale <= 0 or dt * velocity_scale / h <= cfl_limit:
         return []
-    safe = scene.numerics.cfl * h / velocity_scale
+    safe = cfl_dt(scene, velocity_scale, h)
     return [
         f"numerics.dt: the fixed dt = {dt:.3g} s moves water at the scene's speed scale "
         f"({velocity_scale:.3g} m/s) {dt * velocity_scale / h:.2g} smoothing lengths a step, more than "
@@ -336,17 +341,17 @@ def setting_warnings(scene: Scene) -> list[str]:
     )
 
 
-def effect_limit_warnings(scene: Scene, effect_limits: dict[str, float], cfl_dt: float) -> list[str]:
+def effect_limit_warnings(scene: Scene, effect_limits: dict[str, float], advised_dt: float) -> list[str]:
     """A fixed dt above the least of the effects' own stability limits (s, by effect name;
     the adaptive rule takes them all: viscous diffusion's 0.125 h^2/nu, Morris et al.
-    1997), where that limit is below `cfl_dt`, the dt the CFL warning advises (inf: none):
+    1997), where that limit is below `advised_dt`, the dt the CFL warning advises (inf: none):
     beyond it the effect amplifies what it should damp, and the run is stopped later by
     whatever it sets off (a CFL violation, for a viscosity ten times too stiff)."""
     dt = scene.numerics.dt
     if dt is None or not effect_limits:
         return []
     name, limit = min(effect_limits.items(), key=lambda item: item[1])
-    if dt <= limit or limit >= cfl_dt:
+    if dt <= limit or limit >= advised_dt:
         return []
     return [
         f"numerics.dt: the fixed dt = {dt:.3g} s is above the {name} effect's stability limit "
@@ -367,11 +372,11 @@ def scene_warnings(
     """All of the above, as a tuple of messages that each name the field to change; dt (s)
     is the step the run is expected to take, effect_limits each effect's stable dt (s)."""
     cfl_warned = time_step_warnings(scene, velocity_scale, h, cfl_limit)
-    cfl_dt = scene.numerics.cfl * h / velocity_scale if cfl_warned else math.inf
+    advised = cfl_dt(scene, velocity_scale, h) if cfl_warned else math.inf
     return tuple(
         body_warnings(scene, state)
         + cfl_warned
-        + effect_limit_warnings(scene, effect_limits or {}, cfl_dt)
+        + effect_limit_warnings(scene, effect_limits or {}, advised)
         + history_warnings(scene, dt)
         + setting_warnings(scene)
     )

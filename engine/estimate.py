@@ -226,12 +226,6 @@ def inflow_particles(effects: list, t_end: float) -> list[tuple[int, float]]:
     return inflows
 
 
-def effect_limits(stepper: Stepper, state) -> dict[str, float]:
-    """Each of the scene's effects' stable dt (s) at its start, where it sets one."""
-    limits = {effect.name: float(effect.dt_limit(state)) for effect in stepper.effects}
-    return {name: limit for name, limit in limits.items() if math.isfinite(limit)}
-
-
 def counts_over_the_run(scene: Scene, n_start: int, effects: list) -> tuple[float, int]:
     """(mean, count at t_end) of the scene's particles over its run, from `n_start` with what
     its inflows add (particle_counts, inflow_particles; the domain's lattice the limit), once
@@ -310,7 +304,13 @@ def estimate(scene: Scene | dict) -> Estimate:
             [name for name, _ in stepper.stages], unknowns_mean * iterations / n_mean
         ),
         warnings=scene_warnings(
-            scene, state, scale, stepper.kernel.h, stepper.CFL_LIMIT, float(dt), effect_limits(stepper, state)
+            scene,
+            state,
+            scale,
+            stepper.kernel.h,
+            stepper.CFL_LIMIT,
+            float(dt),
+            stepper.effect_dt_limits(state),
         )
         + tuple(water_share_warnings(scene.dim, unknowns_mean / n_mean)),
     )

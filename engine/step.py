@@ -66,6 +66,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 
+from .advice import cfl_dt
 from .context import StepContext
 from .effects import EffectImpl
 from .errors import SimulationError
@@ -247,12 +248,22 @@ class Stepper:
 
     # --- time step -------------------------------------------------------------
 
+    def effect_dt_limits(self, state: ParticleState) -> dict[str, float]:
+        """Each effect's own stable dt (s) in `state`, by effect name, where it sets one (the
+        adaptive rule takes the least; the cost estimate warns of a fixed dt above it)."""
+        limits: dict[str, float] = {}
+        for effect in self.effects:  # two effects of one kind (two inflows): the lesser
+            limit = float(effect.dt_limit(state))
+            if math.isfinite(limit):
+                limits[effect.name] = min(limit, limits.get(effect.name, math.inf))
+        return limits
+
     def stable_dt(self, state: ParticleState, u_max: float) -> float:
         """The adaptive time-step rule, min(CFL h/u_max, effect limits, dt_max), for a
         fastest speed u_max (m/s); also used by the cost estimate before a run."""
         num = self.scene.numerics
         limits = [num.cfl * self.kernel.h / u_max if u_max > 0 else math.inf]
-        limits += [e.dt_limit(state) for e in self.effects]
+        limits += list(self.effect_dt_limits(state).values())
         if num.dt_max is not None:
             limits.append(num.dt_max)
         dt = min(limits)
@@ -938,8 +949,8 @@ class Stepper:
         speed, which = (
             (u_max, "the fastest particle's") if u_max >= scale else (scale, "the scene's speed scale")
         )
-        cfl = self.scene.numerics.cfl
-        return f"use dt <= {cfl * self.kernel.h / speed:.3g} s (cfl {cfl:g} at {which} {speed:.3g} m/s)"
+        advised = cfl_dt(self.scene, speed, self.kernel.h)
+        return f"use dt <= {advised:.3g} s (cfl {self.scene.numerics.cfl:g} at {which} {speed:.3g} m/s)"
 
     @staticmethod
     def _particle(state: ParticleState, k: int) -> str:
