@@ -265,10 +265,13 @@ def shape_index_ranges(scene: Scene) -> list[list[tuple[int, int]]]:
 def shape_lattice_points(scene: Scene) -> float:
     """How many points `shape_lattice` lays out at most (the domain's lattice, or the sum of
     the shapes' ranges where that is fewer), counted without laying them."""
-    dx = scene.numerics.dx
-    domain = lattice_points(np.asarray(scene.domain.lo), np.asarray(scene.domain.hi), dx)
-    ranges = sum(math.prod(float(k1 - k0) for k0, k1 in axes) for axes in shape_index_ranges(scene))
-    return min(domain, ranges)
+    domain = lattice_points(np.asarray(scene.domain.lo), np.asarray(scene.domain.hi), scene.numerics.dx)
+    return min(domain, _points_in(shape_index_ranges(scene)))
+
+
+def _points_in(ranges: list[list[tuple[int, int]]]) -> float:
+    """The lattice points the index ranges hold, those in two counted twice (a float)."""
+    return sum(math.prod(float(k1 - k0) for k0, k1 in axes) for axes in ranges)
 
 
 def shape_lattice(scene: Scene) -> np.ndarray:
@@ -279,10 +282,7 @@ def shape_lattice(scene: Scene) -> np.ndarray:
     lo, hi = np.asarray(scene.domain.lo), np.asarray(scene.domain.hi)
     counts = [int(c) for c in _axis_counts(lo, hi, dx)]
     ranges = shape_index_ranges(scene)
-    in_ranges, total = sum(math.prod(k1 - k0 for k0, k1 in axes) for axes in ranges), math.prod(counts)
-    if in_ranges >= total:
-        return lattice(lo, hi, dx)
-    if total <= 8 * in_ranges:  # a mask of the lattice's points costs less than their indices
+    if math.prod(counts) <= 8 * _points_in(ranges):  # a mask of the lattice costs less than indices
         mask = np.zeros(counts, dtype=bool)
         for axes in ranges:
             mask[tuple(slice(k0, k1) for k0, k1 in axes)] = True
