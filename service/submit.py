@@ -59,13 +59,6 @@ def build_scene(request: JobRequest) -> Scene:
         raise ApiError(422, str(exc), field=field) from None
 
 
-def _lattice_bound(scene: Scene) -> float:
-    """An upper bound on the particle count: the lattice points build_particles lays out in
-    the shapes' bounds, counted before building anything, so that a tiny dx is refused
-    without first allocating billions of particles."""
-    return shape_lattice_points(scene)
-
-
 def limit_fields(request: JobRequest | None) -> dict[str, str]:
     """Where a request gives the spacing and the end time, the fields a limit's refusal
     names: parameters.dx for a preset, scene.numerics.dx for a scene (bare for none)."""
@@ -112,7 +105,9 @@ def assess(scene: Scene, settings, request: JobRequest | None = None) -> tuple[E
     Raises (422) for a scene that cannot even be estimated: one too big to count (the
     lattice bound is checked before any particle is built) or one the engine refuses."""
     fields = limit_fields(request)
-    bound = _lattice_bound(scene)
+    # An upper bound on the particle count, counted before building anything, so that a tiny
+    # dx is refused without first allocating billions of particles.
+    bound = shape_lattice_points(scene)
     if bound > 50 * settings.max_particles:
         raise _particle_refusal(f"up to {bound:.3g}", settings, fields)
     try:
